@@ -1,0 +1,272 @@
+"""The ``continuum`` command line: a thin layer over the public functions.
+
+Every command takes ``--model`` (a shipped model name or a TOML path), prints a
+human-readable answer by default and JSON with ``--json``. Bad input prints one
+line saying what was wrong and exits with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+
+import numpy as np
+
+import planner
+from planner.errors import InvalidInputError
+
+log = logging.getLogger("continuum")
+
+DEFAULT_MODEL = "air-octor"
+
+
+# ---------------------------------------------------------------------------
+# helpers
+# ---------------------------------------------------------------------------
+
+
+def _add_common(parser: argparse.ArgumentParser, *, model: bool = True) -> None:
+    if model:
+        parser.add_argument(
+            "--model",
+            default=DEFAULT_MODEL,
+            help=f"model name ({', '.join(planner.available_models())}) or TOML file (default: {DEFAULT_MODEL})",
+        )
+    parser.add_argument("--json", action="store_true", help="print JSON instead of text")
+
+
+def _per_section(model: planner.RobotModel, rows, what: str, width: int) -> np.ndarray:
+    if rows is None:
+        raise InvalidInputError(f"{what}: give one --{what} per section ({model.n_sections} for {model.name})")
+    if len(rows) != model.n_sections:
+        raise InvalidInputError(
+            f"{what}: {model.name} has {model.n_sections} sections, got {len(rows)} --{what} options"
+        )
+    for row in rows:
+        if len(row) != width:
+            raise InvalidInputError(f"{what}: each --{what} takes {width} numbers, got {len(row)}")
+    return np.array(rows, dtype=float)
+
+
+def _config_arg(args, model) -> np.ndarray:
+    config = _per_section(model, args.config, "config", 3)
+    if args.deg:
+        config[:, 2] = np.radians(config[:, 2])
+    return config
+
+
+def _fmt_config(model, config) -> str:
+    lines = [f"{'section':>10} {'s [m]':>10} {'kappa [1/m]':>12} {'phi [deg]':>10} {'theta [deg]':>11}"]
+    for section, (s, k, phi) in zip(model.sections, config):
+        lines.append(f"{section.name:>10} {s:10.5f} {k:12.5f} {np.degrees(phi):10.3f} {np.degrees(k * s):11.3f}")
+    return "\n".join(lines)
+
+
+def _fmt_lengths(model, lengths, title: str) -> str:
+    head = " ".join(f"{f'l{i + 1} [m]':>10}" for i in range(model.n_cables))
+    lines = [title, f"{'section':>10} {head}"]
+    for section, row in zip(model.sections, lengths):
+        lines.append(f"{section.name:>10} " + " ".join(f"{v:10.5f}" for v in row))
+    return "\n".join(lines)
+
+
+def _emit(args, payload: dict, text: str) -> None:
+    if args.json:
+        print(json.dumps(payload, indent=2))
+    else:
+        print(text)
+
+
+def _tolist(a):
+    return np.asarray(a).tolist()
+
+
+# ---------------------------------------------------------------------------
+# kinematics commands
+# ---------------------------------------------------------------------------
+
+
+def _cmd_fk(args) -> int:
+    model = planner.load_model(args.model)
+    config = _config_arg(args, model)
+    T = planner.tip_transform(model, config)
+    lengths = np.stack([planner.lengths_from_config(sec, c) for sec, c in zip(model.sections, config)])
+    cables = planner.tangle(model, lengths)
+    payload = {
+        "model": model.name,
+        "config": _tolist(config),
+        "tip_transform": _tolist(T),
+        "tip_position": _tolist(T[:3, 3]),
+        "tip_direction": _tolist(T[:3, 2]),
+        "section_lengths": _tolist(lengths),
+        "cable_lengths": _tolist(cables),
+    }
+    text = "\n".join(
+        [
+            f"model {model.name}",
+            _fmt_config(model, config),
+            f"tip position [m]:  {np.array2string(T[:3, 3], precision=5)}",
+            f"tip direction:     {np.array2string(T[:3, 2], precision=5)}",
+            _fmt_lengths(model, lengths, "section lengths (untangled):"),
+            _fmt_lengths(model, cables, "cable lengths at the actuators (tangled):"),
+        ]
+    )
+    _emit(args, payload, text)
+    return 0
+
+
+def _cmd_ik_lengths(args) -> int:
+    model = planner.load_model(args.model)
+    lengths = _per_section(model, args.lengths, "lengths", model.n_cables)
+    config = np.stack([planner.config_from_lengths(sec, row) for sec, row in zip(model.sections, lengths)])
+    payload = {"model": model.name, "section_lengths": _tolist(lengths), "config": _tolist(config)}
+    _emit(args, payload, f"model {model.name}\n" + _fmt_config(model, config))
+    return 0
+
+
+def _cmd_tangle(args) -> int:
+    model = planner.load_model(args.model)
+    lengths = _per_section(model, args.lengths, "lengths", model.n_cables)
+    cables = planner.tangle(model, lengths)
+    payload = {"model": model.name, "section_lengths": _tolist(lengths), "cable_lengths": _tolist(cables)}
+    _emit(args, payload, _fmt_lengths(model, cables, f"model {model.name}\ncable lengths at the actuators:"))
+    return 0
+
+
+def _cmd_untangle(args) -> int:
+    model = planner.load_model(args.model)
+    cables = _per_section(model, args.lengths, "lengths", model.n_cables)
+    lengths = planner.untangle(model, cables)
+    config = np.stack([planner.config_from_lengths(sec, row) for sec, row in zip(model.sections, lengths)])
+    payload = {
+        "model": model.name,
+        "cable_lengths": _tolist(cables),
+        "section_lengths": _tolist(lengths),
+        "config": _tolist(config),
+    }
+    text = "\n".join(
+        [_fmt_lengths(model, lengths, f"model {model.name}\nsection lengths (untangled):"), _fmt_config(model, config)]
+    )
+    _emit(args, payload, text)
+    return 0
+
+
+def _cmd_models(args) -> int:
+    rows = []
+    for name in planner.available_models():
+        model = planner.load_model(name)
+        rows.append(
+            {
+                "name": name,
+                "sections": model.n_sections,
+                "cables": model.n_cables,
+                "kind": model.sections[0].kind,
+                "description": model.description,
+            }
+        )
+    text = "\n".join(
+        f"{r['name']:>14}  {r['sections']} x {r['kind']:<9} {r['cables']} cables  {r['description']}" for r in rows
+    )
+    _emit(args, {"models": rows}, text)
+    return 0
+
+
+# ---------------------------------------------------------------------------
+# parser
+# ---------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the argument parser of the ``continuum`` command."""
+    parser = argparse.ArgumentParser(
+        prog="continuum",
+        description="Shape planner for multi-section continuum robots (SI units: m, rad, 1/m, s).",
+    )
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-v info, -vv debug)")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("models", help="list the shipped robot models")
+    _add_common(p, model=False)
+    p.set_defaults(func=_cmd_models)
+
+    p = sub.add_parser("fk", help="forward kinematics: (s, kappa, phi) per section -> tip frame and lengths")
+    _add_common(p)
+    p.add_argument(
+        "--config",
+        nargs=3,
+        type=float,
+        action="append",
+        metavar=("S", "KAPPA", "PHI"),
+        help="one section's configuration (m, 1/m, rad); repeat once per section, base first",
+    )
+    p.add_argument("--deg", action="store_true", help="PHI is in degrees")
+    p.set_defaults(func=_cmd_fk)
+
+    p = sub.add_parser("ik-lengths", help="section (untangled) lengths -> (s, kappa, phi) per section")
+    _add_common(p)
+    p.add_argument(
+        "--lengths",
+        nargs="+",
+        type=float,
+        action="append",
+        metavar="L",
+        help="one section's N cable lengths (m); repeat once per section, base first",
+    )
+    p.set_defaults(func=_cmd_ik_lengths)
+
+    p = sub.add_parser("tangle", help="section (untangled) lengths -> cable lengths at the actuators")
+    _add_common(p)
+    p.add_argument(
+        "--lengths",
+        nargs="+",
+        type=float,
+        action="append",
+        metavar="L",
+        help="one section's N untangled lengths (m); repeat once per section, base first",
+    )
+    p.set_defaults(func=_cmd_tangle)
+
+    p = sub.add_parser("untangle", help="cable lengths at the actuators -> section lengths and shape")
+    _add_common(p)
+    p.add_argument(
+        "--lengths",
+        nargs="+",
+        type=float,
+        action="append",
+        metavar="L",
+        help="one section's N measured cable lengths (m); repeat once per section, base first",
+    )
+    p.set_defaults(func=_cmd_untangle)
+
+    for register in _EXTRA_COMMANDS:
+        register(sub)
+    return parser
+
+
+# Other modules add their sub-commands here: each entry takes the subparsers
+# object and registers one or more commands.
+_EXTRA_COMMANDS: list = []
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``continuum`` console script."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    level = logging.WARNING - 10 * min(args.verbose, 2)
+    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return args.func(args)
+    except InvalidInputError as exc:
+        print(f"continuum {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
