@@ -118,7 +118,13 @@ def lengths_from_config(section: Section, config) -> np.ndarray:
                 f"config: a tendon section bends at most 90 deg between guides (kappa s <= pi n = "
                 f"{np.pi * section.guides:.4g} rad), got kappa s up to {2 * section.guides * bend.max():.4g} rad"
             )
-    return _lengths(section, config[..., 0], config[..., 1], config[..., 2], section.psi)
+    lengths = _lengths(section, config[..., 0], config[..., 1], config[..., 2], section.psi)
+    if np.any(lengths <= 0):
+        raise InvalidInputError(
+            f"config: curvature too large for the radius d = {section.radius:g} m: some cable would have a "
+            f"length <= 0 (kappa d must stay < 1 toward every cable), got kappa up to {config[..., 1].max():.4g} 1/m"
+        )
+    return lengths
 
 
 def _lengths(section: Section, s, kappa, phi, psi) -> np.ndarray:
@@ -152,13 +158,17 @@ def config_from_lengths(section: Section, lengths) -> np.ndarray:
 def _config(section: Section, lengths: np.ndarray) -> np.ndarray:
     n = section.n_cables
     mean = lengths.mean(axis=-1)
-    # Subtracting the mean makes equal lengths give exactly z = 0 (kappa = 0, phi = 0).
-    dev = lengths - mean[..., None]
+    # z = sum_i l_i exp(j psi_i) = sum_i (l_i - l_1) exp(j psi_i) since the angles are equally
+    # spaced. Subtracting the first length (not the mean, whose rounding differs from the common
+    # value) makes equal lengths give exactly z = 0, hence kappa = 0 and phi = 0.
+    dev = lengths - lengths[..., :1]
     zx = dev @ np.cos(section.psi)
     zy = dev @ np.sin(section.psi)
+    r = np.hypot(zx, zy)
     phi = np.arctan2(zy, zx)
     phi = np.where(phi <= -np.pi, np.pi, phi)
-    kappa = 2.0 * np.hypot(zx, zy) / (n * section.radius * mean)
+    phi = np.where(r == 0.0, 0.0, phi)
+    kappa = 2.0 * r / (n * section.radius * mean)
     if section.is_tendon:
         x = kappa * mean / (2.0 * section.guides)
         if np.any(x > 1.0):

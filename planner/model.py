@@ -235,6 +235,10 @@ def load_model(path) -> RobotModel:
             data = tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise InvalidInputError(f"{path}: not valid TOML: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise InvalidInputError(f"{path}: not valid TOML: the file is not UTF-8 text ({exc.reason})") from exc
+    except OSError as exc:
+        raise InvalidInputError(f"{path}: cannot read the model file: {exc.strerror or exc}") from exc
     try:
         return model_from_dict(data, source=str(path))
     except InvalidInputError as exc:

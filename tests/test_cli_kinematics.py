@@ -1,0 +1,248 @@
+"""The ``continuum`` command line: fk, ik-lengths, tangle, untangle, models; text and --json output;
+exit status 2 with a one-line message on bad input. Expected numbers come from closed forms and the
+paper's printed Air-Octor example, not from re-running the library."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import planner
+from service.cli import main
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def run_json(capsys, *argv):
+    code, out, err = run(capsys, *argv, "--json")
+    assert code == 0, err
+    return json.loads(out)
+
+
+# ---------------------------------------------------------------------------
+# fk
+# ---------------------------------------------------------------------------
+
+
+def test_fk_straight_robot_text_and_json(capsys):
+    code, out, err = run(capsys, "fk", "--model", "air-octor", "--config", "0.3", "0", "0", "--config", "0.4", "0", "1")
+    assert code == 0 and err == ""
+    assert "model air-octor" in out and "proximal" in out and "distal" in out
+    assert "0.73" in out  # tip z = 0.3 + 0.03 connector + 0.4
+    assert "tangled" in out and "untangled" in out
+    data = run_json(capsys, "fk", "--model", "air-octor", "--config", "0.3", "0", "0", "--config", "0.4", "0", "1")
+    assert data["model"] == "air-octor"
+    np.testing.assert_allclose(data["tip_position"], [0, 0, 0.73], atol=1e-15)
+    np.testing.assert_allclose(data["tip_direction"], [0, 0, 1], atol=1e-15)
+    T = np.array(data["tip_transform"])
+    np.testing.assert_allclose(T[:3, :3], np.eye(3), atol=1e-15)
+    # straight: every cable is as long as its section; distal cables also cross section 1 and the connector
+    np.testing.assert_allclose(data["section_lengths"], [[0.3] * 3, [0.4] * 3], rtol=1e-15)
+    np.testing.assert_allclose(data["cable_lengths"], [[0.3] * 3, [0.73] * 3], rtol=1e-15)
+
+
+def test_fk_quarter_circle_and_degrees(capsys):
+    s = 0.3
+    r = 2 * s / math.pi
+    data = run_json(capsys, "fk", "--model", "paper-section", "--config", str(s), str(1 / r), "90", "--deg")
+    # eq. (15) at phi = 90 deg, kappa s = pi/2: the arc bends toward -y
+    np.testing.assert_allclose(data["tip_position"], [0, -r, r], atol=1e-12)
+    np.testing.assert_allclose(data["tip_direction"], [0, -1, 0], atol=1e-12)
+    np.testing.assert_allclose(data["config"][0][2], math.pi / 2, rtol=1e-15)  # reported in rad
+    rad = run_json(capsys, "fk", "--model", "paper-section", "--config", str(s), str(1 / r), str(math.pi / 2))
+    np.testing.assert_allclose(rad["tip_transform"], data["tip_transform"], atol=1e-15)
+    # intrinsic: eq. (5) lengths, cable 1 at -90 deg is on the outside for phi = -90 deg ... here phi = +90
+    d = 0.01
+    np.testing.assert_allclose(
+        data["section_lengths"][0],
+        [
+            s * (1 - d / r),
+            s * (1 + d / r * math.sin(math.pi / 3 + math.pi / 2)),
+            s * (1 - d / r * math.cos(math.pi / 6 + math.pi / 2)),
+        ],
+        rtol=1e-12,
+    )
+    np.testing.assert_array_equal(data["cable_lengths"], data["section_lengths"])  # intrinsic: no tangling
+    code, out, _ = run(capsys, "fk", "--model", "paper-section", "--config", str(s), str(1 / r), "90", "--deg")
+    assert code == 0 and "90.000" in out and "theta" in out
+
+
+# ---------------------------------------------------------------------------
+# ik-lengths, untangle, tangle with the paper's numbers
+# ---------------------------------------------------------------------------
+
+PAPER_TANGLED = [["0.358", "0.309", "0.409"], ["0.910", "0.692", "0.635"]]
+
+
+def _lengths_args(rows):
+    out = []
+    for row in rows:
+        out += ["--lengths", *row]
+    return out
+
+
+def test_ik_lengths_paper_proximal(capsys):
+    """Paper Sec. III: (35.8, 30.9, 40.9) cm -> phi = 179 deg, kappa = 0.0358 /cm, s = 35.9 cm."""
+    data = run_json(
+        capsys, "ik-lengths", "--model", "air-octor", *_lengths_args([PAPER_TANGLED[0], ["0.532", "0.413", "0.306"]])
+    )
+    (s1, k1, p1), (s2, k2, p2) = data["config"]
+    assert abs(math.degrees(p1) - 179) <= 0.5 and abs(k1 / 100 - 0.0358) <= 0.00005 and abs(s1 * 100 - 35.9) <= 0.05
+    # the printed distal configuration from the printed (53.2, 41.3, 30.6) cm: -122 deg, 0.0696 /cm, 41.9 cm
+    assert abs(math.degrees(p2) + 122) <= 0.5 and abs(k2 / 100 - 0.0696) <= 0.00005 and abs(s2 * 100 - 41.9) <= 0.05
+    code, out, _ = run(
+        capsys, "ik-lengths", "--model", "air-octor", *_lengths_args([PAPER_TANGLED[0], ["0.532", "0.413", "0.306"]])
+    )
+    assert code == 0 and "179.3" in out and "0.359" in out
+
+
+def test_ik_lengths_equal_lengths_are_straight(capsys):
+    data = run_json(capsys, "ik-lengths", "--model", "tendon-4c", *_lengths_args([["0.15"] * 4, ["0.13"] * 4]))
+    np.testing.assert_array_equal(data["config"], [[0.15, 0.0, 0.0], [0.13, 0.0, 0.0]])
+
+
+def test_untangle_and_tangle_paper_example(capsys):
+    """The physically consistent untangle of the paper's tangled lengths: (47.2, 35.4, 24.6) cm (the
+    printed (53.2, 41.3, 30.6) add the 3 cm connector instead of subtracting it), and back."""
+    data = run_json(capsys, "untangle", "--model", "air-octor", *_lengths_args(PAPER_TANGLED))
+    np.testing.assert_allclose(data["section_lengths"][0], [0.358, 0.309, 0.409], rtol=1e-15)
+    for got, printed in zip(data["section_lengths"][1], [47.2, 35.4, 24.6]):
+        assert abs(got * 100 - printed) <= 0.05
+    _, k1, p1 = data["config"][0]
+    assert abs(math.degrees(p1) - 179) <= 0.5 and abs(k1 / 100 - 0.0358) <= 0.00005
+    np.testing.assert_allclose(data["cable_lengths"], np.array(PAPER_TANGLED, dtype=float), rtol=1e-15)
+    code, out, _ = run(capsys, "untangle", "--model", "air-octor", *_lengths_args(PAPER_TANGLED))
+    assert code == 0 and "0.47167" in out and "untangled" in out
+
+    rows = [[repr(v) for v in row] for row in data["section_lengths"]]
+    back = run_json(capsys, "tangle", "--model", "air-octor", *_lengths_args(rows))
+    np.testing.assert_allclose(back["cable_lengths"], np.array(PAPER_TANGLED, dtype=float), rtol=1e-13)
+    code, out, _ = run(capsys, "tangle", "--model", "air-octor", *_lengths_args(rows))
+    assert code == 0 and "0.91000" in out and "0.63500" in out
+
+
+def test_tangle_straight_tendon_3s(capsys):
+    """Straight sections: cable k crosses every proximal section and connector, l = sum of lengths."""
+    data = run_json(capsys, "tangle", "--model", "tendon-3s", *_lengths_args([["0.2"] * 3, ["0.18"] * 3, ["0.22"] * 3]))
+    np.testing.assert_allclose(data["cable_lengths"], [[0.2] * 3, [0.39] * 3, [0.62] * 3], rtol=1e-15)
+
+
+# ---------------------------------------------------------------------------
+# models
+# ---------------------------------------------------------------------------
+
+
+def test_models_text_and_json(capsys):
+    code, out, err = run(capsys, "models")
+    assert code == 0 and err == ""
+    lines = out.strip().splitlines()
+    assert len(lines) == len(planner.available_models())
+    for name, line in zip(planner.available_models(), lines):
+        assert line.split()[0] == name
+    assert any("tendon-4c" in line and "4 cables" in line for line in lines)
+    data = run_json(capsys, "models")
+    rows = {r["name"]: r for r in data["models"]}
+    assert set(rows) == set(planner.available_models())
+    assert (rows["air-octor"]["sections"], rows["air-octor"]["cables"], rows["air-octor"]["kind"]) == (2, 3, "tendon")
+    assert (rows["octarm"]["sections"], rows["octarm"]["kind"]) == (3, "intrinsic")
+    assert rows["tendon-4c"]["cables"] == 4
+
+
+def test_model_from_a_file_path(capsys, tmp_path):
+    path = tmp_path / "one.toml"
+    path.write_text(
+        'name = "one"\n[[sections]]\nkind = "intrinsic"\nradius = 0.02\ncable_angles_deg = [0.0, 120.0, 240.0]\n'
+        "length_min = 0.1\nlength_max = 0.2\nvelocity_max = 1.0\nacceleration_max = 1.0\njerk_max = 1.0\n"
+    )
+    data = run_json(capsys, "fk", "--model", str(path), "--config", "0.15", "0", "0")
+    assert data["model"] == "one"
+    np.testing.assert_allclose(data["tip_position"], [0, 0, 0.15], atol=1e-15)
+
+
+# ---------------------------------------------------------------------------
+# bad input: exit 2, one line on stderr saying what was wrong
+# ---------------------------------------------------------------------------
+
+
+BAD = [
+    (["fk", "--config", "0.3", "0", "0"], ["config", "2 sections", "got 1"]),
+    (["fk"], ["config", "one --config per section"]),
+    (["fk", "--config", "0.3", "-1", "0", "--config", "0.3", "0", "0"], ["kappa", ">= 0"]),
+    (["fk", "--config", "0", "1", "0", "--config", "0.3", "0", "0"], ["s must be > 0"]),
+    (["fk", "--config", "nan", "1", "0", "--config", "0.3", "0", "0"], ["finite"]),
+    (["fk", "--config", "0.3", "inf", "0", "--config", "0.3", "0", "0"], ["finite"]),
+    (
+        [
+            "fk",
+            "--model",
+            "octarm",
+            "--config",
+            "0.3",
+            "60",
+            "1.57",
+            "--config",
+            "0.3",
+            "0",
+            "0",
+            "--config",
+            "0.3",
+            "0",
+            "0",
+        ],
+        ["length <= 0"],
+    ),
+    (["fk", "--model", "no-such-robot", "--config", "0.3", "0", "0"], ["no-such-robot", "no such model"]),
+    (["ik-lengths", "--lengths", "0.3", "0.3", "--lengths", "0.3", "0.3", "0.3"], ["lengths", "3 numbers"]),
+    (["ik-lengths", "--lengths", "0.3", "-0.3", "0.3", "--lengths", "0.3", "0.3", "0.3"], ["lengths", "> 0"]),
+    (["ik-lengths", "--lengths", "0.01", "2.0", "2.0", "--lengths", "0.3", "0.3", "0.3"], ["lengths", "too large"]),
+    (["ik-lengths"], ["lengths", "per section"]),
+    (["tangle", "--lengths", "0.3", "0.3", "0.3"], ["lengths", "2 sections"]),
+    (["tangle", "--lengths", "0.3", "0.3", "0", "--lengths", "0.3", "0.3", "0.3"], ["section_lengths", "> 0"]),
+    (
+        ["untangle", "--lengths", "0.3", "0.3", "0.3", "--lengths", "0.3", "0.3", "0.3"],
+        ["take more cable than was measured"],
+    ),
+    (
+        ["untangle", "--model", "tendon-4c", "--lengths", "0.15", "0.15", "0.15", "--lengths", "0.3", "0.3", "0.3"],
+        ["4 numbers"],
+    ),
+]
+
+
+@pytest.mark.parametrize(("argv", "words"), BAD, ids=[" ".join(a[:3]) for a, _ in BAD])
+def test_bad_input_exits_2_with_one_line(capsys, argv, words):
+    code, out, err = run(capsys, *argv)
+    assert code == 2
+    assert out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"continuum {argv[0]}: error: ")
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+
+
+def test_argparse_errors_exit_2(capsys):
+    for argv in (
+        ["fk", "--config", "a", "b", "c"],
+        ["fk", "--config", "0.3", "1"],
+        ["no-such-command"],
+        ["fk", "--bogus"],
+    ):
+        with pytest.raises(SystemExit) as info:
+            main(argv)
+        assert info.value.code == 2
+        _, err = capsys.readouterr()
+        assert "error:" in err
+
+
+def test_no_command_prints_help_and_exits_2(capsys):
+    code, out, _ = run(capsys)
+    assert code == 2
+    assert "usage: continuum" in out and "fk" in out and "untangle" in out
