@@ -10,6 +10,17 @@ from planner.kinematics import (
     tip_position,
     tip_transform,
 )
+from planner.limits import (
+    f_extremes,
+    kappa_2max,
+    kappa_max,
+    kappa_max_at,
+    kappa_max_at_s,
+    limits_summary,
+    s_at_kappa_max,
+    s_range,
+    theta_max_at,
+)
 from planner.model import RobotModel, Section, available_models, load_model, model_from_dict
 from planner.tangle import tangle, untangle
 
@@ -20,12 +31,21 @@ __all__ = [
     "available_models",
     "backbone",
     "config_from_lengths",
+    "f_extremes",
+    "kappa_2max",
+    "kappa_max",
+    "kappa_max_at",
+    "kappa_max_at_s",
     "lengths_from_config",
+    "limits_summary",
     "load_model",
     "model_from_dict",
+    "s_at_kappa_max",
+    "s_range",
     "section_frames",
     "section_transform",
     "tangle",
+    "theta_max_at",
     "tip_position",
     "tip_transform",
     "untangle",

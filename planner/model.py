@@ -115,6 +115,8 @@ class Section:
             raise InvalidInputError(
                 f"actuator_min: must be < actuator_max, got {self.actuator_min} >= {self.actuator_max}"
             )
+        if isinstance(self.cable_angles, (list, np.ndarray)):
+            object.__setattr__(self, "cable_angles", tuple(float(a) for a in np.ravel(self.cable_angles)))
         _check_cable_angles(self.cable_angles)
 
     @property

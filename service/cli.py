@@ -174,6 +174,90 @@ def _cmd_models(args) -> int:
 
 
 # ---------------------------------------------------------------------------
+# limits command (actuator-length limits, paper Sec. II; planner.limits)
+# ---------------------------------------------------------------------------
+
+
+def _limits_sections(model, key) -> list:
+    if key is None:
+        return list(model.sections)
+    for section in model.sections:
+        if section.name == key:
+            return [section]
+    if key.strip().isdigit() and 1 <= int(key) <= model.n_sections:
+        return [model.sections[int(key) - 1]]
+    names = ", ".join(s.name for s in model.sections)
+    raise InvalidInputError(
+        f"section: {key!r} is not a section of {model.name}; give 1..{model.n_sections} or a name ({names})"
+    )
+
+
+def _finite_or_none(x):
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
+def _deg_list(angles) -> str:
+    return ", ".join(f"{np.degrees(a):.6g}" for a in angles)
+
+
+def _cmd_limits(args) -> int:
+    from planner import limits
+
+    model = planner.load_model(args.model)
+    sections = _limits_sections(model, args.section)
+    if args.kappa is not None and args.phi is None:
+        raise InvalidInputError("kappa: --kappa needs --phi DEG (the range of s depends on the bending direction)")
+    phi = None if args.phi is None else float(np.radians(args.phi))
+    rows, lines = [], [f"model {model.name}"]
+    for section in sections:
+        row = limits.limits_summary(section)
+        guides = f", {section.guides} guides" if section.is_tendon else ""
+        lines += [
+            f"section {section.name} ({section.kind}, {section.n_cables} cables, d = {section.radius:g} m{guides}, "
+            f"lengths {section.length_min:g}..{section.length_max:g} m; extremes over phi: {row['method']})",
+            f"  kappa_max   {row['kappa_max']:10.5f} 1/m at phi = {_deg_list(row['phi_kappa_max'])} deg; "
+            f"s = {row['s_kappa_max']:.5f} m, theta = {np.degrees(row['theta_kappa_max']):.1f} deg",
+            f"  kappa_2max  {row['kappa_2max']:10.5f} 1/m at phi = {_deg_list(row['phi_kappa_2max'])} deg; "
+            f"s = {row['s_kappa_2max']:.5f} m, theta = {np.degrees(row['theta_kappa_2max']):.1f} deg",
+            f"  theta_max   {np.degrees(row['theta_max_range'][0]):.1f} .. "
+            f"{np.degrees(row['theta_max_range'][1]):.1f} deg over phi",
+            f"  s (straight) {row['s_range_straight'][0]:.5f} .. {row['s_range_straight'][1]:.5f} m",
+        ]
+        if phi is not None:
+            at = {
+                "phi": phi,
+                "kappa_max": float(limits.kappa_max_at(section, phi)),
+                "s_kappa_max": float(limits.s_at_kappa_max(section, phi)),
+                "theta_max": float(limits.theta_max_at(section, phi)),
+            }
+            row["at_phi"] = at
+            lines.append(
+                f"  at phi = {args.phi:g} deg: kappa_max {at['kappa_max']:.5f} 1/m at s = {at['s_kappa_max']:.5f} m, "
+                f"theta_max {np.degrees(at['theta_max']):.1f} deg"
+            )
+            if args.kappa is not None:
+                lo, hi = limits.s_range(section, args.kappa, phi)
+                ok = bool(lo <= hi)
+                row["at_kappa"] = {
+                    "kappa": args.kappa,
+                    "phi": phi,
+                    "achievable": ok,
+                    "s_lo": _finite_or_none(lo),
+                    "s_hi": _finite_or_none(hi),
+                }
+                where = f"  at kappa = {args.kappa:g} 1/m, phi = {args.phi:g} deg: "
+                lines.append(
+                    where + f"s from {lo:.5f} to {hi:.5f} m"
+                    if ok
+                    else where + f"not achievable (kappa_max at this phi is {at['kappa_max']:.5f} 1/m)"
+                )
+        rows.append(row)
+    _emit(args, {"model": model.name, "sections": rows}, "\n".join(lines))
+    return 0
+
+
+# ---------------------------------------------------------------------------
 # parser
 # ---------------------------------------------------------------------------
 
@@ -240,6 +324,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_untangle)
 
+    p = sub.add_parser("limits", help="actuator-length limits per section: kappa_max, theta_max, s range")
+    _add_common(p)
+    p.add_argument("--section", metavar="K", help="only this section: 1-based index or name (default: all)")
+    p.add_argument("--phi", type=float, metavar="DEG", help="also report the limits in this bending direction (deg)")
+    p.add_argument("--kappa", type=float, metavar="K", help="with --phi: range of s at this curvature (1/m)")
+    p.set_defaults(func=_cmd_limits)
+
     for register in _EXTRA_COMMANDS:
         register(sub)
     return parser
@@ -247,7 +338,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 # Other modules add their sub-commands here: each entry takes the subparsers
 # object and registers one or more commands.
-_EXTRA_COMMANDS: list = []
+def _transport_commands(sub) -> None:
+    from service.commands import register
+
+    register(sub)
+
+
+_EXTRA_COMMANDS: list = [_transport_commands]
 
 
 def main(argv=None) -> int:
