@@ -1,0 +1,151 @@
+"""A reference controller: servos simulated actuators to the setpoint stream.
+
+Subscribes to ``<prefix>/setpoints``, drives one simulated actuator per cable
+with a PD loop (a unit-mass double integrator per actuator,
+``a = kp (target - x) - kd v``, integrated at the control rate) and publishes
+the measured tangled cable lengths on ``<prefix>/state``. It stands in for a
+robot's real controller in the demo and the tests.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+
+import numpy as np
+import zenoh
+
+from planner.errors import InvalidInputError
+from planner.model import RobotModel
+from planner.tangle import tangle
+from service import messages
+from service.transport import default_prefix
+
+log = logging.getLogger(__name__)
+
+
+class ControllerSim:
+    """Simulated PD-servoed actuators speaking the service's protocol.
+
+    Parameters
+    ----------
+    model : RobotModel
+    session : zenoh.Session
+    prefix : str, optional
+        Key prefix; default ``continuum/<model.name>``.
+    rate_hz : float
+        Servo loop rate (Hz).
+    state_rate_hz : float
+        Rate of the published state (Hz).
+    kp, kd : float
+        PD gains (1/s^2, 1/s); the defaults are critically damped at 60 rad/s.
+    initial : ndarray, shape (n_sections, N), optional
+        Initial tangled cable lengths; default the straight mid-length pose.
+    """
+
+    def __init__(
+        self,
+        model: RobotModel,
+        session: zenoh.Session,
+        *,
+        prefix: str | None = None,
+        rate_hz: float = 1000.0,
+        state_rate_hz: float = 100.0,
+        kp: float = 3600.0,
+        kd: float = 120.0,
+        initial: np.ndarray | None = None,
+    ):
+        for name, value in (("rate_hz", rate_hz), ("state_rate_hz", state_rate_hz), ("kp", kp), ("kd", kd)):
+            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+                raise InvalidInputError(f"{name}: must be a finite number > 0, got {value!r}")
+        self.model = model
+        self.prefix = prefix or default_prefix(model.name)
+        self.rate_hz, self.state_rate_hz, self.kp, self.kd = float(rate_hz), float(state_rate_hz), kp, kd
+        if initial is None:
+            initial = tangle(model, np.stack([np.full(model.n_cables, s.length_mid) for s in model.sections]))
+        self._x = np.array(initial, dtype=float)
+        self._v = np.zeros_like(self._x)
+        self._target = self._x.copy()
+        self._lock = threading.Lock()
+        self._session = session
+        self._stop = threading.Event()
+        self._entities = []
+        self.setpoints_received = 0
+        self.bad_setpoints = 0
+        self.last_seq: int | None = None
+
+    @property
+    def position(self) -> np.ndarray:
+        """Current simulated tangled cable lengths (n_sections, N), m."""
+        with self._lock:
+            return self._x.copy()
+
+    def start(self) -> ControllerSim:
+        """Subscribe, start the servo loop and the state publisher."""
+        self._state_pub = self._session.declare_publisher(f"{self.prefix}/state")
+        self._entities = [
+            self._state_pub,
+            self._session.declare_subscriber(f"{self.prefix}/setpoints", self._on_setpoint),
+        ]
+        self._thread = threading.Thread(target=self._loop, name="controller-sim", daemon=True)
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        """Stop the loop and undeclare (idempotent)."""
+        self._stop.set()
+        if getattr(self, "_thread", None) is not None:
+            self._thread.join(timeout=2.0)
+        for entity in reversed(self._entities):
+            try:
+                entity.undeclare()
+            except zenoh.ZError as exc:
+                log.debug("undeclare: %s", exc)
+        self._entities = []
+
+    def __enter__(self) -> ControllerSim:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _on_setpoint(self, sample: zenoh.Sample) -> None:
+        try:
+            msg = messages.decode(sample.payload.to_bytes())
+            target = np.array(msg["cable_lengths"], dtype=float)
+            if target.shape != self._x.shape or not np.all(np.isfinite(target)):
+                raise ValueError(f"setpoint shape {target.shape}")
+        except (ValueError, KeyError, TypeError) as exc:
+            self.bad_setpoints += 1
+            log.warning("ignored bad setpoint: %s", exc)
+            return
+        with self._lock:
+            self._target = target
+            self.setpoints_received += 1
+            self.last_seq = msg.get("seq")
+
+    def _loop(self) -> None:
+        dt = 1.0 / self.rate_hz
+        every = max(1, round(self.rate_hz / self.state_rate_hz))
+        next_tick = time.perf_counter()
+        t0 = next_tick
+        step = 0
+        while not self._stop.is_set():
+            with self._lock:
+                a = self.kp * (self._target - self._x) - self.kd * self._v
+                self._v += a * dt  # semi-implicit Euler: stable for kp dt^2 << 1
+                self._x += self._v * dt
+                x = self._x.copy()
+            if step % every == 0:
+                try:
+                    self._state_pub.put(messages.state_message(time.perf_counter() - t0, x))
+                except zenoh.ZError as exc:
+                    log.debug("state publish failed: %s", exc)
+            step += 1
+            next_tick += dt
+            delay = next_tick - time.perf_counter()
+            if delay > 0:
+                time.sleep(delay)
+            elif delay < -10 * dt:
+                next_tick = time.perf_counter()

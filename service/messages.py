@@ -1,0 +1,239 @@
+"""Wire format of the planner service: JSON messages, parsed and checked.
+
+This module only translates bytes <-> plain Python values. Every parser raises
+:class:`planner.InvalidInputError` with a message saying what was wrong and what
+is allowed; the server turns that into a ``"rejected"`` reply (for requests) or a
+counted, logged drop (for state messages). See the README, "Zenoh protocol",
+for every key and field.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.errors import InvalidInputError
+from planner.model import RobotModel
+
+#: Largest payload accepted on any key (bytes).
+MAX_PAYLOAD = 64 * 1024
+#: Longest request id accepted (characters).
+MAX_ID_LENGTH = 128
+#: Request kinds the service knows. ``"grasp"`` is reserved for whole-arm grasps.
+KNOWN_KINDS = ("reach",)
+RESERVED_KINDS = ("grasp",)
+
+_PLAN_KEYS = {"id", "kind", "goal", "execute"}
+_GOAL_KEYS = {"position", "direction"}
+_STATE_KEYS = {"t", "cable_lengths"}
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    """A parsed ``<prefix>/plan`` request.
+
+    Attributes
+    ----------
+    id : str
+        Caller's request id, echoed in the reply and used as the trajectory id.
+    kind : str
+        ``"reach"``.
+    position : ndarray, shape (3,)
+        Tip position goal (m, base frame).
+    direction : ndarray, shape (3,) or None
+        Tip tangent goal (unit vector after normalisation), or None.
+    execute : bool
+        Stream the trajectory to the controller when the plan succeeds.
+    """
+
+    id: str
+    kind: str
+    position: np.ndarray
+    direction: np.ndarray | None
+    execute: bool
+
+
+@dataclass(frozen=True)
+class StateMessage:
+    """A parsed ``<prefix>/state`` message: measured tangled cable lengths."""
+
+    t: float
+    cable_lengths: np.ndarray  # (n_sections, N), m
+
+
+def _load_json(payload: bytes, what: str):
+    if len(payload) > MAX_PAYLOAD:
+        raise InvalidInputError(f"{what}: payload of {len(payload)} bytes exceeds the limit of {MAX_PAYLOAD} bytes")
+    if not payload:
+        raise InvalidInputError(f"{what}: empty payload; expected a JSON object")
+    try:
+        text = payload.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InvalidInputError(f"{what}: payload is not UTF-8 text: {exc.reason}") from None
+    try:
+        value = json.loads(text, parse_constant=_reject_constant)
+    except json.JSONDecodeError as exc:
+        raise InvalidInputError(f"{what}: not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})") from None
+    except RecursionError:
+        raise InvalidInputError(f"{what}: JSON nested too deeply") from None
+    if not isinstance(value, dict):
+        raise InvalidInputError(f"{what}: expected a JSON object, got {type(value).__name__}")
+    return value
+
+
+def _reject_constant(name: str):
+    raise InvalidInputError(f"{name} is not allowed: every number must be finite")
+
+
+def _vector3(value, field: str) -> np.ndarray:
+    if not isinstance(value, list) or len(value) != 3:
+        raise InvalidInputError(f"{field}: expected a list of 3 numbers, got {_describe(value)}")
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise InvalidInputError(f"{field}: expected numbers, got {_describe(v)}")
+        if not math.isfinite(v):
+            raise InvalidInputError(f"{field}: every number must be finite")
+    return np.array(value, dtype=float)
+
+
+def _describe(value) -> str:
+    if isinstance(value, list):
+        return f"a list of {len(value)} items"
+    text = repr(value)
+    return f"{type(value).__name__} {text[:40]}"
+
+
+def parse_plan_request(payload: bytes) -> PlanRequest:
+    """Parse and check a ``<prefix>/plan`` request payload.
+
+    Parameters
+    ----------
+    payload : bytes
+        UTF-8 JSON: ``{"id": str, "kind": "reach", "goal": {"position": [x, y, z],
+        "direction": [dx, dy, dz] (optional)}, "execute": bool (optional, false)}``.
+
+    Returns
+    -------
+    request : PlanRequest
+
+    Raises
+    ------
+    InvalidInputError
+        Saying which field is wrong and what is allowed.
+    """
+    data = _load_json(payload, "request")
+    unknown = sorted(set(data) - _PLAN_KEYS)
+    if unknown:
+        raise InvalidInputError(f"request: unknown field {unknown[0]!r}; allowed: {', '.join(sorted(_PLAN_KEYS))}")
+    rid = data.get("id")
+    if not isinstance(rid, str) or not rid or len(rid) > MAX_ID_LENGTH:
+        raise InvalidInputError(f"id: expected a non-empty string of at most {MAX_ID_LENGTH} characters")
+    kind = data.get("kind", "reach")
+    if kind in RESERVED_KINDS:
+        raise InvalidInputError(f"kind: {kind!r} is not available in this version; allowed: {', '.join(KNOWN_KINDS)}")
+    if kind not in KNOWN_KINDS:
+        raise InvalidInputError(f"kind: unknown kind {_describe(kind)}; allowed: {', '.join(KNOWN_KINDS)}")
+    execute = data.get("execute", False)
+    if not isinstance(execute, bool):
+        raise InvalidInputError(f"execute: expected true or false, got {_describe(execute)}")
+    goal = data.get("goal")
+    if not isinstance(goal, dict):
+        raise InvalidInputError(
+            f"goal: expected an object with 'position' (and optional 'direction'), got {_describe(goal)}"
+        )
+    unknown = sorted(set(goal) - _GOAL_KEYS)
+    if unknown:
+        raise InvalidInputError(f"goal: unknown field {unknown[0]!r}; allowed: {', '.join(sorted(_GOAL_KEYS))}")
+    if "position" not in goal:
+        raise InvalidInputError("goal.position: missing; expected [x, y, z] in m")
+    position = _vector3(goal["position"], "goal.position")
+    direction = None
+    if goal.get("direction") is not None:
+        direction = _vector3(goal["direction"], "goal.direction")
+        norm = float(np.linalg.norm(direction))
+        if norm < 1e-9:
+            raise InvalidInputError("goal.direction: must be a non-zero vector")
+        direction = direction / norm
+    return PlanRequest(id=rid, kind=kind, position=position, direction=direction, execute=execute)
+
+
+def request_id_of(payload: bytes) -> str | None:
+    """Best-effort request id of a payload that failed to parse (for the rejected reply)."""
+    if len(payload) > MAX_PAYLOAD:
+        return None
+    try:
+        data = json.loads(payload.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError):
+        return None
+    if isinstance(data, dict) and isinstance(data.get("id"), str) and len(data["id"]) <= MAX_ID_LENGTH:
+        return data["id"]
+    return None
+
+
+def parse_state(payload: bytes, model: RobotModel) -> StateMessage:
+    """Parse and check a ``<prefix>/state`` message for ``model``.
+
+    Parameters
+    ----------
+    payload : bytes
+        ``{"t": float, "cable_lengths": [[...N...] * n_sections]}`` (s, m).
+
+    Raises
+    ------
+    InvalidInputError
+        Wrong JSON, fields, shape, or non-finite/non-positive lengths.
+    """
+    data = _load_json(payload, "state")
+    unknown = sorted(set(data) - _STATE_KEYS)
+    if unknown:
+        raise InvalidInputError(f"state: unknown field {unknown[0]!r}; allowed: {', '.join(sorted(_STATE_KEYS))}")
+    t = data.get("t")
+    if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
+        raise InvalidInputError(f"state.t: expected a finite number (s), got {_describe(t)}")
+    rows = data.get("cable_lengths")
+    want = (model.n_sections, model.n_cables)
+    if (
+        not isinstance(rows, list)
+        or len(rows) != want[0]
+        or not all(isinstance(r, list) and len(r) == want[1] for r in rows)
+    ):
+        raise InvalidInputError(f"state.cable_lengths: expected {want[0]} lists of {want[1]} numbers")
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for r in rows for v in r):
+        raise InvalidInputError("state.cable_lengths: expected numbers")
+    arr = np.array(rows, dtype=float)
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+        raise InvalidInputError("state.cable_lengths: every length must be finite and > 0 m")
+    return StateMessage(t=float(t), cable_lengths=arr)
+
+
+def encode(message: dict) -> bytes:
+    """Encode a message as compact UTF-8 JSON (numpy arrays become lists)."""
+    return json.dumps(message, separators=(",", ":"), default=_to_json, allow_nan=False).encode("utf-8")
+
+
+def decode(payload: bytes) -> dict:
+    """Decode a JSON message produced by :func:`encode` (no checking)."""
+    return json.loads(bytes(payload).decode("utf-8"))
+
+
+def _to_json(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"cannot encode {type(value).__name__}")
+
+
+def setpoint_message(trajectory_id: str, seq: int, t: float, cable_lengths: np.ndarray, final: bool) -> bytes:
+    """Encode one ``<prefix>/setpoints`` message."""
+    return encode(
+        {"trajectory": trajectory_id, "seq": int(seq), "t": float(t), "cable_lengths": cable_lengths, "final": final}
+    )
+
+
+def state_message(t: float, cable_lengths: np.ndarray) -> bytes:
+    """Encode one ``<prefix>/state`` message."""
+    return encode({"t": float(t), "cable_lengths": cable_lengths})

@@ -1,0 +1,59 @@
+"""Zenoh session set-up shared by the service, the controller simulator and the client."""
+
+from __future__ import annotations
+
+import json
+import logging
+
+import zenoh
+
+from planner.errors import InvalidInputError
+
+log = logging.getLogger(__name__)
+
+#: Where ``continuum serve`` listens by default: loopback, no router needed.
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+def default_prefix(robot_name: str) -> str:
+    """Key prefix of a robot: ``continuum/<robot>``."""
+    return f"continuum/{robot_name}"
+
+
+def make_config(
+    *,
+    listen: list[str] | None = None,
+    connect: list[str] | None = None,
+    config_file: str | None = None,
+    mode: str = "peer",
+) -> zenoh.Config:
+    """Zenoh configuration.
+
+    With ``config_file`` the user's own configuration (router, TLS, access
+    control) is used as it is. Otherwise: ``mode`` (peer by default), multicast
+    scouting off, and the explicit ``listen``/``connect`` endpoints.
+    """
+    if config_file:
+        try:
+            return zenoh.Config.from_file(config_file)
+        except (zenoh.ZError, OSError, ValueError) as exc:
+            raise InvalidInputError(f"{config_file}: cannot read zenoh configuration: {exc}") from None
+    if mode not in ("peer", "client"):
+        raise InvalidInputError(f"mode: expected 'peer' or 'client', got {mode!r}")
+    conf = zenoh.Config()
+    try:
+        conf.insert_json5("mode", json.dumps(mode))
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("listen/endpoints", json.dumps(list(listen or [])))
+        conf.insert_json5("connect/endpoints", json.dumps(list(connect or [])))
+    except zenoh.ZError as exc:
+        raise InvalidInputError(f"zenoh endpoints: {exc}") from None
+    return conf
+
+
+def open_session(conf: zenoh.Config) -> zenoh.Session:
+    """Open a zenoh session, turning configuration errors into InvalidInputError."""
+    try:
+        return zenoh.open(conf)
+    except zenoh.ZError as exc:
+        raise InvalidInputError(f"cannot open zenoh session: {exc}") from None

@@ -1,0 +1,258 @@
+"""End-to-end tests of the zenoh service: real sessions on 127.0.0.1, real IPOPT, real Ruckig.
+
+Multicast scouting is off and every session uses explicit loopback endpoints on
+a free port, so the tests need no router and cannot reach another machine.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import planner
+from planner.kinematics import tip_position
+from planner.safety import limit_violations
+from planner.tangle import untangle
+from service import messages
+from service.client import PlannerClient
+from service.controller_sim import ControllerSim
+from service.demo import demo_configs, free_port
+from service.server import PlannerService, config_from_lengths_all
+from service.transport import make_config, open_session
+
+MODEL = "air-octor"
+
+
+class Recorder:
+    """Collects every message on one key."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.items = []
+
+    def __call__(self, sample):
+        msg = messages.decode(sample.payload.to_bytes())
+        with self.lock:
+            self.items.append((time.perf_counter(), msg))
+
+    def snapshot(self):
+        with self.lock:
+            return list(self.items)
+
+    def clear(self):
+        with self.lock:
+            self.items.clear()
+
+
+@pytest.fixture(scope="module")
+def rig():
+    model = planner.load_model(MODEL)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    server_session = open_session(make_config(listen=[endpoint]))
+    sim_session = open_session(make_config(connect=[endpoint]))
+    client_session = open_session(make_config(connect=[endpoint]))
+    service = PlannerService(model, server_session, rate_hz=500.0, status_period=0.2).start()
+    sim = ControllerSim(model, sim_session).start()
+    setpoints = Recorder()
+    sub = client_session.declare_subscriber(f"{service.prefix}/setpoints", setpoints)
+    client = PlannerClient(client_session, service.prefix, timeout=10.0)
+    deadline = time.monotonic() + 10
+    while True:
+        try:
+            client.status()
+            break
+        except TimeoutError:
+            assert time.monotonic() < deadline, "service never answered"
+    yield {
+        "model": model,
+        "service": service,
+        "sim": sim,
+        "client": client,
+        "setpoints": setpoints,
+        "endpoint": endpoint,
+        "client_session": client_session,
+    }
+    sub.undeclare()
+    sim.close()
+    service.close()
+    for s in (client_session, sim_session, server_session):
+        s.close()
+
+
+def _wait_idle(client, timeout=30.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if client.status()["state"] == "idle":
+            return
+        time.sleep(0.02)
+    raise AssertionError("service did not become idle")
+
+
+def _goals(model):
+    return [tip_position(model, c) for c in demo_configs(model)]
+
+
+def test_request_reply_without_execution(rig):
+    model, client = rig["model"], rig["client"]
+    goal = _goals(model)[0]
+    reply = client.reach(goal, request_id="plain")
+    assert reply["id"] == "plain"
+    assert reply["status"] == "solved", reply["message"]
+    assert reply["trajectory"] is None
+    config = np.array(reply["config"])
+    assert np.linalg.norm(tip_position(model, config) - goal) < 1e-4
+    assert limit_violations(model, np.array(reply["cable_lengths"])) == []
+
+
+def test_execute_streams_in_order_and_controller_reaches_goal(rig):
+    model, client, sim, setpoints = rig["model"], rig["client"], rig["sim"], rig["setpoints"]
+    _wait_idle(client)
+    setpoints.clear()
+    goal = _goals(model)[1]
+    reply = client.reach(goal, execute=True, request_id="exec-1")
+    assert reply["status"] == "solved", reply["message"]
+    traj = reply["trajectory"]
+    assert traj["id"] == "exec-1" and traj["samples"] > 10
+    _wait_idle(client, timeout=traj["duration"] + 10)
+    time.sleep(0.5)  # let the PD loop settle
+    got = [m for _, m in setpoints.snapshot() if m["trajectory"] == "exec-1"]
+    assert len(got) == traj["samples"]
+    seqs = [m["seq"] for m in got]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), "gap or reorder in seq"
+    assert got[-1]["final"] and not any(m["final"] for m in got[:-1])
+    cables = np.array([m["cable_lengths"] for m in got])
+    assert limit_violations(model, cables) == []
+    np.testing.assert_allclose(cables[-1], reply["cable_lengths"], atol=1e-9)
+    measured = untangle(model, sim.position)
+    reached = tip_position(model, config_from_lengths_all(model, measured))
+    assert np.linalg.norm(reached - goal) < 1e-3
+
+
+def test_preemption_keeps_the_stream_continuous(rig):
+    model, client, setpoints, service = rig["model"], rig["client"], rig["setpoints"], rig["service"]
+    _wait_idle(client)
+    setpoints.clear()
+    goals = _goals(model)
+    first = client.reach(goals[2], execute=True, request_id="pre-1")
+    assert first["status"] == "solved"
+    time.sleep(0.3 * first["trajectory"]["duration"])
+    second = client.reach(goals[3], execute=True, request_id="pre-2")
+    assert second["status"] == "solved", second["message"]
+    _wait_idle(client, timeout=second["trajectory"]["duration"] + 10)
+    got = [m for _, m in setpoints.snapshot()]
+    seqs = [m["seq"] for m in got]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+    ids = [m["trajectory"] for m in got]
+    assert "pre-1" in ids and "pre-2" in ids
+    switch = ids.index("pre-2")
+    assert ids[:switch] == ["pre-1"] * switch and not got[switch - 1]["final"], "first trajectory was not preempted"
+    cables = np.array([m["cable_lengths"] for m in got])
+    dt = 1.0 / service.rate_hz
+    vel = np.diff(cables, axis=0) / dt
+    acc = np.diff(vel, axis=0) / dt
+    vmax = max(s.velocity_max for s in model.sections)
+    amax = max(s.acceleration_max for s in model.sections)
+    assert np.abs(vel).max() <= vmax * 1.05
+    # No jump at the switch: the acceleration across the splice stays within the limit.
+    around = slice(max(switch - 3, 0), switch + 2)
+    assert np.abs(acc[around]).max() <= amax * 1.1
+    np.testing.assert_allclose(cables[-1], second["cable_lengths"], atol=1e-9)
+
+
+def test_malformed_requests_are_rejected_and_service_survives(rig):
+    model, client = rig["model"], rig["client"]
+    bad = [
+        b"",
+        b"not json",
+        b"[1, 2, 3]",
+        b"{",
+        b"\xff\xfe",
+        b"null",
+        b'"reach"',
+        b"{}",
+        b'{"id": 5, "kind": "reach", "goal": {"position": [0, 0, 0.5]}}',
+        b'{"id": "", "kind": "reach", "goal": {"position": [0, 0, 0.5]}}',
+        b'{"id": "x", "kind": "teleport", "goal": {"position": [0, 0, 0.5]}}',
+        b'{"id": "x", "kind": "grasp", "goal": {"position": [0, 0, 0.5]}}',
+        b'{"id": "x", "kind": "reach"}',
+        b'{"id": "x", "kind": "reach", "goal": {}}',
+        b'{"id": "x", "kind": "reach", "goal": {"position": [0, 0]}}',
+        b'{"id": "x", "kind": "reach", "goal": {"position": [0, 0, NaN]}}',
+        b'{"id": "x", "kind": "reach", "goal": {"position": [0, 0, Infinity]}}',
+        b'{"id": "x", "kind": "reach", "goal": {"position": [0, 0, 1e999]}}',
+        b'{"id": "x", "kind": "reach", "goal": {"position": ["a", 0, 0]}}',
+        b'{"id": "x", "kind": "reach", "goal": {"position": [true, 0, 0]}}',
+        b'{"id": "x", "kind": "reach", "goal": {"position": [0, 0, 0.5], "direction": [0, 0, 0]}}',
+        b'{"id": "x", "kind": "reach", "goal": {"position": [0, 0, 0.5]}, "execute": "yes"}',
+        b'{"id": "x", "kind": "reach", "goal": {"position": [0, 0, 0.5]}, "extra": 1}',
+        b'{"id": "x", "kind": "reach", "goal": {"position": [0, 0, 0.5], "speed": 1}}',
+        b'{"id": "x", "kind": "reach", "goal": [0, 0, 0.5]}',
+        json.dumps({"id": "x", "kind": "reach", "goal": {"position": list(range(100000))}}).encode(),
+        b"[" * 5000 + b"]" * 5000,
+        b"{" + b" " * (messages.MAX_PAYLOAD + 10) + b"}",
+        json.dumps({"id": "x" * 1000, "kind": "reach", "goal": {"position": [0, 0, 0.5]}}).encode(),
+    ]
+    rng = np.random.default_rng(7)
+    while len(bad) < 220:  # random byte strings and truncated valid requests
+        valid = json.dumps({"id": "r", "kind": "reach", "goal": {"position": [0.1, 0.0, 0.6]}}).encode()
+        if rng.random() < 0.5:
+            bad.append(rng.integers(0, 256, size=int(rng.integers(1, 200)), dtype=np.uint8).tobytes())
+        else:
+            bad.append(valid[: int(rng.integers(1, len(valid) - 1))])
+    for payload in bad:
+        reply = client.request_raw(payload)
+        assert reply["status"] == "rejected", (payload[:80], reply)
+        assert reply["message"]
+    goal = _goals(model)[0]
+    reply = client.reach(goal, request_id="after-bad")
+    assert reply["status"] == "solved"
+    assert rig["service"].status()["counters"]["rejected"] >= 220
+
+
+def test_bad_state_messages_are_counted_and_dropped(rig):
+    service, session = rig["service"], rig["client_session"]
+    before = service.status()["counters"]["bad_state"]
+    pub = session.declare_publisher(f"{service.prefix}/state")
+    for payload in (
+        b"nope",
+        b'{"t": 0, "cable_lengths": [[1, 2]]}',
+        b'{"t": "x", "cable_lengths": []}',
+        b'{"t": 0, "cable_lengths": [[NaN, 1, 1], [1, 1, 1]]}',
+        b'{"t": 0, "cable_lengths": [[0.3, 0.3, 0.3], [0.1, 0.1, 0.1]]}',
+    ):
+        pub.put(payload)
+    deadline = time.monotonic() + 5
+    while service.status()["counters"]["bad_state"] < before + 5 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    pub.undeclare()
+    assert service.status()["counters"]["bad_state"] == before + 5
+    assert rig["client"].status()["state"] in ("idle", "executing")
+
+
+def test_concurrent_clients_are_all_answered(rig):
+    model = rig["model"]
+    goals = _goals(model)
+    sessions = [open_session(make_config(connect=[rig["endpoint"]])) for _ in range(2)]
+    results = {}
+
+    def worker(k, session):
+        client = PlannerClient(session, rig["service"].prefix, timeout=20.0)
+        results[k] = [client.reach(goals[i % len(goals)], request_id=f"c{k}-{i}") for i in range(8)]
+
+    try:
+        threads = [threading.Thread(target=worker, args=(k, s)) for k, s in enumerate(sessions)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(timeout=60)
+    finally:
+        for s in sessions:
+            s.close()
+    assert sorted(results) == [0, 1]
+    for k, replies in results.items():
+        assert [r["id"] for r in replies] == [f"c{k}-{i}" for i in range(8)]
+        assert all(r["status"] == "solved" for r in replies)
