@@ -113,7 +113,7 @@ def lengths_from_config(section: Section, config) -> np.ndarray:
     config = check_config(config)
     if section.is_tendon:
         bend = config[..., 1] * config[..., 0] / (2 * section.guides)
-        if np.any(bend > np.pi / 2):
+        if np.any(bend > np.pi / 2 * (1 + 1e-12)):  # slack: kappa = pi n / s computed in floating point
             raise InvalidInputError(
                 f"config: a tendon section bends at most 90 deg between guides (kappa s <= pi n = "
                 f"{np.pi * section.guides:.4g} rad), got kappa s up to {2 * section.guides * bend.max():.4g} rad"
@@ -142,7 +142,9 @@ def config_from_lengths(section: Section, lengths) -> np.ndarray:
     ----------
     section : Section
     lengths : array_like, shape (..., N)
-        Lengths through the section (m), > 0.
+        Lengths through the section (m), > 0. With N > 3 cables the lengths
+        have N - 3 more degrees of freedom than an arc; lengths no arc produces
+        exactly (measurement noise) give the least-squares arc.
 
     Returns
     -------

@@ -65,6 +65,9 @@ def run_demo(
     model = planner.load_model(model_name)
     port = port or free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
+    # Zenoh peers do not forward for each other: the operator connects to the
+    # controller too, to see its state.
+    sim_endpoint = f"tcp/127.0.0.1:{free_port()}"
     goals = [tip_position(model, c) for c in demo_configs(model)]
     recorded = {"setpoint_t": [], "setpoints": [], "state_t": [], "state": []}
     t0 = time.perf_counter()
@@ -84,8 +87,8 @@ def run_demo(
 
     print(f"continuum demo: robot {model.name} ({model.n_sections} sections), zenoh peers on {endpoint}")
     server_session = open_session(make_config(listen=[endpoint]))
-    sim_session = open_session(make_config(connect=[endpoint]))
-    client_session = open_session(make_config(connect=[endpoint]))
+    sim_session = open_session(make_config(listen=[sim_endpoint], connect=[endpoint]))
+    client_session = open_session(make_config(connect=[endpoint, sim_endpoint]))
     rows = []
     try:
         with (
@@ -187,20 +190,31 @@ def _plot(model, goals, recorded, rows, path) -> None:
     ax3.set_zlabel("z [m]")
     ax3.set_title(f"{model.name}: measured shapes (untangled) over time")
     ax3.legend()
-    ax = fig.add_subplot(1, 2, 2)
-    if recorded["setpoints"]:
-        sp = np.array(recorded["setpoints"]).reshape(len(recorded["setpoints"]), -1)
-        ax.plot(recorded["setpoint_t"], sp, lw=1.0)
-    if with_state is not None:
-        st = with_state.reshape(len(with_state), -1)
-        ax.plot(recorded["state_t"], st, "k:", lw=0.8)
-    for sec in model.sections:
-        for limit in (sec.actuator_min, sec.actuator_max):
+    n = model.n_sections
+    sp = np.array(recorded["setpoints"]) if recorded["setpoints"] else None
+    origin = recorded["setpoint_t"][0] if recorded["setpoint_t"] else 0.0  # first setpoint at t = 0
+    recorded = {
+        **recorded,
+        "setpoint_t": np.subtract(recorded["setpoint_t"], origin),
+        "state_t": np.subtract(recorded["state_t"], origin),
+    }
+    for j, sec in enumerate(model.sections):
+        ax = fig.add_subplot(n, 2, 2 * (j + 1))
+        if sp is not None:
+            ax.plot(recorded["setpoint_t"], sp[:, j, :], lw=1.0)
+        if with_state is not None:
+            ax.plot(recorded["state_t"], with_state[:, j, :], "k:", lw=0.8)
+        own = j == 0 or not model.is_tendon  # the actuator length is the section length
+        lo = sec.actuator_min if sec.actuator_min is not None else (sec.length_min if own else None)
+        hi = sec.actuator_max if sec.actuator_max is not None else (sec.length_max if own else None)
+        for limit in (lo, hi):
             if limit is not None:
-                ax.axhline(limit, color="red", lw=0.6, ls="--")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("cable length at the actuator [m]")
-    ax.set_title("setpoints (solid), measured (dotted), travel limits (red)")
+                ax.axhline(limit, color="red", lw=0.8, ls="--")
+        ax.set_ylabel(f"{sec.name} [m]")
+        if j == 0:
+            ax.set_title("cable setpoints (solid), measured (dotted), travel limits (red)")
+        if j == n - 1:
+            ax.set_xlabel("time [s]")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
