@@ -257,6 +257,72 @@ def _cmd_limits(args) -> int:
     return 0
 
 
+def _cmd_trajectory(args) -> int:
+    """Goals file -> reach plans -> one checked trajectory -> CSV (+ NPZ, PNG)."""
+    from tqdm import tqdm
+
+    from planner import trajio
+    from planner.goals import load_goals, plan_goals
+    from planner.trajectory import TrajectoryError
+
+    model = planner.load_model(args.model)
+    goals = load_goals(args.goals)
+    start = None
+    if args.start_config is not None:
+        start = _per_section(model, args.start_config, "start-config", 3)
+        if args.deg:
+            start[:, 2] = np.radians(start[:, 2])
+    bar = tqdm(total=len(goals.goals), desc="reach goals", unit="goal", file=sys.stderr, disable=None, delay=0.5)
+    try:
+        plan = plan_goals(
+            model,
+            goals,
+            start=start,
+            rate_hz=args.rate,
+            pass_through=args.pass_through,
+            allow_partial=args.allow_partial,
+            on_goal=lambda _i, _r: bar.update(1),
+        )
+    except TrajectoryError as exc:
+        print(f"continuum trajectory: trajectory failed ({exc.status}): {exc}", file=sys.stderr)
+        return 1
+    finally:
+        bar.close()
+    if plan.status != "solved":
+        print(f"continuum trajectory: {plan.message}", file=sys.stderr)
+        if plan.trajectory is None:
+            hint = "nothing written (use --allow-partial to keep the goals reached)"
+            print(f"continuum trajectory: {hint}", file=sys.stderr)
+            return 1
+    traj = plan.trajectory
+    with tqdm(total=traj.n_samples, desc="write csv", unit="row", file=sys.stderr, disable=None, delay=0.5) as wbar:
+        written = [trajio.write_csv(args.output, model, traj, progress=wbar.update)]
+    if args.npz:
+        written.append(trajio.write_npz(args.npz, model, traj))
+    if args.plot:
+        written.append(trajio.plot_trajectory(args.plot, model, traj))
+    payload = {
+        "model": model.name,
+        "status": plan.status,
+        "goals": len(goals.goals),
+        "reached": plan.reached,
+        "duration": traj.duration,
+        "samples": traj.n_samples,
+        "rate_hz": traj.rate_hz,
+        "position_errors": [float(r.position_error) for r in plan.reaches[: plan.reached]],
+        "files": [str(p) for p in written],
+    }
+    text = "\n".join(
+        [
+            f"model {model.name}: {plan.message}",
+            f"trajectory: {traj.duration:.3f} s, {traj.n_samples} samples at {traj.rate_hz:g} Hz",
+            *(f"wrote {p}" for p in written),
+        ]
+    )
+    _emit(args, payload, text)
+    return 0
+
+
 # ---------------------------------------------------------------------------
 # parser
 # ---------------------------------------------------------------------------
@@ -330,6 +396,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--phi", type=float, metavar="DEG", help="also report the limits in this bending direction (deg)")
     p.add_argument("--kappa", type=float, metavar="K", help="with --phi: range of s at this curvature (1/m)")
     p.set_defaults(func=_cmd_limits)
+
+    p = sub.add_parser("trajectory", help="goals file -> reach plans -> jerk-limited trajectory (CSV, NPZ, PNG)")
+    _add_common(p)
+    p.add_argument("--goals", required=True, help="TOML goals file ([[goals]] position = [x, y, z] in m, ...)")
+    p.add_argument("--rate", type=float, default=500.0, help="sample rate in Hz (default: 500)")
+    p.add_argument("-o", "--output", required=True, help="CSV file to write (t, shapes, lengths, setpoints, tip)")
+    p.add_argument("--npz", help="also write every array to this .npz file")
+    p.add_argument("--plot", help="also write an overview plot to this PNG file")
+    p.add_argument(
+        "--start-config",
+        nargs=3,
+        type=float,
+        action="append",
+        metavar=("S", "KAPPA", "PHI"),
+        help="start configuration of one section (m, 1/m, rad); repeat per section (default: straight mid-length)",
+    )
+    p.add_argument("--deg", action="store_true", help="PHI of --start-config is in degrees")
+    p.add_argument("--pass-through", action="store_true", help="pass intermediate goals without stopping")
+    p.add_argument(
+        "--allow-partial",
+        action="store_true",
+        help="when a goal is unreachable, still write the trajectory through the goals before it",
+    )
+    p.set_defaults(func=_cmd_trajectory)
 
     for register in _EXTRA_COMMANDS:
         register(sub)
