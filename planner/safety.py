@@ -12,12 +12,16 @@ from __future__ import annotations
 import numpy as np
 
 from planner.errors import InvalidInputError
+from planner.kinematics import config_from_lengths, lengths_from_config
 from planner.model import RobotModel
 from planner.tangle import tangle, untangle
 
 # Numerical slack (m) allowed on every length limit: far below any actuator's
 # resolution, far above floating-point round-off of the tangle map.
 LIMIT_TOLERANCE = 1e-9
+# With N > 3 cables a section's lengths must lie on a constant-curvature arc (for
+# four cables l1 + l3 = l2 + l4); largest allowed deviation (m).
+ARC_TOLERANCE = 1e-6
 
 
 def limit_violations(model: RobotModel, cable_lengths, *, tolerance: float = LIMIT_TOLERANCE) -> list[str]:
@@ -65,6 +69,16 @@ def limit_violations(model: RobotModel, cable_lengths, *, tolerance: float = LIM
             out.append(
                 _first(own > section.length_max + tolerance, own, f"section {j + 1} length", ">", section.length_max)
             )
+    if model.n_cables > 3:
+        for j, section in enumerate(model.sections):
+            own = lengths[..., j, :]
+            arc = lengths_from_config(section, config_from_lengths(section, own))
+            off = np.abs(arc - own).max() if own.size else 0.0
+            if off > ARC_TOLERANCE:
+                out.append(
+                    f"section {j + 1} lengths are {off:.3g} m away from any constant-curvature arc "
+                    f"(allowed {ARC_TOLERANCE:g} m with {model.n_cables} cables)"
+                )
     return out
 
 

@@ -25,12 +25,12 @@ import numpy as np
 import zenoh
 
 from planner.errors import InvalidInputError
-from planner.kinematics import config_from_lengths
+from planner.kinematics import config_from_lengths, lengths_from_config
 from planner.model import RobotModel
 from planner.reach import ReachPlanner, TipGoal
 from planner.safety import limit_violations
 from planner.tangle import tangle, untangle
-from planner.trajectory import Trajectory, plan_trajectory
+from planner.trajectory import Trajectory, TrajectoryError, plan_trajectory
 from service import messages
 from service.transport import default_prefix
 
@@ -220,6 +220,7 @@ class PlannerService:
             zero = np.zeros_like(self._commanded)
             if self._measured is not None and time.monotonic() - self._measured[0] <= self.state_timeout:
                 measured = np.clip(self._measured[1], self.model.length_min[:, None], self.model.length_max[:, None])
+                measured = _on_arcs(self.model, measured)  # N > 3 cables: the nearest arc shape
                 if not limit_violations(self.model, tangle(self.model, measured)):
                     return measured, zero, zero, None
             return self._commanded.copy(), zero, zero.copy(), None
@@ -281,14 +282,19 @@ class PlannerService:
             if result.status != "solved":
                 reply["message"] = f"{result.message}; not executed (only solved plans are executed)"
                 return reply
-            traj = plan_trajectory(
-                self.model,
-                [start, result.section_lengths],
-                kind="lengths",
-                start_velocity=velocity,
-                start_acceleration=acceleration,
-                rate_hz=self.rate_hz,
-            )
+            try:
+                traj = plan_trajectory(
+                    self.model,
+                    [start, result.section_lengths],
+                    kind="lengths",
+                    start_velocity=velocity,
+                    start_acceleration=acceleration,
+                    rate_hz=self.rate_hz,
+                )
+            except TrajectoryError as exc:
+                reply["status"] = "failed"
+                reply["message"] = f"no trajectory to the solution ({exc.status}): {exc}"
+                return reply
             problems = limit_violations(self.model, traj.cable_lengths)
             if problems:
                 reply["status"] = "failed"
@@ -367,6 +373,15 @@ class PlannerService:
 def config_from_lengths_all(model: RobotModel, lengths: np.ndarray) -> np.ndarray:
     """(n_sections, 3) configuration from (n_sections, N) section lengths."""
     return np.stack([config_from_lengths(sec, row) for sec, row in zip(model.sections, lengths)])
+
+
+def _on_arcs(model: RobotModel, lengths: np.ndarray) -> np.ndarray:
+    """Section lengths of the arcs that fit ``lengths`` best (identity for three cables)."""
+    if model.n_cables == 3:
+        return lengths
+    return np.stack(
+        [lengths_from_config(sec, config_from_lengths(sec, row)) for sec, row in zip(model.sections, lengths)]
+    )
 
 
 def _rejected(request_id: str | None, message: str) -> dict:
