@@ -22,12 +22,22 @@ from planner.limits import (
     theta_max_at,
 )
 from planner.model import RobotModel, Section, available_models, load_model, model_from_dict
+from planner.reach import ReachOptions, ReachPlanner, ReachResult, ReachStatus, TipGoal, plan_reach
 from planner.tangle import tangle, untangle
+from planner.trajectory import MotionLimits, Trajectory, TrajectoryError, limits_from_model, plan_trajectory
 
 __all__ = [
     "InvalidInputError",
+    "MotionLimits",
+    "ReachOptions",
+    "ReachPlanner",
+    "ReachResult",
+    "ReachStatus",
     "RobotModel",
     "Section",
+    "TipGoal",
+    "Trajectory",
+    "TrajectoryError",
     "available_models",
     "backbone",
     "config_from_lengths",
@@ -37,9 +47,12 @@ __all__ = [
     "kappa_max_at",
     "kappa_max_at_s",
     "lengths_from_config",
+    "limits_from_model",
     "limits_summary",
     "load_model",
     "model_from_dict",
+    "plan_reach",
+    "plan_trajectory",
     "s_at_kappa_max",
     "s_range",
     "section_frames",

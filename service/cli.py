@@ -323,6 +323,45 @@ def _cmd_trajectory(args) -> int:
     return 0
 
 
+def _cmd_reach(args) -> int:
+    """Tip goal -> section configurations inside every limit (planner.reach)."""
+    from planner.reach import ReachPlanner, ReachStatus, TipGoal
+
+    model = planner.load_model(args.model)
+    goal = TipGoal((args.x, args.y, args.z), direction=args.direction)
+    start = None if args.start_config is None else _per_section(model, args.start_config, "start-config", 3)
+    # One solve per process: compiling the NLP to C (about a second) would not pay off.
+    result = ReachPlanner(model, jit=False).solve(goal, start)
+    payload = {
+        "model": model.name,
+        "status": str(result.status),
+        "message": result.message,
+        "config": _tolist(result.config),
+        "section_lengths": _tolist(result.section_lengths),
+        "cable_lengths": _tolist(result.cable_lengths),
+        "tip_position": _tolist(result.tip_position),
+        "tip_direction": _tolist(result.tip_direction),
+        "position_error": result.position_error,
+        "direction_error": result.direction_error,
+        "solve_time": result.solve_time,
+        "iterations": result.iterations,
+    }
+    lines = [
+        f"model {model.name}: {result.status}: {result.message}",
+        _fmt_config(model, result.config),
+        f"tip position [m]:  {np.array2string(result.tip_position, precision=5)}",
+        f"position error:    {result.position_error:.3g} m",
+    ]
+    if result.direction_error is not None:
+        lines.append(f"direction error:   {np.degrees(result.direction_error):.4f} deg")
+    lines += [
+        _fmt_lengths(model, result.cable_lengths, "cable lengths at the actuators (tangled):"),
+        f"solve time:        {result.solve_time * 1e3:.2f} ms ({result.iterations} IPOPT iterations)",
+    ]
+    _emit(args, payload, "\n".join(lines))
+    return 0 if result.status == ReachStatus.SOLVED else 1
+
+
 # ---------------------------------------------------------------------------
 # parser
 # ---------------------------------------------------------------------------
@@ -420,6 +459,28 @@ def build_parser() -> argparse.ArgumentParser:
         help="when a goal is unreachable, still write the trajectory through the goals before it",
     )
     p.set_defaults(func=_cmd_trajectory)
+
+    p = sub.add_parser("reach", help="tip goal -> section configurations inside every limit (IPOPT)")
+    _add_common(p)
+    p.add_argument("--x", type=float, required=True, help="goal tip position x (m, base frame)")
+    p.add_argument("--y", type=float, required=True, help="goal tip position y (m)")
+    p.add_argument("--z", type=float, required=True, help="goal tip position z (m)")
+    p.add_argument(
+        "--direction",
+        nargs=3,
+        type=float,
+        metavar=("DX", "DY", "DZ"),
+        help="also reach this tip tangent direction (any length, normalised)",
+    )
+    p.add_argument(
+        "--start-config",
+        nargs=3,
+        type=float,
+        action="append",
+        metavar=("S", "KAPPA", "PHI"),
+        help="start configuration of one section (m, 1/m, rad); repeat per section (default: straight mid-length)",
+    )
+    p.set_defaults(func=_cmd_reach)
 
     for register in _EXTRA_COMMANDS:
         register(sub)
