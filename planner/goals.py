@@ -281,7 +281,8 @@ def plan_goals(
     start_config = model.straight_config() if start is None else check_config(start, model.n_sections, "start")
     start_lengths = np.stack([lengths_from_config(s, start_config[j]) for j, s in enumerate(model.sections)])
 
-    reacher = ReachPlanner(model)
+    # Compiling the NLP to C (1-2.5 s) pays off only over many solves.
+    reacher = ReachPlanner(model, jit=None if len(goals) >= 200 else False)
     previous = start_config
     reaches = []
     solved_lengths = []
