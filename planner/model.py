@@ -206,6 +206,10 @@ class RobotModel:
         """Per-section upper length limits, shape (n_sections,), m."""
         return np.array([s.length_max for s in self.sections])
 
+    def straight_lengths(self) -> np.ndarray:
+        """Section lengths of the straight mid-length pose, shape (n_sections, N), m."""
+        return np.repeat(np.array([[s.length_mid] for s in self.sections]), self.n_cables, axis=1)
+
     def straight_config(self) -> np.ndarray:
         """Straight mid-length pose, shape (n_sections, 3) of (s, kappa, phi)."""
         return np.array([[s.length_mid, 0.0, 0.0] for s in self.sections])

@@ -37,6 +37,10 @@ def _add_common(parser: argparse.ArgumentParser, *, model: bool = True) -> None:
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
 
 
+def _add_lengths_option(parser: argparse.ArgumentParser, help_text: str) -> None:
+    parser.add_argument("--lengths", nargs="+", type=float, action="append", metavar="L", help=help_text)
+
+
 def _per_section(model: planner.RobotModel, rows, what: str, width: int) -> np.ndarray:
     if rows is None:
         raise InvalidInputError(f"{what}: give one --{what} per section ({model.n_sections} for {model.name})")
@@ -395,38 +399,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("ik-lengths", help="section (untangled) lengths -> (s, kappa, phi) per section")
     _add_common(p)
-    p.add_argument(
-        "--lengths",
-        nargs="+",
-        type=float,
-        action="append",
-        metavar="L",
-        help="one section's N cable lengths (m); repeat once per section, base first",
-    )
+    _add_lengths_option(p, "one section's N cable lengths (m); repeat once per section, base first")
     p.set_defaults(func=_cmd_ik_lengths)
 
     p = sub.add_parser("tangle", help="section (untangled) lengths -> cable lengths at the actuators")
     _add_common(p)
-    p.add_argument(
-        "--lengths",
-        nargs="+",
-        type=float,
-        action="append",
-        metavar="L",
-        help="one section's N untangled lengths (m); repeat once per section, base first",
-    )
+    _add_lengths_option(p, "one section's N untangled lengths (m); repeat once per section, base first")
     p.set_defaults(func=_cmd_tangle)
 
     p = sub.add_parser("untangle", help="cable lengths at the actuators -> section lengths and shape")
     _add_common(p)
-    p.add_argument(
-        "--lengths",
-        nargs="+",
-        type=float,
-        action="append",
-        metavar="L",
-        help="one section's N measured cable lengths (m); repeat once per section, base first",
-    )
+    _add_lengths_option(p, "one section's N measured cable lengths (m); repeat once per section, base first")
     p.set_defaults(func=_cmd_untangle)
 
     p = sub.add_parser("limits", help="actuator-length limits per section: kappa_max, theta_max, s range")

@@ -63,7 +63,7 @@ class ControllerSim:
         self.prefix = prefix or default_prefix(model.name)
         self.rate_hz, self.state_rate_hz, self.kp, self.kd = float(rate_hz), float(state_rate_hz), kp, kd
         if initial is None:
-            initial = tangle(model, np.stack([np.full(model.n_cables, s.length_mid) for s in model.sections]))
+            initial = tangle(model, model.straight_lengths())
         self._x = np.array(initial, dtype=float)
         self._v = np.zeros_like(self._x)
         self._target = self._x.copy()

@@ -90,7 +90,7 @@ class PlannerService:
         self._lock = threading.Lock()  # guards everything below
         self._active: _Active | None = None
         self._seq = 0
-        rest = np.stack([np.full(model.n_cables, s.length_mid) for s in model.sections])  # straight mid-length pose
+        rest = model.straight_lengths()
         self._commanded = rest
         self._commanded_velocity = np.zeros_like(rest)
         self._commanded_acceleration = np.zeros_like(rest)
