@@ -17,6 +17,7 @@ the error is reported on ``<prefix>/status``.
 from __future__ import annotations
 
 import logging
+import queue
 import threading
 import time
 from dataclasses import dataclass
@@ -35,6 +36,9 @@ from service import messages
 from service.transport import default_prefix
 
 log = logging.getLogger(__name__)
+
+#: Plan requests that may wait for the planner; more are answered "rejected" (busy) at once.
+QUEUE_LENGTH = 64
 
 
 @dataclass
@@ -102,6 +106,9 @@ class PlannerService:
         self._entities = []
         self._thread: threading.Thread | None = None
         self._status_thread: threading.Thread | None = None
+        self._worker: threading.Thread | None = None
+        # Plan queries wait here for the planner thread, so zenoh's own threads never block on a solve.
+        self._queries: queue.Queue = queue.Queue(maxsize=QUEUE_LENGTH)
 
     # ------------------------------------------------------------------ life cycle
 
@@ -118,13 +125,15 @@ class PlannerService:
         self._entities = [
             self._pub,
             self._status_pub,
-            s.declare_queryable(f"{self.prefix}/plan", self._on_plan),
+            s.declare_queryable(f"{self.prefix}/plan", self._enqueue_plan),
             s.declare_queryable(f"{self.prefix}/status", self._on_status_query),
             s.declare_subscriber(f"{self.prefix}/state", self._on_state),
             s.liveliness().declare_token(f"{self.prefix}/alive"),
         ]
         self._thread = threading.Thread(target=self._stream_loop, name="setpoint-stream", daemon=True)
         self._thread.start()
+        self._worker = threading.Thread(target=self._plan_loop, name="planner", daemon=True)
+        self._worker.start()
         self._status_thread = threading.Thread(target=self._status_loop, name="status", daemon=True)
         self._status_thread.start()
         log.info("serving %s on %s/* at %.0f Hz", self.model.name, self.prefix, self.rate_hz)
@@ -133,7 +142,7 @@ class PlannerService:
     def close(self) -> None:
         """Stop streaming and undeclare every zenoh entity (idempotent)."""
         self._stop.set()
-        for thread in (self._thread, self._status_thread):
+        for thread in (self._thread, self._status_thread, self._worker):
             if thread is not None:
                 thread.join(timeout=2.0)
         for entity in reversed(self._entities):
@@ -227,18 +236,47 @@ class PlannerService:
 
     # ------------------------------------------------------------------ planning
 
-    def _on_plan(self, query: zenoh.Query) -> None:
+    def _enqueue_plan(self, query: zenoh.Query) -> None:
+        try:
+            self._queries.put_nowait(query)
+        except queue.Full:
+            with query:
+                self._reply(query, _rejected(_request_id(query), f"busy: {QUEUE_LENGTH} requests are waiting"))
+
+    def _plan_loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                query = self._queries.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            with query:
+                self._reply(query, self._answer(query))
+        while True:  # shutting down: answer what is still waiting
+            try:
+                query = self._queries.get_nowait()
+            except queue.Empty:
+                return
+            with query:
+                self._reply(query, _rejected(_request_id(query), "the service is shutting down"))
+
+    def _answer(self, query: zenoh.Query) -> dict:
         payload = b"" if query.payload is None else query.payload.to_bytes()
         try:
-            reply = self.handle_plan(payload)
+            return self.handle_plan(payload)
         except Exception as exc:  # a bug must never take the service down
             log.exception("plan request failed")
-            reply = {
+            return {
                 "id": messages.request_id_of(payload),
                 "status": "failed",
                 "message": f"internal error: {type(exc).__name__}: {exc}",
             }
-        query.reply(query.key_expr, messages.encode(reply))
+
+    @staticmethod
+    def _reply(query: zenoh.Query, reply: dict) -> None:
+        try:
+            query.reply(query.key_expr, messages.encode(reply))
+        except zenoh.ZError as exc:  # the caller has gone (timed out)
+            log.info("could not reply to a plan request: %s", exc)
 
     def handle_plan(self, payload: bytes) -> dict:
         """Answer one plan request payload (bytes) with a reply message (dict)."""
@@ -382,6 +420,10 @@ def _on_arcs(model: RobotModel, lengths: np.ndarray) -> np.ndarray:
     return np.stack(
         [lengths_from_config(sec, config_from_lengths(sec, row)) for sec, row in zip(model.sections, lengths)]
     )
+
+
+def _request_id(query: zenoh.Query) -> str | None:
+    return None if query.payload is None else messages.request_id_of(query.payload.to_bytes())
 
 
 def _rejected(request_id: str | None, message: str) -> dict:
