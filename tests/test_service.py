@@ -256,3 +256,37 @@ def test_concurrent_clients_are_all_answered(rig):
     for k, replies in results.items():
         assert [r["id"] for r in replies] == [f"c{k}-{i}" for i in range(8)]
         assert all(r["status"] == "solved" for r in replies)
+
+
+def test_publisher_refuses_a_violating_setpoint_and_stops(rig):
+    """The last gate: a setpoint that breaks a limit is never put on the wire."""
+    import dataclasses
+
+    from planner.trajectory import plan_trajectory
+
+    model, client, service, setpoints = rig["model"], rig["client"], rig["service"], rig["setpoints"]
+    _wait_idle(client)
+    start = untangle(model, rig["sim"].position)
+    start = np.clip(start, model.length_min[:, None], model.length_max[:, None])
+    goal = model.straight_lengths()
+    traj = plan_trajectory(model, [start, goal], kind="lengths", rate_hz=service.rate_hz)
+    bad_index = len(traj.t) // 2
+    cables = np.array(traj.cable_lengths)
+    cables[bad_index, 1, 0] = model.sections[1].actuator_max + 0.01  # beyond the winch travel
+    broken = dataclasses.replace(traj, cable_lengths=cables)
+    setpoints.clear()
+    assert service._install("broken", broken, None)
+    deadline = time.monotonic() + traj.duration + 5
+    while service.status()["state"] != "idle" and time.monotonic() < deadline:
+        time.sleep(0.02)
+    time.sleep(0.1)
+    got = [m for _, m in setpoints.snapshot() if m["trajectory"] == "broken"]
+    assert len(got) == bad_index, "streaming did not stop exactly at the bad sample"
+    assert all(limit_violations(model, np.array(m["cable_lengths"])) == [] for m in got)
+    status = client.status()
+    assert status["state"] == "idle"
+    assert "refused" in status["last_error"] and "actuator" in status["last_error"]
+    # The service still plans and executes afterwards.
+    reply = client.reach(_goals(model)[0], execute=True, request_id="after-refusal")
+    assert reply["status"] == "solved"
+    _wait_idle(client)
