@@ -2,8 +2,12 @@
 
 Run: ``python bench/serve.py [--model air-octor] [--requests 300] [--rate 1000] [--duration 60]``
 
-1. Request-to-reply latency of plan-only reach requests over zenoh (three
-   peers on 127.0.0.1), side by side with the same goals solved by an
+The service (``continuum serve``) and the simulated controller
+(``continuum controller-sim``) run as their own processes, as in a deployment;
+this process is the operator and the measuring subscriber. All three are zenoh
+peers on 127.0.0.1.
+
+1. Request-to-reply latency of plan-only reach requests over zenoh, side by side with the same goals solved by an
    in-process ``ReachPlanner`` (the baseline without transport).
 2. The setpoint stream at ``--rate`` Hz for ``--duration`` s, kept busy by
    preempting the running trajectory with a new goal before it ends: achieved
@@ -17,6 +21,8 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import signal
+import subprocess
 import sys
 import threading
 import time
@@ -29,10 +35,8 @@ from planner.kinematics import tip_position
 from planner.reach import ReachPlanner, TipGoal
 from service import messages
 from service.client import PlannerClient
-from service.controller_sim import ControllerSim
 from service.demo import demo_configs, free_port
-from service.server import PlannerService
-from service.transport import make_config, open_session
+from service.transport import default_prefix, make_config, open_session
 
 
 def random_goals(model, count, rng):
@@ -66,98 +70,106 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(args.seed)
     goals = random_goals(model, args.requests, rng)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    server_session = open_session(make_config(listen=[endpoint]))
-    sim_session = open_session(make_config(connect=[endpoint]))
+    cli = [sys.executable, "-m", "service.cli"]
+    procs = [
+        subprocess.Popen([*cli, "serve", "--model", args.model, "--rate", str(args.rate), "--listen", endpoint]),
+        subprocess.Popen([*cli, "controller-sim", "--model", args.model, "--connect", endpoint]),
+    ]
     client_session = open_session(make_config(connect=[endpoint]))
+    prefix = default_prefix(model.name)
     print(
         f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
         f"{platform.platform()}; model {model.name}"
     )
     try:
-        with PlannerService(model, server_session, rate_hz=args.rate) as service, ControllerSim(model, sim_session):
-            client = PlannerClient(client_session, service.prefix, timeout=10.0)
-            while True:
-                try:
-                    client.status()
-                    break
-                except TimeoutError:
-                    time.sleep(0.05)
-            # 1. latency ----------------------------------------------------------
-            local = ReachPlanner(model)
-            start = model.straight_config()
-            rtt, solve, direct = [], [], []
-            for goal in tqdm(goals, desc="requests", file=sys.stderr):
-                t0 = time.perf_counter()
-                reply = client.reach(goal)
-                rtt.append(time.perf_counter() - t0)
-                solve.append(reply["solve_time"])
-                t0 = time.perf_counter()
-                local.solve(TipGoal(goal), start=start)
-                direct.append(time.perf_counter() - t0)
-            print()
-            print(f"| plan-only reach request ({len(goals)} goals) | median [ms] | p99 [ms] | max [ms] |")
-            print("|---|---|---|---|")
-            for name, values in (
-                ("zenoh request -> reply", rtt),
-                ("solve time inside the service", solve),
-                ("baseline: in-process ReachPlanner.solve", direct),
-            ):
-                v = np.array(values) * 1e3
-                print(f"| {name} | {np.median(v):.2f} | {pct(v, 99):.2f} | {v.max():.2f} |")
+        client = PlannerClient(client_session, prefix, timeout=10.0)
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                client.status()
+                break
+            except TimeoutError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.1)
+        # 1. latency ----------------------------------------------------------
+        local = ReachPlanner(model)
+        start = model.straight_config()
+        rtt, solve, direct = [], [], []
+        for goal in tqdm(goals, desc="requests", file=sys.stderr):
+            t0 = time.perf_counter()
+            reply = client.reach(goal)
+            rtt.append(time.perf_counter() - t0)
+            solve.append(reply["solve_time"])
+            t0 = time.perf_counter()
+            local.solve(TipGoal(goal), start=start)
+            direct.append(time.perf_counter() - t0)
+        print()
+        print(f"| plan-only reach request ({len(goals)} goals) | median [ms] | p99 [ms] | max [ms] |")
+        print("|---|---|---|---|")
+        for name, values in (
+            ("zenoh request -> reply", rtt),
+            ("solve time inside the service", solve),
+            ("baseline: in-process ReachPlanner.solve", direct),
+        ):
+            v = np.array(values) * 1e3
+            print(f"| {name} | {np.median(v):.2f} | {pct(v, 99):.2f} | {v.max():.2f} |")
 
-            # 2. stream -------------------------------------------------------------
-            arrivals, seqs = [], []
-            lock = threading.Lock()
+        # 2. stream -------------------------------------------------------------
+        arrivals, seqs = [], []
+        lock = threading.Lock()
 
-            def on_setpoint(sample):
-                now = time.perf_counter()
-                msg = messages.decode(sample.payload.to_bytes())
-                with lock:
-                    arrivals.append(now)
-                    seqs.append(msg["seq"])
-
-            sub = client_session.declare_subscriber(f"{service.prefix}/setpoints", on_setpoint)
-            targets = [tip_position(model, c) for c in demo_configs(model)]
-            t_end = time.perf_counter() + args.duration
-            k = 0
-            bar = tqdm(total=int(args.duration), desc="stream [s]", file=sys.stderr)
-            last = time.perf_counter()
-            while time.perf_counter() < t_end:
-                reply = client.reach(targets[k % len(targets)], execute=True, request_id=f"stream-{k}")
-                k += 1
-                wait = 0.6 * reply["trajectory"]["duration"] if reply.get("trajectory") else 0.1
-                time.sleep(max(0.05, min(wait, t_end - time.perf_counter())))
-                bar.update(int(time.perf_counter() - last))
-                last += int(time.perf_counter() - last)
-            bar.close()
-            sub.undeclare()
+        def on_setpoint(sample):
+            now = time.perf_counter()
+            msg = messages.decode(sample.payload.to_bytes())
             with lock:
-                a = np.array(arrivals)
-                s = np.array(seqs)
-            period = 1.0 / args.rate
-            gaps = np.diff(s)
-            lost = int(np.sum(gaps[gaps > 1] - 1))
-            reordered = int(np.sum(gaps < 1))
-            interval = np.diff(a)
-            jitter = np.abs(interval - period) * 1e3
-            elapsed = a[-1] - a[0]
-            print()
-            print(
-                f"| setpoint stream at {args.rate:.0f} Hz for {elapsed:.1f} s ({k} goals, each preempting the last) "
-                "| value |"
-            )
-            print("|---|---|")
-            print(f"| messages received | {len(a)} |")
-            print(f"| achieved rate | {(len(a) - 1) / elapsed:.1f} Hz |")
-            print(f"| lost (gaps in seq) / reordered | {lost} / {reordered} |")
-            print(
-                f"| jitter median / p99 / max | {np.median(jitter):.3f} / {pct(jitter, 99):.3f} / "
-                f"{jitter.max():.3f} ms |"
-            )
-            print(f"| service status after the run | {service.status()['last_error'] or 'no error'} |")
+                arrivals.append(now)
+                seqs.append(msg["seq"])
+
+        sub = client_session.declare_subscriber(f"{prefix}/setpoints", on_setpoint)
+        targets = [tip_position(model, c) for c in demo_configs(model)]
+        t_end = time.perf_counter() + args.duration
+        k = 0
+        bar = tqdm(total=int(args.duration), desc="stream [s]", file=sys.stderr)
+        last = time.perf_counter()
+        while time.perf_counter() < t_end:
+            reply = client.reach(targets[k % len(targets)], execute=True, request_id=f"stream-{k}")
+            k += 1
+            wait = 0.6 * reply["trajectory"]["duration"] if reply.get("trajectory") else 0.1
+            time.sleep(max(0.05, min(wait, t_end - time.perf_counter())))
+            bar.update(int(time.perf_counter() - last))
+            last += int(time.perf_counter() - last)
+        bar.close()
+        sub.undeclare()
+        with lock:
+            a = np.array(arrivals)
+            s = np.array(seqs)
+        period = 1.0 / args.rate
+        gaps = np.diff(s)
+        lost = int(np.sum(gaps[gaps > 1] - 1))
+        reordered = int(np.sum(gaps < 1))
+        interval = np.diff(a)
+        jitter = np.abs(interval - period) * 1e3
+        elapsed = a[-1] - a[0]
+        print()
+        print(
+            f"| setpoint stream at {args.rate:.0f} Hz for {elapsed:.1f} s ({k} goals, each preempting the last) "
+            "| value |"
+        )
+        print("|---|---|")
+        print(f"| messages received | {len(a)} |")
+        print(f"| achieved rate | {(len(a) - 1) / elapsed:.1f} Hz |")
+        print(f"| lost (gaps in seq) / reordered | {lost} / {reordered} |")
+        print(
+            f"| jitter median / p99 / max | {np.median(jitter):.3f} / {pct(jitter, 99):.3f} / {jitter.max():.3f} ms |"
+        )
+        print(f"| service status after the run | {client.status()['last_error'] or 'no error'} |")
     finally:
-        for session in (client_session, sim_session, server_session):
-            session.close()
+        client_session.close()
+        for proc in procs:
+            proc.send_signal(signal.SIGINT)
+        for proc in procs:
+            proc.wait(timeout=20)
     return 0
 
 
