@@ -12,7 +12,9 @@ peers on 127.0.0.1.
 2. The setpoint stream at ``--rate`` Hz for ``--duration`` s, kept busy by
    preempting the running trajectory with a new goal before it ends: achieved
    rate, inter-message jitter (|interval - period|) median/p99/max as seen by
-   a subscriber in another session, and lost messages (gaps in ``seq``).
+   a subscriber in another process, and lost messages (gaps in ``seq``), side
+   by side with a bare zenoh publisher in a Python sleep loop (same rate,
+   same message size): the floor this machine and transport give.
 Prints markdown tables.
 """
 
@@ -57,7 +59,46 @@ def pct(values, q):
     return float(np.percentile(values, q))
 
 
+def stream_stats(arrivals, seqs, period) -> dict:
+    """Rate, loss and jitter (|interval - period|) of one received stream."""
+    a, s = np.array(arrivals), np.array(seqs)
+    gaps = np.diff(s)
+    jitter = np.abs(np.diff(a) - period) * 1e3
+    elapsed = a[-1] - a[0]
+    return {
+        "elapsed": f"{elapsed:.1f}",
+        "received": len(a),
+        "rate": f"{(len(a) - 1) / elapsed:.1f}",
+        "lost": int(np.sum(gaps[gaps > 1] - 1)),
+        "reordered": int(np.sum(gaps < 1)),
+        "jitter": f"{np.median(jitter):.3f} / {pct(jitter, 99):.3f} / {jitter.max():.3f}",
+    }
+
+
+def bare_publisher(endpoint: str, key: str, rate: float, duration: float, size: int) -> int:
+    """The baseline stream: publish ``size``-byte messages with a seq at ``rate`` Hz."""
+    session = open_session(make_config(listen=[endpoint]))
+    pub = session.declare_publisher(key)
+    time.sleep(2.0)  # let the subscriber connect
+    period = 1.0 / rate
+    next_tick = time.perf_counter()
+    for seq in range(int(rate * duration)):
+        body = messages.encode({"seq": seq, "pad": ""})
+        pub.put(messages.encode({"seq": seq, "pad": "x" * max(0, size - len(body))}))
+        next_tick += period
+        delay = next_tick - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+    time.sleep(0.2)
+    session.close()
+    return 0
+
+
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--bare-publisher"]:
+        endpoint, key, rate, duration, size = argv[1:6]
+        return bare_publisher(endpoint, key, float(rate), float(duration), int(size))
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", default="air-octor")
     parser.add_argument("--requests", type=int, default=300)
@@ -142,28 +183,47 @@ def main(argv=None) -> int:
         bar.close()
         sub.undeclare()
         with lock:
-            a = np.array(arrivals)
-            s = np.array(seqs)
-        period = 1.0 / args.rate
-        gaps = np.diff(s)
-        lost = int(np.sum(gaps[gaps > 1] - 1))
-        reordered = int(np.sum(gaps < 1))
-        interval = np.diff(a)
-        jitter = np.abs(interval - period) * 1e3
-        elapsed = a[-1] - a[0]
+            ours = stream_stats(arrivals, seqs, 1.0 / args.rate)
+        status = client.status()["last_error"] or "no error"
+        # Baseline: a bare zenoh publisher in a Python sleep loop, same rate, same message size.
+        arrivals, seqs = [], []
+        sample = messages.setpoint_message("bare", 0, 0.0, np.full((model.n_sections, model.n_cables), 0.5), False)
+        bare_endpoint = f"tcp/127.0.0.1:{free_port()}"
+        bare = subprocess.Popen(
+            [
+                sys.executable,
+                __file__,
+                "--bare-publisher",
+                bare_endpoint,
+                f"{prefix}/bare",
+                str(args.rate),
+                str(args.duration),
+                str(len(sample)),
+            ]
+        )
+        time.sleep(0.5)
+        bare_session = open_session(make_config(connect=[bare_endpoint]))
+        bare_session.declare_subscriber(f"{prefix}/bare", on_setpoint)
+        bare.wait(timeout=args.duration + 60)
+        bare_session.close()
+        with lock:
+            base = stream_stats(arrivals, seqs, 1.0 / args.rate)
         print()
         print(
-            f"| setpoint stream at {args.rate:.0f} Hz for {elapsed:.1f} s ({k} goals, each preempting the last) "
-            "| value |"
+            f"| setpoint stream at {args.rate:.0f} Hz | service ({k} goals, each preempting the last) "
+            "| baseline: bare zenoh publisher loop |"
         )
-        print("|---|---|")
-        print(f"| messages received | {len(a)} |")
-        print(f"| achieved rate | {(len(a) - 1) / elapsed:.1f} Hz |")
-        print(f"| lost (gaps in seq) / reordered | {lost} / {reordered} |")
-        print(
-            f"| jitter median / p99 / max | {np.median(jitter):.3f} / {pct(jitter, 99):.3f} / {jitter.max():.3f} ms |"
-        )
-        print(f"| service status after the run | {client.status()['last_error'] or 'no error'} |")
+        print("|---|---|---|")
+        for key, label in (
+            ("elapsed", "duration [s]"),
+            ("received", "messages received"),
+            ("rate", "achieved rate [Hz]"),
+            ("lost", "lost (gaps in seq)"),
+            ("reordered", "reordered"),
+            ("jitter", "jitter median / p99 / max [ms]"),
+        ):
+            print(f"| {label} | {ours[key]} | {base[key]} |")
+        print(f"| service status after the run | {status} | |")
     finally:
         client_session.close()
         for proc in procs:

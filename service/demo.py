@@ -9,6 +9,7 @@ from the untangled *measured* state) and saves a plot.
 from __future__ import annotations
 
 import logging
+import random
 import socket
 import threading
 import time
@@ -29,10 +30,21 @@ log = logging.getLogger(__name__)
 
 
 def free_port() -> int:
-    """A TCP port on 127.0.0.1 that is free right now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
+    """A TCP port on 127.0.0.1 that is free right now.
+
+    Drawn below Linux's ephemeral range (32768-60999), so that an outgoing
+    connection opened meanwhile cannot take it before zenoh listens on it.
+    """
+    rng = random.SystemRandom()
+    for _ in range(200):
+        port = rng.randrange(20000, 32000)
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+            try:
+                sock.bind(("127.0.0.1", port))
+            except OSError:
+                continue
+            return port
+    raise OSError("no free TCP port on 127.0.0.1 in 20000-32000")
 
 
 def demo_configs(model: planner.RobotModel) -> list[np.ndarray]:
