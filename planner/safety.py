@@ -9,12 +9,14 @@ whatever produced them.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
 from planner.errors import InvalidInputError
-from planner.kinematics import config_from_lengths, lengths_from_config
+from planner.kinematics import _any, _PerObject, _readonly, config_from_lengths, lengths_from_config
 from planner.model import RobotModel
-from planner.tangle import tangle, untangle
+from planner.tangle import _check_positive, _sections_first, _sections_last, _untangle, tangle
 
 # Numerical slack (m) allowed on every length limit: far below any actuator's
 # resolution, far above floating-point round-off of the tangle map.
@@ -45,30 +47,37 @@ def limit_violations(model: RobotModel, cable_lengths, *, tolerance: float = LIM
     want = (model.n_sections, model.n_cables)
     if arr.ndim < 2 or arr.shape[-2:] != want:
         return [f"setpoint shape {arr.shape} does not end in {want}"]
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         bad = np.argwhere(~np.isfinite(arr))[0]
         return [f"non-finite setpoint at index {tuple(int(i) for i in bad)}"]
+    # Computed sections first, (n_sections, N) or (n_sections, N, samples); every box is checked for all
+    # sections at once, and only when one is broken do the per-section loops write the messages.
+    lengths = _sections_first(arr.reshape(-1, *want) if arr.ndim > 3 else arr).copy()
+    act_lo, act_hi, len_lo, len_hi = _boxes(model).bounds(tolerance, lengths.ndim)
     out = []
-    for j, section in enumerate(model.sections):
-        lo, hi = section.actuator_min, section.actuator_max
-        if lo is not None and np.any(arr[..., j, :] < lo - tolerance):
-            out.append(_first(arr[..., j, :] < lo - tolerance, arr[..., j, :], f"section {j + 1} actuator", "<", lo))
-        if hi is not None and np.any(arr[..., j, :] > hi + tolerance):
-            out.append(_first(arr[..., j, :] > hi + tolerance, arr[..., j, :], f"section {j + 1} actuator", ">", hi))
+    if act_lo is not None and _outside(lengths, act_lo, act_hi):
+        for j, section in enumerate(model.sections):
+            lo, hi, own = section.actuator_min, section.actuator_max, arr[..., j, :]
+            if lo is not None and np.any(own < lo - tolerance):
+                out.append(_first(own < lo - tolerance, own, f"section {j + 1} actuator", "<", lo))
+            if hi is not None and np.any(own > hi + tolerance):
+                out.append(_first(own > hi + tolerance, own, f"section {j + 1} actuator", ">", hi))
     try:
-        lengths = untangle(model, arr)
+        _check_positive(lengths, "cable_lengths")
+        lengths = _untangle(model, lengths)
     except InvalidInputError as exc:
         return [*out, f"setpoints do not untangle: {exc}"]
-    for j, section in enumerate(model.sections):
-        own = lengths[..., j, :]
-        if np.any(own < section.length_min - tolerance):
-            out.append(
-                _first(own < section.length_min - tolerance, own, f"section {j + 1} length", "<", section.length_min)
-            )
-        if np.any(own > section.length_max + tolerance):
-            out.append(
-                _first(own > section.length_max + tolerance, own, f"section {j + 1} length", ">", section.length_max)
-            )
+    inside = not _outside(lengths, len_lo, len_hi)
+    if inside and model.n_cables <= 3:
+        return out  # the usual case: nothing more to check, no message to write
+    lengths = _sections_last(lengths).reshape(arr.shape)
+    if not inside:
+        for j, section in enumerate(model.sections):
+            lo, hi, own = section.length_min, section.length_max, lengths[..., j, :]
+            if np.any(own < lo - tolerance):
+                out.append(_first(own < lo - tolerance, own, f"section {j + 1} length", "<", lo))
+            if np.any(own > hi + tolerance):
+                out.append(_first(own > hi + tolerance, own, f"section {j + 1} length", ">", hi))
     if model.n_cables > 3:
         for j, section in enumerate(model.sections):
             own = lengths[..., j, :]
@@ -80,6 +89,59 @@ def limit_violations(model: RobotModel, cable_lengths, *, tolerance: float = LIM
                     f"(allowed {ARC_TOLERANCE:g} m with {model.n_cables} cables)"
                 )
     return out
+
+
+@dataclass(frozen=True, eq=False)
+class _Boxes:
+    """Per-section limits as arrays (n_sections, 1); a missing actuator limit is -inf / +inf."""
+
+    length_min: np.ndarray
+    length_max: np.ndarray
+    actuator_min: np.ndarray | None  # None: no section has an actuator limit
+    actuator_max: np.ndarray | None
+    _bounds: dict = field(default_factory=dict, repr=False)
+
+    def bounds(self, tolerance: float, ndim: int) -> tuple:
+        """``(actuator_min - tol, actuator_max + tol, length_min - tol, length_max + tol)``, shaped to
+        broadcast against lengths (n_sections, N) (``ndim`` 2) or (n_sections, N, samples) (3)."""
+        try:
+            return self._bounds[tolerance, ndim]
+        except KeyError:
+            pass
+        except TypeError:  # an unhashable tolerance (an array): not cached
+            return self._shifted(tolerance, ndim)
+        if len(self._bounds) >= 8:
+            self._bounds.clear()
+        self._bounds[tolerance, ndim] = bounds = self._shifted(tolerance, ndim)
+        return bounds
+
+    def _shifted(self, tolerance, ndim: int) -> tuple:
+        expand = (slice(None), slice(None)) + (None,) * (ndim - 2)
+        lo_a = None if self.actuator_min is None else (self.actuator_min - tolerance)[expand]
+        hi_a = None if self.actuator_max is None else (self.actuator_max + tolerance)[expand]
+        return lo_a, hi_a, (self.length_min - tolerance)[expand], (self.length_max + tolerance)[expand]
+
+
+def _build_boxes(model: RobotModel) -> _Boxes:
+    def column(values):
+        return _readonly(np.array(values, dtype=float)[:, None])
+
+    sections = model.sections
+    length_min = column([s.length_min for s in sections])
+    length_max = column([s.length_max for s in sections])
+    if all(s.actuator_min is None and s.actuator_max is None for s in sections):
+        return _Boxes(length_min, length_max, None, None)
+    actuator_min = column([-np.inf if s.actuator_min is None else s.actuator_min for s in sections])
+    actuator_max = column([np.inf if s.actuator_max is None else s.actuator_max for s in sections])
+    return _Boxes(length_min, length_max, actuator_min, actuator_max)
+
+
+_boxes = _PerObject(_build_boxes)
+
+
+def _outside(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> bool:
+    """Whether any of ``values`` is below ``lo`` or above ``hi``."""
+    return _any((values < lo) | (values > hi))
 
 
 def section_length_violations(model: RobotModel, section_lengths, *, tolerance: float = LIMIT_TOLERANCE) -> list[str]:
