@@ -56,6 +56,7 @@ from planner.errors import InvalidInputError
 from planner.kinematics import arc_entries, cable_length_expr
 from planner.reach import ReachPlanner, ReachStatus, TipGoal
 from planner.safety import limit_violations
+from planner.sampling import random_feasible_configs
 
 MULTI = ("octarm", "air-octor", "tendon-3s", "tendon-4c")
 TOLERANCE = 1e-4  # m
@@ -78,20 +79,6 @@ def feasible(model, config) -> bool:
         return not limit_violations(model, planner.tangle(model, section_lengths(model, config)))
     except InvalidInputError:
         return False
-
-
-def random_configs(model, rng, count):
-    """Feasible configurations with section lengths uniform in each box."""
-    out = []
-    while len(out) < count:
-        lengths = np.stack([rng.uniform(s.length_min, s.length_max, size=model.n_cables) for s in model.sections])
-        try:
-            config = np.stack([planner.config_from_lengths(s, row) for s, row in zip(model.sections, lengths)])
-        except InvalidInputError:
-            continue
-        if feasible(model, config):  # re-checks the box: more than 3 cables are projected onto an arc
-            out.append(config)
-    return np.array(out)
 
 
 def perturbed(model, rng, config, size=0.002):
@@ -309,7 +296,7 @@ def main(argv=None) -> int:
     for name in args.models:
         model = planner.load_model(name)
         rng = np.random.default_rng(args.seed)
-        configs = random_configs(model, rng, args.targets)
+        configs = random_feasible_configs(model, args.targets, rng)
         targets = planner.tip_position(model, configs)
         cold = [model.straight_config()] * len(configs)
         warm = [perturbed(model, rng, c) for c in configs]

@@ -35,6 +35,7 @@ from tqdm import tqdm
 import planner
 from planner.kinematics import tip_position
 from planner.reach import ReachPlanner, TipGoal
+from planner.sampling import random_feasible_configs
 from service import messages
 from service.client import PlannerClient
 from service.demo import demo_configs, free_port
@@ -43,16 +44,7 @@ from service.transport import default_prefix, make_config, open_session
 
 def random_goals(model, count, rng):
     """Tip positions of random feasible shapes (lengths uniform in each box)."""
-    from planner.safety import section_length_violations
-
-    goals = []
-    while len(goals) < count:
-        lengths = np.stack([rng.uniform(s.length_min, s.length_max, s.n_cables) for s in model.sections])
-        if section_length_violations(model, lengths):
-            continue
-        config = np.stack([planner.config_from_lengths(s, row) for s, row in zip(model.sections, lengths)])
-        goals.append(tip_position(model, config))
-    return goals
+    return list(tip_position(model, random_feasible_configs(model, count, rng)))
 
 
 def pct(values, q):

@@ -92,7 +92,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from planner._backend import CA, NP
+from planner._backend import CA
 from planner.errors import InvalidInputError, as_finite_array
 from planner.kinematics import (
     arc_entries,
@@ -103,7 +103,7 @@ from planner.kinematics import (
     tip_transform,
 )
 from planner.model import RobotModel
-from planner.safety import LIMIT_TOLERANCE, limit_violations
+from planner.safety import LIMIT_TOLERANCE, configs_within_limits, limit_violations
 from planner.tangle import tangle
 
 log = logging.getLogger(__name__)
@@ -847,7 +847,7 @@ class _Built:
         for _ in range(50):
             lengths = rng.uniform(self.s_low[:, None], (self.s_low + self.s_range)[:, None], size=(2 * size, n, N))
             config = _configs_from_lengths(model, lengths)
-            ok = _feasible(model, config)
+            ok = configs_within_limits(model, config)
             configs.append(config[ok])
             have += int(ok.sum())
             if have >= size:
@@ -1100,30 +1100,6 @@ def _configs_from_lengths(model: RobotModel, lengths: np.ndarray) -> np.ndarray:
                 except InvalidInputError:
                     continue
     return out
-
-
-def _feasible(model: RobotModel, configs: np.ndarray) -> np.ndarray:
-    """Mask (M,) of configurations (M, n, 3) inside every limit (vectorised numpy check)."""
-    ok = np.all(np.isfinite(configs), axis=(1, 2))
-    configs = np.where(ok[:, None, None], configs, model.straight_config())
-    s, kappa, phi = configs[..., 0], configs[..., 1], configs[..., 2]
-    kx, ky = kappa * np.cos(phi), kappa * np.sin(phi)
-    for j, sec in enumerate(model.sections):
-        if sec.is_tendon:
-            ok &= kappa[:, j] * s[:, j] / (2 * sec.guides) <= math.pi / 2
-        own = cable_length_expr(NP, s[:, j, None], kx[:, j, None], ky[:, j, None], sec.radius, sec.psi, sec.guides)
-        ok &= np.all((own >= sec.length_min) & (own <= sec.length_max), axis=1)
-        total = own.copy()
-        for jj in range(j):
-            prox = model.sections[jj]
-            total += prox.connector + cable_length_expr(
-                NP, s[:, jj, None], kx[:, jj, None], ky[:, jj, None], prox.radius, sec.psi, prox.guides
-            )
-        if sec.actuator_min is not None:
-            ok &= np.all(total >= sec.actuator_min, axis=1)
-        if sec.actuator_max is not None:
-            ok &= np.all(total <= sec.actuator_max, axis=1)
-    return ok
 
 
 def _canonical(config: np.ndarray) -> np.ndarray:

@@ -161,3 +161,46 @@ def _first(mask: np.ndarray, values: np.ndarray, what: str, op: str, limit: floa
     value = float(values[index])
     where = f" at sample {index[:-1]}" if len(index) > 1 else ""
     return f"{what} {index[-1] + 1}{where}: {value:.6g} m {op} limit {limit:.6g} m"
+
+
+def configs_within_limits(model: RobotModel, configs, *, tolerance: float = 0.0) -> np.ndarray:
+    """Which configurations keep every length and actuator limit (a mask, no messages).
+
+    Parameters
+    ----------
+    model : RobotModel
+    configs : array_like, shape (..., n_sections, 3)
+        (s, kappa, phi) per section; entries that are not finite, have s <= 0,
+        kappa < 0 or (tendon) bend more than 90 deg between guides are simply
+        ``False``, not errors.
+    tolerance : float
+        Slack on every limit (m).
+
+    Returns
+    -------
+    ok : ndarray of bool, shape (...)
+    """
+    configs = np.asarray(configs, dtype=float)
+    if configs.ndim < 2 or configs.shape[-2:] != (model.n_sections, 3):
+        raise InvalidInputError(f"configs: expected shape (..., {model.n_sections}, 3), got {configs.shape}")
+    s, kappa = configs[..., 0], configs[..., 1]
+    ok = np.all(np.isfinite(configs), axis=(-2, -1))
+    with np.errstate(invalid="ignore"):
+        ok &= np.all((s > 0) & (kappa >= 0), axis=-1)
+        for j, sec in enumerate(model.sections):
+            if sec.is_tendon:
+                ok &= kappa[..., j] * s[..., j] <= np.pi * sec.guides
+            # A curvature too large for the radius gives a cable length <= 0: outside every box.
+            bend = 1.0 + kappa[..., j, None] * sec.radius * np.cos(sec.psi - configs[..., j, 2, None])
+            ok &= np.all(bend > 0, axis=-1)
+    safe = np.where(ok[..., None, None], configs, model.straight_config())
+    lengths = np.stack([lengths_from_config(sec, safe[..., j, :]) for j, sec in enumerate(model.sections)], axis=-2)
+    cables = tangle(model, lengths)
+    for j, sec in enumerate(model.sections):
+        own = lengths[..., j, :]
+        ok &= np.all((own >= sec.length_min - tolerance) & (own <= sec.length_max + tolerance), axis=-1)
+        if sec.actuator_min is not None:
+            ok &= np.all(cables[..., j, :] >= sec.actuator_min - tolerance, axis=-1)
+        if sec.actuator_max is not None:
+            ok &= np.all(cables[..., j, :] <= sec.actuator_max + tolerance, axis=-1)
+    return ok
