@@ -290,3 +290,35 @@ def test_publisher_refuses_a_violating_setpoint_and_stops(rig):
     reply = client.reach(_goals(model)[0], execute=True, request_id="after-refusal")
     assert reply["status"] == "solved"
     _wait_idle(client)
+
+
+def test_a_full_request_queue_answers_busy_at_once(rig):
+    from service.server import QUEUE_LENGTH
+
+    model, service, session = rig["model"], rig["service"], rig["client_session"]
+    _wait_idle(rig["client"])
+    goal = [float(v) for v in _goals(model)[0]]
+    payload = messages.encode({"id": "q", "kind": "reach", "goal": {"position": goal}})
+    extra = 6
+    with service._plan_lock:  # the planner thread blocks on its first request; the rest queue up
+        handlers = [session.get(f"{service.prefix}/plan", payload=payload, timeout=30.0)]
+        deadline = time.monotonic() + 10
+        while service.status()["counters"]["requests"] < 1 and time.monotonic() < deadline:
+            time.sleep(0.01)  # the planner thread has taken it and waits for the lock
+        handlers += [
+            session.get(f"{service.prefix}/plan", payload=payload, timeout=30.0) for _ in range(QUEUE_LENGTH + extra)
+        ]
+        deadline = time.monotonic() + 10
+        while not service._queries.full() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert service._queries.full()
+        time.sleep(0.2)  # the overflow requests are answered meanwhile, not after the lock
+    replies = []
+    for handler in handlers:
+        for reply in handler:
+            replies.append(messages.decode(reply.ok.payload.to_bytes()))
+    statuses = [r["status"] for r in replies]
+    assert len(replies) == len(handlers)
+    assert statuses.count("rejected") == extra
+    assert all("busy" in r["message"] for r in replies if r["status"] == "rejected")
+    assert statuses.count("solved") == QUEUE_LENGTH + 1
