@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from planner.errors import InvalidInputError
-from planner.kinematics import check_config, lengths_from_config
+from planner.kinematics import check_config, section_lengths_from_configs
 from planner.model import RobotModel
 from planner.trajectory import MotionLimits, Trajectory, plan_trajectory
 
@@ -279,7 +279,7 @@ def plan_goals(
     if not all(isinstance(g, Goal) for g in goals):
         raise InvalidInputError("goals: every entry must be a Goal")
     start_config = model.straight_config() if start is None else check_config(start, model.n_sections, "start")
-    start_lengths = np.stack([lengths_from_config(s, start_config[j]) for j, s in enumerate(model.sections)])
+    start_lengths = section_lengths_from_configs(model, start_config)
 
     # Compiling the NLP to C (1-2.5 s) pays off only over many solves.
     reacher = ReachPlanner(model, jit=None if len(goals) >= 200 else False)

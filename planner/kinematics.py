@@ -373,6 +373,48 @@ def _asinc(x):
     return np.arcsin(x) / x
 
 
+def section_lengths_from_configs(model: RobotModel, configs) -> np.ndarray:
+    """Every section's cable lengths from every section's configuration.
+
+    Parameters
+    ----------
+    model : RobotModel
+    configs : array_like, shape (..., n_sections, 3)
+        (s, kappa, phi) per section.
+
+    Returns
+    -------
+    lengths : ndarray, shape (..., n_sections, N)
+        Per-section (untangled) lengths (m); see :func:`lengths_from_config`.
+    """
+    configs = np.asarray(configs, dtype=float)
+    if configs.ndim < 2 or configs.shape[-2] != model.n_sections:
+        raise InvalidInputError(f"config: expected shape (..., {model.n_sections}, 3), got {configs.shape}")
+    return np.stack([lengths_from_config(sec, configs[..., j, :]) for j, sec in enumerate(model.sections)], axis=-2)
+
+
+def configs_from_section_lengths(model: RobotModel, lengths) -> np.ndarray:
+    """Every section's configuration from every section's (untangled) cable lengths.
+
+    Parameters
+    ----------
+    model : RobotModel
+    lengths : array_like, shape (..., n_sections, N)
+        Per-section lengths (m).
+
+    Returns
+    -------
+    configs : ndarray, shape (..., n_sections, 3)
+        (s, kappa, phi) per section; see :func:`config_from_lengths`.
+    """
+    lengths = np.asarray(lengths, dtype=float)
+    if lengths.ndim < 2 or lengths.shape[-2] != model.n_sections:
+        raise InvalidInputError(
+            f"lengths: expected shape (..., {model.n_sections}, {model.n_cables}), got {lengths.shape}"
+        )
+    return np.stack([config_from_lengths(sec, lengths[..., j, :]) for j, sec in enumerate(model.sections)], axis=-2)
+
+
 def section_transform(config) -> np.ndarray:
     """Homogeneous transform of one arc, base to tip.
 

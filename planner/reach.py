@@ -99,7 +99,8 @@ from planner.kinematics import (
     cable_length_expr,
     check_config,
     config_from_lengths,
-    lengths_from_config,
+    configs_from_section_lengths,
+    section_lengths_from_configs,
     tip_transform,
 )
 from planner.model import RobotModel
@@ -375,7 +376,7 @@ class ReachPlanner:
                 "fix actuator_min/actuator_max"
             )
         self._straight = _readonly(straight)
-        self._straight_lengths = _readonly(_section_lengths(model, straight))
+        self._straight_lengths = _readonly(section_lengths_from_configs(model, straight))
         self._straight_cables = _readonly(tangle(model, self._straight_lengths))
         self._straight_tip = _readonly(tip_transform(model, straight))
 
@@ -474,7 +475,7 @@ class ReachPlanner:
                 raise InvalidInputError(
                     f"start_lengths: expected shape ({model.n_sections}, {model.n_cables}), got {lengths.shape}"
                 )
-            config = np.stack([config_from_lengths(sec, row) for sec, row in zip(model.sections, lengths)])
+            config = configs_from_section_lengths(model, lengths)
             name = "start_lengths"
         else:
             config = check_config(start, model.n_sections, "start")
@@ -483,7 +484,7 @@ class ReachPlanner:
             name = "start"
         config = _canonical(config)
         try:
-            lengths = _section_lengths(model, config)
+            lengths = section_lengths_from_configs(model, config)
             cables = tangle(model, lengths)
             problems = limit_violations(model, cables)
         except InvalidInputError as exc:
@@ -598,7 +599,7 @@ class _Candidate:
     def evaluate(cls, model, config, goal: TipGoal, reach: float, converged: bool) -> _Candidate | None:
         """Check ``config`` with the numpy kinematics; ``None`` if it breaks any limit."""
         try:
-            lengths = _section_lengths(model, config)
+            lengths = section_lengths_from_configs(model, config)
             cables = tangle(model, lengths)
         except InvalidInputError:
             return None
@@ -1074,14 +1075,10 @@ def _compiled(plain, all_opts: tuple[dict, ...]) -> tuple:
 # ---------------------------------------------------------------------------
 
 
-def _section_lengths(model: RobotModel, config: np.ndarray) -> np.ndarray:
-    return np.stack([lengths_from_config(sec, c) for sec, c in zip(model.sections, config)])
-
-
 def _violations(model: RobotModel, config: np.ndarray, tolerance: float = LIMIT_TOLERANCE) -> list[str]:
     """Every limit ``config`` breaks, from the numpy kinematics (the independent check)."""
     try:
-        lengths = _section_lengths(model, config)
+        lengths = section_lengths_from_configs(model, config)
         return limit_violations(model, tangle(model, lengths), tolerance=tolerance)
     except InvalidInputError as exc:
         return [str(exc)]

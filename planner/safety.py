@@ -14,7 +14,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from planner.errors import InvalidInputError
-from planner.kinematics import _any, _PerObject, _readonly, config_from_lengths, lengths_from_config
+from planner.kinematics import (
+    _any,
+    _PerObject,
+    _readonly,
+    config_from_lengths,
+    lengths_from_config,
+    section_lengths_from_configs,
+)
 from planner.model import RobotModel
 from planner.tangle import _check_positive, _sections_first, _sections_last, _untangle, tangle
 
@@ -194,7 +201,7 @@ def configs_within_limits(model: RobotModel, configs, *, tolerance: float = 0.0)
             bend = 1.0 + kappa[..., j, None] * sec.radius * np.cos(sec.psi - configs[..., j, 2, None])
             ok &= np.all(bend > 0, axis=-1)
     safe = np.where(ok[..., None, None], configs, model.straight_config())
-    lengths = np.stack([lengths_from_config(sec, safe[..., j, :]) for j, sec in enumerate(model.sections)], axis=-2)
+    lengths = section_lengths_from_configs(model, safe)
     cables = tangle(model, lengths)
     for j, sec in enumerate(model.sections):
         own = lengths[..., j, :]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from planner.errors import InvalidInputError
-from planner.kinematics import config_from_lengths
+from planner.kinematics import configs_from_section_lengths
 from planner.model import RobotModel
 from planner.safety import configs_within_limits
 
@@ -47,7 +47,7 @@ def random_feasible_configs(
             break
         size = 2 * max(count, 1)
         lengths = np.stack([rng.uniform(s.length_min, s.length_max, size=(size, N)) for s in model.sections], axis=1)
-        configs = np.stack([config_from_lengths(s, lengths[:, j]) for j, s in enumerate(model.sections)], axis=1)
+        configs = configs_from_section_lengths(model, lengths)
         ok = configs_within_limits(model, configs)
         kept.append(configs[ok])
         have += int(ok.sum())

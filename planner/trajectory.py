@@ -79,7 +79,11 @@ import numpy as np
 import ruckig
 
 from planner.errors import InvalidInputError, as_finite_array
-from planner.kinematics import config_from_lengths, lengths_from_config, tip_position
+from planner.kinematics import (
+    configs_from_section_lengths,
+    section_lengths_from_configs,
+    tip_position,
+)
 from planner.model import RobotModel
 from planner.safety import LIMIT_TOLERANCE, limit_violations
 from planner.tangle import tangle
@@ -719,9 +723,7 @@ def _to_lengths(model: RobotModel, value, kind: str, name: str) -> np.ndarray:
     """(..., n, 3) configs or (..., n, N) lengths -> (..., n, N) section lengths."""
     if kind == "config":
         arr = as_finite_array(value, name, last_dims=(model.n_sections, 3))
-        return np.stack(
-            [lengths_from_config(section, arr[..., j, :]) for j, section in enumerate(model.sections)], axis=-2
-        )
+        return section_lengths_from_configs(model, arr)
     arr = as_finite_array(value, name, last_dims=(model.n_sections, model.n_cables))
     return arr.copy()
 
@@ -1166,9 +1168,7 @@ def _sample(segments, points, v0, a0, rate_hz, amap, model, start_lengths, goal_
 
 def _finish(model, sampled, limits, rate_hz, factor, arrival, rest, wp_offset, amap) -> Trajectory:
     lengths = sampled["section_lengths"]
-    config = np.stack(
-        [config_from_lengths(section, lengths[:, j, :]) for j, section in enumerate(model.sections)], axis=1
-    )
+    config = configs_from_section_lengths(model, lengths)
     tip = tip_position(model, config)
     arrays = {
         "t": sampled["t"],

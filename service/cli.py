@@ -96,7 +96,7 @@ def _cmd_fk(args) -> int:
     model = planner.load_model(args.model)
     config = _config_arg(args, model)
     T = planner.tip_transform(model, config)
-    lengths = np.stack([planner.lengths_from_config(sec, c) for sec, c in zip(model.sections, config)])
+    lengths = planner.section_lengths_from_configs(model, config)
     cables = planner.tangle(model, lengths)
     payload = {
         "model": model.name,
@@ -124,7 +124,7 @@ def _cmd_fk(args) -> int:
 def _cmd_ik_lengths(args) -> int:
     model = planner.load_model(args.model)
     lengths = _per_section(model, args.lengths, "lengths", model.n_cables)
-    config = np.stack([planner.config_from_lengths(sec, row) for sec, row in zip(model.sections, lengths)])
+    config = planner.configs_from_section_lengths(model, lengths)
     payload = {"model": model.name, "section_lengths": _tolist(lengths), "config": _tolist(config)}
     _emit(args, payload, f"model {model.name}\n" + _fmt_config(model, config))
     return 0
@@ -143,7 +143,7 @@ def _cmd_untangle(args) -> int:
     model = planner.load_model(args.model)
     cables = _per_section(model, args.lengths, "lengths", model.n_cables)
     lengths = planner.untangle(model, cables)
-    config = np.stack([planner.config_from_lengths(sec, row) for sec, row in zip(model.sections, lengths)])
+    config = planner.configs_from_section_lengths(model, lengths)
     payload = {
         "model": model.name,
         "cable_lengths": _tolist(cables),

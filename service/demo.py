@@ -17,13 +17,13 @@ import time
 import numpy as np
 
 import planner
-from planner.kinematics import tip_position
+from planner.kinematics import configs_from_section_lengths, tip_position
 from planner.safety import limit_violations
 from planner.tangle import tangle, untangle
 from service import messages
 from service.client import PlannerClient
 from service.controller_sim import ControllerSim
-from service.server import PlannerService, config_from_lengths_all
+from service.server import PlannerService
 from service.transport import make_config, open_session
 
 log = logging.getLogger(__name__)
@@ -57,7 +57,7 @@ def demo_configs(model: planner.RobotModel) -> list[np.ndarray]:
             kappa = level * width / (sec.radius * (sec.length_max + sec.length_min))
             config[j] = [sec.length_min + (0.4 + 0.2 * level) * width, kappa, np.angle(np.exp(1j * (turn + 1.3 * j)))]
         for _ in range(20):  # shrink the bend until every limit holds
-            lengths = np.stack([planner.lengths_from_config(s, c) for s, c in zip(model.sections, config)])
+            lengths = planner.section_lengths_from_configs(model, config)
             if not limit_violations(model, tangle(model, lengths)):
                 break
             config[:, 1] *= 0.8
@@ -119,7 +119,7 @@ def run_demo(
                     _wait_idle(client, timeout=reply["trajectory"]["duration"] + 5.0)
                     time.sleep(settle)
                 measured = untangle(model, sim.position)
-                reached = tip_position(model, config_from_lengths_all(model, measured))
+                reached = tip_position(model, configs_from_section_lengths(model, measured))
                 rows.append(
                     (
                         i + 1,
@@ -192,7 +192,7 @@ def _plot(model, goals, recorded, rows, path) -> None:
     if with_state is not None:
         picks = np.linspace(0, len(with_state) - 1, 12).astype(int)
         for k, idx in enumerate(picks):
-            config = config_from_lengths_all(model, untangle(model, with_state[idx]))
+            config = configs_from_section_lengths(model, untangle(model, with_state[idx]))
             pts = planner.backbone(model, config)
             ax3.plot(pts[:, 0], pts[:, 1], pts[:, 2], color=plt.cm.viridis(k / len(picks)), lw=1.5)
     g = np.array(goals)

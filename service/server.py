@@ -26,7 +26,7 @@ import numpy as np
 import zenoh
 
 from planner.errors import InvalidInputError
-from planner.kinematics import config_from_lengths, lengths_from_config
+from planner.kinematics import configs_from_section_lengths, section_lengths_from_configs
 from planner.model import RobotModel
 from planner.reach import ReachPlanner, TipGoal
 from planner.safety import limit_violations
@@ -295,14 +295,13 @@ class PlannerService:
         for _attempt in range(3):
             t0 = time.perf_counter()
             start, velocity, acceleration, splice = self._start_state()
-            start_config = config_from_lengths_all(self.model, start)
             try:
                 goal = TipGoal(request.position, direction=request.direction)
             except InvalidInputError as exc:
                 with self._lock:
                     self._counters["rejected"] += 1
                 return _rejected(request.id, str(exc))
-            result = self._planner.solve(goal, start=start_config)
+            result = self._planner.solve(goal, start_lengths=start)
             reply = {
                 "id": request.id,
                 "status": result.status,
@@ -408,18 +407,11 @@ class PlannerService:
             self._publish_status()
 
 
-def config_from_lengths_all(model: RobotModel, lengths: np.ndarray) -> np.ndarray:
-    """(n_sections, 3) configuration from (n_sections, N) section lengths."""
-    return np.stack([config_from_lengths(sec, row) for sec, row in zip(model.sections, lengths)])
-
-
 def _on_arcs(model: RobotModel, lengths: np.ndarray) -> np.ndarray:
     """Section lengths of the arcs that fit ``lengths`` best (identity for three cables)."""
     if model.n_cables == 3:
         return lengths
-    return np.stack(
-        [lengths_from_config(sec, config_from_lengths(sec, row)) for sec, row in zip(model.sections, lengths)]
-    )
+    return section_lengths_from_configs(model, configs_from_section_lengths(model, lengths))
 
 
 def _request_id(query: zenoh.Query) -> str | None:

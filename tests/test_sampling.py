@@ -55,3 +55,18 @@ def test_bad_input():
         random_feasible_configs(model, -1, np.random.default_rng(0))
     with pytest.raises(InvalidInputError, match="configs"):
         configs_within_limits(model, np.zeros((4, 3)))
+
+
+@pytest.mark.parametrize("name", planner.available_models())
+def test_model_wide_conversions_match_per_section_ones(name):
+    model = planner.load_model(name)
+    configs = random_feasible_configs(model, 20, np.random.default_rng(5))
+    lengths = planner.section_lengths_from_configs(model, configs)
+    assert lengths.shape == (20, model.n_sections, model.n_cables)
+    for j, sec in enumerate(model.sections):
+        np.testing.assert_array_equal(lengths[:, j], planner.lengths_from_config(sec, configs[:, j]))
+    np.testing.assert_allclose(planner.configs_from_section_lengths(model, lengths), configs, rtol=1e-12, atol=1e-12)
+    with pytest.raises(InvalidInputError, match="expected shape"):
+        planner.configs_from_section_lengths(model, np.concatenate([lengths, lengths], axis=1))
+    with pytest.raises(InvalidInputError, match="expected shape"):
+        planner.section_lengths_from_configs(model, np.zeros(3))

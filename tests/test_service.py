@@ -21,7 +21,7 @@ from service import messages
 from service.client import PlannerClient
 from service.controller_sim import ControllerSim
 from service.demo import demo_configs, free_port
-from service.server import PlannerService, config_from_lengths_all
+from service.server import PlannerService
 from service.transport import make_config, open_session
 
 MODEL = "air-octor"
@@ -128,7 +128,7 @@ def test_execute_streams_in_order_and_controller_reaches_goal(rig):
     assert limit_violations(model, cables) == []
     np.testing.assert_allclose(cables[-1], reply["cable_lengths"], atol=1e-9)
     measured = untangle(model, sim.position)
-    reached = tip_position(model, config_from_lengths_all(model, measured))
+    reached = tip_position(model, planner.configs_from_section_lengths(model, measured))
     assert np.linalg.norm(reached - goal) < 1e-3
 
 
