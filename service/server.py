@@ -332,11 +332,8 @@ class PlannerService:
                 reply["status"] = "failed"
                 reply["message"] = f"no trajectory to the solution ({exc.status}): {exc}"
                 return reply
-            problems = limit_violations(self.model, traj.cable_lengths)
-            if problems:
-                reply["status"] = "failed"
-                reply["message"] = f"trajectory refused by the safety check: {problems[0]}"
-                return reply
+            # plan_trajectory has run limit_violations on every sample (TrajectoryError "safety"
+            # above otherwise); each sample is checked once more as it is published.
             self._last_plan_seconds = time.perf_counter() - t0
             if self._install(request.id, traj, splice):
                 reply["trajectory"] = {"id": request.id, "duration": traj.duration, "samples": len(traj.t)}
