@@ -46,8 +46,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import planner
-from planner.reach import TipGoal, _Candidate
-from planner.safety import limit_violations
+from planner import limit_violations
+from planner.reach import Candidate, TipGoal
 
 BATCH = 1000
 
@@ -125,7 +125,7 @@ def check_batched_equals_loop(fn, batch) -> None:
 
 
 def run_model(name: str, scale: float) -> list[dict]:
-    model = planner.load_model(name)
+    model = planner.load_robot(name)
     configs, lengths, cables = feasible_samples(model, BATCH)
     r_one, r_vec, r_loop = max(50, int(2000 * scale)), max(10, int(200 * scale)), max(3, int(10 * scale))
     rows = []
@@ -145,11 +145,10 @@ def run_model(name: str, scale: float) -> list[dict]:
     # The reach planner's numpy verification of one solver answer (limits and tip frame).
     tip = planner.tip_position(model, configs[1])
     goal = TipGoal(position=tuple(float(v) for v in tip))
-    reach = float(np.sum(model.length_max) + sum(sec.connector for sec in model.sections))
     config = configs[0]
 
     def verify():
-        candidate = _Candidate.evaluate(model, config, goal, reach, True)
+        candidate = Candidate.evaluate(model, config, goal, True)
         assert candidate is not None
         return candidate
 

@@ -51,11 +51,8 @@ from tqdm import tqdm
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import planner
-from planner._backend import CA
-from planner.errors import InvalidInputError
-from planner.kinematics import arc_entries, cable_length_expr
-from planner.reach import ReachPlanner, ReachStatus, TipGoal
-from planner.safety import limit_violations
+from planner import InvalidInputError, ReachPlanner, ReachStatus, TipGoal, limit_violations
+from planner.formulas import CA, arc_entries, cable_length_expr
 from planner.sampling import random_feasible_configs
 
 MULTI = ("octarm", "air-octor", "tendon-3s", "tendon-4c")
@@ -294,11 +291,11 @@ def main(argv=None) -> int:
 
     table = []
     for name in args.models:
-        model = planner.load_model(name)
+        model = planner.load_robot(name)
         rng = np.random.default_rng(args.seed)
         configs = random_feasible_configs(model, args.targets, rng)
         targets = planner.tip_position(model, configs)
-        cold = [model.straight_config()] * len(configs)
+        cold = [model.straight_config] * len(configs)
         warm = [perturbed(model, rng, c) for c in configs]
         t0 = time.perf_counter()
         solvers = [OursAdapter(model)]

@@ -99,7 +99,7 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
 
-    model = planner.load_model(args.model)
+    model = planner.load_robot(args.model)
     rng = np.random.default_rng(args.seed)
     goals = random_goals(model, args.requests, rng)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -127,7 +127,7 @@ def main(argv=None) -> int:
                 time.sleep(0.1)
         # 1. latency ----------------------------------------------------------
         local = ReachPlanner(model)
-        start = model.straight_config()
+        start = model.straight_config
         rtt, solve, direct = [], [], []
         for goal in tqdm(goals, desc="requests", file=sys.stderr):
             t0 = time.perf_counter()

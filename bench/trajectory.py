@@ -36,15 +36,8 @@ import ruckig
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import planner
-from planner.safety import limit_violations
-from planner.trajectory import (
-    PiecewiseCubic,
-    _segment,
-    _time_grid,
-    actuator_map,
-    limits_from_model,
-    plan_trajectory,
-)
+from planner import Waypoints, limit_violations, plan_trajectory
+from planner.trajectory import Motion, MotionState, PiecewiseCubic, limits_from_robot, make_segment, time_grid
 
 
 def one_second_goal(model, rate_hz: float):
@@ -53,7 +46,7 @@ def one_second_goal(model, rate_hz: float):
     The goal lies on the segment from the straight mid-length pose to a fixed far
     corner of the length box (pulled inside every limit), found by bisection.
     """
-    start = np.stack([planner.lengths_from_config(s, c) for s, c in zip(model.sections, model.straight_config())])
+    start = np.array(model.straight_lengths)
     lo_l, hi_l = model.length_min[:, None], model.length_max[:, None]
     pattern = np.resize([0.9, 0.15, 0.5, 0.7], (model.n_sections, model.n_cables))
     far = lo_l + (hi_l - lo_l) * pattern
@@ -62,7 +55,9 @@ def one_second_goal(model, rate_hz: float):
 
     def duration(alpha):
         goal = start + alpha * (far - start)
-        return plan_trajectory(model, [start, goal], kind="lengths", rate_hz=rate_hz).duration
+        return plan_trajectory(
+            model, Waypoints.from_section_lengths(model, goal), start=MotionState.at_rest(start), rate_hz=rate_hz
+        ).duration
 
     if duration(1.0) < 1.0:
         raise SystemExit(f"{model.name}: no 1 s move found along the benchmark direction")
@@ -91,9 +86,10 @@ def main(argv=None) -> int:
     parser.add_argument("--repeats", type=int, default=300)
     args = parser.parse_args(argv)
 
-    model = planner.load_model(args.model)
+    model = planner.load_robot(args.model)
     start, goal = one_second_goal(model, args.rate)
-    traj = plan_trajectory(model, [start, goal], kind="lengths", rate_hz=args.rate)
+    waypoints = Waypoints.from_section_lengths(model, [start, goal])
+    traj = plan_trajectory(model, waypoints, rate_hz=args.rate)
     samples = traj.n_samples
     per_k = 1000.0 / samples
 
@@ -102,7 +98,7 @@ def main(argv=None) -> int:
     D = n * N
     l0 = traj.section_lengths[0].ravel()
     l1 = traj.section_lengths[-1].ravel()
-    limits = limits_from_model(model)
+    limits = limits_from_robot(model)
 
     def baseline():
         inp = ruckig.InputParameter(D)
@@ -120,7 +116,7 @@ def main(argv=None) -> int:
             cables[k] = planner.tangle(model, np.reshape(pos, (n, N)))
         return cables
 
-    amap = actuator_map(model)
+    amap = model.actuators
     profile = traj.profile
 
     def vectorised():
@@ -132,15 +128,15 @@ def main(argv=None) -> int:
     z = np.zeros(D)
 
     def generate():
-        seg = _segment(0, "line", c0, None, None, c1, None, vmax, amax, jmax)
+        seg = make_segment(0, Motion.LINE, c0, None, None, c1, None, vmax, amax, jmax)
         starts = np.concatenate([seg.starts, np.full((D, 1), seg.duration)], axis=1)
         pieces = [np.concatenate([getattr(seg, f), tail[:, None]], axis=1) for f, tail in zip("pvaj", (c1, z, z, z))]
-        times = _time_grid(seg.duration, args.rate)
+        times = time_grid(seg.duration, args.rate)
         pos = PiecewiseCubic(np.maximum.accumulate(starts, axis=1), *pieces).evaluate(times)[0]
         return planner.tangle(model, amap.sections(pos.reshape(times.size, n, N)))
 
     def full():
-        return plan_trajectory(model, [start, goal], kind="lengths", rate_hz=args.rate)
+        return plan_trajectory(model, waypoints, rate_hz=args.rate)
 
     rows = [
         ("baseline: Ruckig + per-sample at_time + tangle (Python loop)", timed(baseline, max(20, args.repeats // 10))),

@@ -1,6 +1,20 @@
-"""Shape planning for multi-section continuum robots (pure maths, no transport)."""
+"""Shape planning for multi-section continuum robots (pure maths, no transport).
+
+Build a :class:`Robot` once from a model (``Robot(load_model("air-octor"))``) and
+pass it to every function; see the README for the conventions (SI units, the
+common phi frame) and the Python API.
+"""
 
 from planner.errors import InvalidInputError
+from planner.feasibility import (
+    ARC_TOLERANCE,
+    LENGTH_TOLERANCE,
+    config_violations,
+    configs_feasible,
+    section_length_violations,
+    section_lengths_feasible,
+)
+from planner.goals import Goal, GoalsFile, load_goals
 from planner.kinematics import (
     backbone,
     config_from_lengths,
@@ -23,26 +37,63 @@ from planner.limits import (
     s_range,
     theta_max_at,
 )
-from planner.model import RobotModel, Section, available_models, load_model, model_from_dict
+from planner.model import RobotModel, Section
+from planner.modelfile import available_models, load_model, model_from_dict, plausibility_warnings
+from planner.motion import MotionPlan, MotionPlanner, choose_start, plan_motion, start_from_measured
 from planner.reach import ReachOptions, ReachPlanner, ReachResult, ReachStatus, TipGoal, plan_reach
+from planner.robot import ActuatorMap, Robot
+from planner.safety import limit_violations
 from planner.tangle import tangle, untangle
-from planner.trajectory import MotionLimits, Trajectory, TrajectoryError, limits_from_model, plan_trajectory
+from planner.trajectory import (
+    MotionLimits,
+    MotionState,
+    Trajectory,
+    TrajectoryError,
+    TrajectoryState,
+    TrajectoryStatus,
+    Waypoints,
+    limits_from_robot,
+    plan_trajectory,
+)
+
+__version__ = "0.2.0"
+
+
+def load_robot(path, *, allow_implausible: bool = False) -> Robot:
+    """``Robot(load_model(path))``: a shipped model name or a TOML file, ready to plan with."""
+    return Robot(load_model(path, allow_implausible=allow_implausible))
+
 
 __all__ = [
+    "ARC_TOLERANCE",
+    "LENGTH_TOLERANCE",
+    "ActuatorMap",
+    "Goal",
+    "GoalsFile",
     "InvalidInputError",
     "MotionLimits",
+    "MotionPlan",
+    "MotionPlanner",
+    "MotionState",
     "ReachOptions",
     "ReachPlanner",
     "ReachResult",
     "ReachStatus",
+    "Robot",
     "RobotModel",
     "Section",
     "TipGoal",
     "Trajectory",
     "TrajectoryError",
+    "TrajectoryState",
+    "TrajectoryStatus",
+    "Waypoints",
     "available_models",
     "backbone",
+    "choose_start",
     "config_from_lengths",
+    "config_violations",
+    "configs_feasible",
     "configs_from_section_lengths",
     "f_extremes",
     "kappa_2max",
@@ -50,17 +101,25 @@ __all__ = [
     "kappa_max_at",
     "kappa_max_at_s",
     "lengths_from_config",
-    "limits_from_model",
+    "limit_violations",
+    "limits_from_robot",
     "limits_summary",
+    "load_goals",
     "load_model",
+    "load_robot",
     "model_from_dict",
+    "plan_motion",
     "plan_reach",
     "plan_trajectory",
+    "plausibility_warnings",
     "s_at_kappa_max",
     "s_range",
     "section_frames",
+    "section_length_violations",
+    "section_lengths_feasible",
     "section_lengths_from_configs",
     "section_transform",
+    "start_from_measured",
     "tangle",
     "theta_max_at",
     "tip_position",

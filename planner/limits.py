@@ -19,7 +19,7 @@ equally spaced cables ``f_min < 0 < f_max``. A configuration is feasible when ev
 most 90 deg between guides (``kappa s <= pi n``, the domain of
 :func:`planner.lengths_from_config`).
 
-Feasible set, intrinsic (paper eqs. 3-14; eq. 14 corrected, DESIGN.md item 1)::
+Feasible set, intrinsic (paper eqs. 3-14; eq. 14 corrected, see the README)::
 
     length_min / (1 + kappa d f_min) <= s <= length_max / (1 + kappa d f_max)
 
@@ -29,7 +29,7 @@ increasing in s on ``0 <= kappa s <= pi n``, so
 
 What is closed form and what numerical
 --------------------------------------
-Closed form for both kinds: :func:`f_extremes`, :func:`kappa_max_at`,
+Closed form for both actuations: :func:`f_extremes`, :func:`kappa_max_at`,
 :func:`theta_max_at`, :func:`s_at_kappa_max`, :func:`s_range`. Closed form for
 intrinsic sections only: :func:`kappa_max_at_s`, :func:`kappa_max`,
 :func:`kappa_2max`. For tendon sections :func:`kappa_max_at_s` is a vectorised
@@ -39,13 +39,12 @@ are a dense scan over phi with local refinement.
 
 from __future__ import annotations
 
-import functools
 import logging
 import math
 
 import numpy as np
 
-from planner.errors import InvalidInputError, as_finite_array
+from planner.errors import InvalidInputError, check_array
 from planner.model import Section
 
 log = logging.getLogger(__name__)
@@ -85,11 +84,11 @@ def _check_section(section) -> Section:
 
 
 def _phi(phi) -> np.ndarray:
-    return as_finite_array(phi, "phi")
+    return check_array(phi, "phi")
 
 
 def _kappa(kappa) -> np.ndarray:
-    arr = as_finite_array(kappa, "kappa")
+    arr = check_array(kappa, "kappa")
     if np.any(arr < 0):
         raise InvalidInputError(
             f"kappa: curvature must be >= 0 1/m (bend the other way with phi + pi), got min {arr.min():g}"
@@ -98,7 +97,7 @@ def _kappa(kappa) -> np.ndarray:
 
 
 def _s(s) -> np.ndarray:
-    arr = as_finite_array(s, "s")
+    arr = check_array(s, "s")
     if np.any(arr <= 0):
         raise InvalidInputError(f"s: trunk length must be > 0 m, got min {arr.min():g}")
     return arr
@@ -205,7 +204,7 @@ def f_extremes(section: Section, phi):
 def kappa_max_at(section: Section, phi):
     """Largest feasible curvature in direction phi over all trunk lengths (eq. 11).
 
-    Closed form for both kinds. Intrinsic: eq. (11),
+    Closed form for both actuations. Intrinsic: eq. (11),
     ``(l_max - l_min) / (d (f_max l_min - f_min l_max))``, reached with the
     f_max cable at l_max and the f_min cable at l_min. Tendon: the same bound
     holds for the chord A, and additionally the shortest cable must reach
@@ -380,8 +379,8 @@ def _kappa_max_at_s_tendon(section: Section, s, f_min, f_max, closed):
 def s_range(section: Section, kappa, phi):
     """Range of trunk lengths achieving curvature kappa in direction phi (eq. 14, corrected).
 
-    Closed form for both kinds. Intrinsic (DESIGN.md item 1: the printed
-    inequality is reversed)::
+    Closed form for both actuations. Intrinsic (the printed inequality is
+    reversed, see the README)::
 
         lo = l_min / (1 + kappa d f_min),   hi = l_max / (1 + kappa d f_max).
 
@@ -475,7 +474,6 @@ def _halfcell_maxima(func, half: float) -> list[tuple[float, float]]:
     return found
 
 
-@functools.lru_cache(maxsize=128)
 def _kappa_peaks(section: Section) -> tuple[tuple[float, float], ...]:
     """Local maxima (kappa, x) of kappa_max_at over one half-cell, x = phi - psi_0 in [0, pi/N]."""
     n_cables = section.n_cables
@@ -568,7 +566,7 @@ def limits_summary(section: Section) -> dict:
     Returns
     -------
     summary : dict
-        ``name``, ``kind``, ``cables``, ``radius``, ``length_min``, ``length_max``,
+        ``name``, ``actuation``, ``cables``, ``radius``, ``length_min``, ``length_max``,
         ``guides``; ``method`` (``"closed form"`` or ``"numerical"`` for the extremes
         over phi); ``kappa_max`` (1/m) with ``phi_kappa_max`` (list of every
         direction reaching it, rad, in (-pi, pi]), ``s_kappa_max`` (m) and
@@ -593,7 +591,7 @@ def limits_summary(section: Section) -> dict:
     lo0, hi0 = s_range(section, 0.0, 0.0)
     return {
         "name": section.name,
-        "kind": section.kind,
+        "actuation": section.actuation,
         "cables": section.n_cables,
         "radius": section.radius,
         "length_min": section.length_min,

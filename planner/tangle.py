@@ -15,25 +15,27 @@ cable runs straight through.
 
 Intrinsic (co-located) robots have their actuators inside each section, so their
 "tangled" lengths are the section lengths themselves (the identity).
+
+These functions compute the geometry itself (arc inverse, then the length
+formula); :class:`planner.robot.ActuatorMap` is the same map in its affine form,
+and a test pins the two to each other.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from planner.errors import InvalidInputError
-from planner.kinematics import _any, _as_finite, _cable_lengths, _config_parts, _PerObject, _psi_cs, _readonly
-from planner.model import RobotModel, Section
+from planner.arcs import any_true, arc_from_lengths, lengths_through, sections_first, sections_last
+from planner.errors import InvalidInputError, check_array
+from planner.robot import Robot, ThroughTable, as_robot
 
 
-def tangle(model: RobotModel, section_lengths) -> np.ndarray:
+def tangle(robot, section_lengths) -> np.ndarray:
     """Actuator (tangled) cable lengths from per-section (untangled) lengths.
 
     Parameters
     ----------
-    model : RobotModel
+    robot : Robot or RobotModel
     section_lengths : array_like, shape (..., n_sections, N)
         Length of every cable through its own section only (m), > 0.
 
@@ -42,18 +44,19 @@ def tangle(model: RobotModel, section_lengths) -> np.ndarray:
     cable_lengths : ndarray, shape (..., n_sections, N)
         Length of every cable from its actuator to its termination (m).
     """
-    section_lengths = _check(model, section_lengths, "section_lengths")
-    if not model.is_tendon:
+    robot = as_robot(robot)
+    section_lengths = check_positive_lengths(robot, section_lengths, "section_lengths")
+    if not robot.is_tendon:
         return section_lengths.copy()
-    own = _sections_first(section_lengths).copy()  # contiguous: the operations below run along the samples
+    own = sections_first(section_lengths).copy()  # contiguous: the operations below run along the samples
     out = own.copy()
-    for j, proximal in enumerate(_proximal(model)):
-        s, kappa, phi = _config_parts(proximal.section, own[j])
-        out[j + 1 :] += _through(proximal, s, kappa, phi)
-    return _sections_last(out)
+    for table in robot.through:
+        s, kappa, phi = arc_from_lengths(table.section, own[table.index])
+        out[table.index + 1 :] += _through(table, s, kappa, phi)
+    return sections_last(out)
 
 
-def untangle(model: RobotModel, cable_lengths) -> np.ndarray:
+def untangle(robot, cable_lengths) -> np.ndarray:
     """Per-section (untangled) lengths from actuator (tangled) cable lengths.
 
     Walks from the base to the tip: section j's own lengths are known once the
@@ -62,7 +65,7 @@ def untangle(model: RobotModel, cable_lengths) -> np.ndarray:
 
     Parameters
     ----------
-    model : RobotModel
+    robot : Robot or RobotModel
     cable_lengths : array_like, shape (..., n_sections, N)
         Measured cable lengths at the actuators (m).
 
@@ -76,80 +79,43 @@ def untangle(model: RobotModel, cable_lengths) -> np.ndarray:
         If the lengths are not finite, not positive, or no configuration of the
         proximal sections explains them (a distal remainder <= 0).
     """
-    cable_lengths = _check(model, cable_lengths, "cable_lengths")
-    if not model.is_tendon:
+    robot = as_robot(robot)
+    cable_lengths = check_positive_lengths(robot, cable_lengths, "cable_lengths")
+    if not robot.is_tendon:
         return cable_lengths.copy()
-    return _sections_last(_untangle(model, _sections_first(cable_lengths).copy()))
+    return sections_last(untangle_sections_first(robot, sections_first(cable_lengths).copy()))
 
 
-def _untangle(model: RobotModel, lengths: np.ndarray) -> np.ndarray:
-    """Untangle, in place, cable lengths (n_sections, N, ...) (sections first) checked finite and > 0."""
-    if not model.is_tendon:
+def untangle_sections_first(robot: Robot, lengths: np.ndarray) -> np.ndarray:
+    """Untangle, in place, cable lengths (n_sections, N, ...) (sections first) already checked finite and > 0."""
+    if not robot.is_tendon:
         return lengths
-    for j, proximal in enumerate(_proximal(model)):
-        own = lengths[j]
-        if _any(own <= 0):
+    for table in robot.through:
+        own = lengths[table.index]
+        if any_true(own <= 0):
             raise InvalidInputError(
-                f"cable_lengths: untangled lengths of section {j + 1} are <= 0: the proximal sections "
+                f"cable_lengths: untangled lengths of section {table.index + 1} are <= 0: the proximal sections "
                 "take more cable than was measured"
             )
-        s, kappa, phi = _config_parts(proximal.section, own)
-        lengths[j + 1 :] -= _through(proximal, s, kappa, phi)
-    if _any(lengths[-1] <= 0):
+        s, kappa, phi = arc_from_lengths(table.section, own)
+        lengths[table.index + 1 :] -= _through(table, s, kappa, phi)
+    if any_true(lengths[-1] <= 0):
         raise InvalidInputError(
-            f"cable_lengths: untangled lengths of section {model.n_sections} are <= 0: the proximal "
+            f"cable_lengths: untangled lengths of section {robot.n_sections} are <= 0: the proximal "
             "sections take more cable than was measured"
         )
     return lengths
 
 
-def _sections_first(x: np.ndarray) -> np.ndarray:
-    """View (n_sections, N, ...) of lengths (..., n_sections, N)."""
-    return x if x.ndim == 2 else x.transpose(x.ndim - 2, x.ndim - 1, *range(x.ndim - 2))
+def _through(table: ThroughTable, s, kappa, phi) -> np.ndarray:
+    """Lengths (distal, N, ...) the cables of every section k > j spend in section j and its connector."""
+    through = lengths_through(table.section, s, kappa, phi, table.cos_psi, table.sin_psi) + table.section.connector
+    return through.reshape(table.distal, table.section.n_cables, *through.shape[1:])
 
 
-def _sections_last(x: np.ndarray) -> np.ndarray:
-    """C-contiguous lengths (..., n_sections, N) from (n_sections, N, ...)."""
-    return x if x.ndim == 2 else np.ascontiguousarray(x.transpose(*range(2, x.ndim), 0, 1))
-
-
-@dataclass(frozen=True, eq=False)
-class _Proximal:
-    """Section j < n_sections - 1 and the angles of the cables that run through it to sections k > j."""
-
-    section: Section
-    connector: float
-    distal: int  # n_sections - 1 - j
-    cos_psi: np.ndarray  # ((n_sections - 1 - j) * N,): the cables of sections j + 1, j + 2, ... in turn
-    sin_psi: np.ndarray
-
-
-def _build_proximal(model: RobotModel) -> tuple[_Proximal, ...]:
-    out = []
-    for j, section in enumerate(model.sections[:-1]):
-        distal = [_psi_cs(model.sections[k]) for k in range(j + 1, model.n_sections)]
-        cos_psi = _readonly(np.concatenate([c for c, _ in distal]))
-        sin_psi = _readonly(np.concatenate([s for _, s in distal]))
-        out.append(_Proximal(section, section.connector, len(distal), cos_psi, sin_psi))
-    return tuple(out)
-
-
-_proximal = _PerObject(_build_proximal)
-
-
-def _through(proximal: _Proximal, s, kappa, phi) -> np.ndarray:
-    """Lengths (n_sections - 1 - j, N, ...) the cables of every section k > j spend in section j and its
-    connector, from section j's configuration (s, kappa, phi), each of shape (...)."""
-    through = _cable_lengths(proximal.section, s, kappa, phi, proximal.cos_psi, proximal.sin_psi) + proximal.connector
-    return through.reshape(proximal.distal, proximal.section.n_cables, *through.shape[1:])
-
-
-def _check(model: RobotModel, lengths, name: str) -> np.ndarray:
-    arr = _as_finite(lengths, name, (model.n_sections, model.n_cables))
-    _check_positive(arr, name)
-    return arr
-
-
-def _check_positive(arr: np.ndarray, name: str) -> None:
-    if _any(arr <= 0):
+def check_positive_lengths(robot: Robot, lengths, name: str) -> np.ndarray:
+    """Lengths (..., n_sections, N), finite and > 0 (m)."""
+    arr = check_array(lengths, name, last_dims=(robot.n_sections, robot.n_cables))
+    if any_true(arr <= 0):
         raise InvalidInputError(f"{name}: every length must be > 0 m, got min {arr.min():g}")
+    return arr

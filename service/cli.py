@@ -166,12 +166,12 @@ def _cmd_models(args) -> int:
                 "name": name,
                 "sections": model.n_sections,
                 "cables": model.n_cables,
-                "kind": model.sections[0].kind,
+                "actuation": model.sections[0].actuation,
                 "description": model.description,
             }
         )
     text = "\n".join(
-        f"{r['name']:>14}  {r['sections']} x {r['kind']:<9} {r['cables']} cables  {r['description']}" for r in rows
+        f"{r['name']:>14}  {r['sections']} x {r['actuation']:<9} {r['cables']} cables  {r['description']}" for r in rows
     )
     _emit(args, {"models": rows}, text)
     return 0
@@ -218,7 +218,8 @@ def _cmd_limits(args) -> int:
         row = limits.limits_summary(section)
         guides = f", {section.guides} guides" if section.is_tendon else ""
         lines += [
-            f"section {section.name} ({section.kind}, {section.n_cables} cables, d = {section.radius:g} m{guides}, "
+            f"section {section.name} ({section.actuation}, {section.n_cables} cables, "
+            f"d = {section.radius:g} m{guides}, "
             f"lengths {section.length_min:g}..{section.length_max:g} m; extremes over phi: {row['method']})",
             f"  kappa_max   {row['kappa_max']:10.5f} 1/m at phi = {_deg_list(row['phi_kappa_max'])} deg; "
             f"s = {row['s_kappa_max']:.5f} m, theta = {np.degrees(row['theta_kappa_max']):.1f} deg",
@@ -266,32 +267,32 @@ def _cmd_trajectory(args) -> int:
     from tqdm import tqdm
 
     from planner import trajio
-    from planner.goals import load_goals, plan_goals
-    from planner.trajectory import TrajectoryError
 
-    model = planner.load_model(args.model)
-    goals = load_goals(args.goals)
+    model = planner.load_robot(args.model)
+    goals = planner.load_goals(args.goals)
+    goals.goals_for(model)
     start = None
     if args.start_config is not None:
-        start = _per_section(model, args.start_config, "start-config", 3)
+        config = _per_section(model, args.start_config, "start-config", 3)
         if args.deg:
-            start[:, 2] = np.radians(start[:, 2])
+            config[:, 2] = np.radians(config[:, 2])
+        start = planner.MotionState.at_rest_config(model, config)
     bar = tqdm(total=len(goals.goals), desc="reach goals", unit="goal", file=sys.stderr, disable=None, delay=0.5)
     try:
-        plan = plan_goals(
-            model,
-            goals,
-            start=start,
-            rate_hz=args.rate,
+        # Compiling the NLP to C (1-2.5 s) pays off only over many solves.
+        motion = planner.MotionPlanner(model, rate_hz=args.rate, jit=None if len(goals.goals) >= 200 else False)
+        plan = motion.plan(
+            start,
+            goals.goals,
             pass_through=args.pass_through,
             allow_partial=args.allow_partial,
             on_goal=lambda _i, _r: bar.update(1),
         )
-    except TrajectoryError as exc:
-        print(f"continuum trajectory: trajectory failed ({exc.status}): {exc}", file=sys.stderr)
-        return 1
     finally:
         bar.close()
+    if plan.trajectory_status is not None:
+        print(f"continuum trajectory: trajectory failed ({plan.trajectory_status}): {plan.message}", file=sys.stderr)
+        return 1
     if plan.status != "solved":
         print(f"continuum trajectory: {plan.message}", file=sys.stderr)
         if plan.trajectory is None:
@@ -331,7 +332,7 @@ def _cmd_reach(args) -> int:
     """Tip goal -> section configurations inside every limit (planner.reach)."""
     from planner.reach import ReachPlanner, ReachStatus, TipGoal
 
-    model = planner.load_model(args.model)
+    model = planner.load_robot(args.model)
     goal = TipGoal((args.x, args.y, args.z), direction=args.direction)
     start = None if args.start_config is None else _per_section(model, args.start_config, "start-config", 3)
     # One solve per process: compiling the NLP to C (about a second) would not pay off.

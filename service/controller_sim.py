@@ -16,9 +16,8 @@ import time
 import numpy as np
 import zenoh
 
-from planner.errors import InvalidInputError
-from planner.model import RobotModel
-from planner.tangle import tangle
+from planner import InvalidInputError
+from planner.robot import as_robot
 from service import messages
 from service.transport import default_prefix
 
@@ -30,7 +29,7 @@ class ControllerSim:
 
     Parameters
     ----------
-    model : RobotModel
+    robot : Robot or RobotModel
     session : zenoh.Session
     prefix : str, optional
         Key prefix; default ``continuum/<model.name>``.
@@ -46,7 +45,7 @@ class ControllerSim:
 
     def __init__(
         self,
-        model: RobotModel,
+        robot,
         session: zenoh.Session,
         *,
         prefix: str | None = None,
@@ -59,11 +58,11 @@ class ControllerSim:
         for name, value in (("rate_hz", rate_hz), ("state_rate_hz", state_rate_hz), ("kp", kp), ("kd", kd)):
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
                 raise InvalidInputError(f"{name}: must be a finite number > 0, got {value!r}")
-        self.model = model
-        self.prefix = prefix or default_prefix(model.name)
+        self.robot = as_robot(robot)
+        self.prefix = prefix or default_prefix(self.robot.name)
         self.rate_hz, self.state_rate_hz, self.kp, self.kd = float(rate_hz), float(state_rate_hz), kp, kd
         if initial is None:
-            initial = tangle(model, model.straight_lengths())
+            initial = self.robot.straight_cables
         self._x = np.array(initial, dtype=float)
         self._v = np.zeros_like(self._x)
         self._target = self._x.copy()

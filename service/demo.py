@@ -17,9 +17,8 @@ import time
 import numpy as np
 
 import planner
-from planner.kinematics import configs_from_section_lengths, tip_position
-from planner.safety import limit_violations
-from planner.tangle import tangle, untangle
+from planner import configs_from_section_lengths, limit_violations, tangle, tip_position, untangle
+from planner.robot import as_robot
 from service import messages
 from service.client import PlannerClient
 from service.controller_sim import ControllerSim
@@ -47,11 +46,12 @@ def free_port() -> int:
     raise OSError("no free TCP port on 127.0.0.1 in 20000-32000")
 
 
-def demo_configs(model: planner.RobotModel) -> list[np.ndarray]:
+def demo_configs(model: planner.Robot) -> list[np.ndarray]:
     """A few feasible target shapes: each section bent in a different direction."""
+    model = as_robot(model)
     out = []
     for level, turn in ((0.35, 0.0), (0.6, 2.1), (0.5, 4.2), (0.2, 1.0)):
-        config = model.straight_config()
+        config = np.array(model.straight_config)
         for j, sec in enumerate(model.sections):
             width = sec.length_max - sec.length_min
             kappa = level * width / (sec.radius * (sec.length_max + sec.length_min))
@@ -74,7 +74,7 @@ def run_demo(
     settle: float = 0.4,
 ) -> int:
     """Run the demo; returns the process exit status (0 when every goal was reached within 1 mm)."""
-    model = planner.load_model(model_name)
+    model = planner.load_robot(model_name)
     port = port or free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     # Zenoh peers do not forward for each other: the operator connects to the

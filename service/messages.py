@@ -9,14 +9,14 @@ for every key and field.
 
 from __future__ import annotations
 
+import enum
 import json
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from planner.errors import InvalidInputError
-from planner.model import RobotModel
+from planner import InvalidInputError, Robot, TipGoal
 
 #: Largest payload accepted on any key (bytes).
 MAX_PAYLOAD = 64 * 1024
@@ -25,6 +25,16 @@ MAX_ID_LENGTH = 128
 #: Request kinds the service knows. ``"grasp"`` is reserved for whole-arm grasps.
 KNOWN_KINDS = ("reach",)
 RESERVED_KINDS = ("grasp",)
+
+
+class ReplyStatus(enum.StrEnum):
+    """``status`` of a plan reply: the planner's outcome, or why the request was not planned."""
+
+    SOLVED = "solved"
+    UNREACHABLE = "unreachable"
+    FAILED = "failed"
+    REJECTED = "rejected"
+
 
 _PLAN_KEYS = {"id", "kind", "goal", "execute"}
 _GOAL_KEYS = {"position", "direction"}
@@ -41,18 +51,15 @@ class PlanRequest:
         Caller's request id, echoed in the reply and used as the trajectory id.
     kind : str
         ``"reach"``.
-    position : ndarray, shape (3,)
-        Tip position goal (m, base frame).
-    direction : ndarray, shape (3,) or None
-        Tip tangent goal (unit vector after normalisation), or None.
+    goal : TipGoal
+        Tip position (m, base frame) and optional tangent.
     execute : bool
         Stream the trajectory to the controller when the plan succeeds.
     """
 
     id: str
     kind: str
-    position: np.ndarray
-    direction: np.ndarray | None
+    goal: TipGoal
     execute: bool
 
 
@@ -150,14 +157,12 @@ def parse_plan_request(payload: bytes) -> PlanRequest:
     if "position" not in goal:
         raise InvalidInputError("goal.position: missing; expected [x, y, z] in m")
     position = _vector3(goal["position"], "goal.position")
-    direction = None
-    if goal.get("direction") is not None:
-        direction = _vector3(goal["direction"], "goal.direction")
-        norm = float(np.linalg.norm(direction))
-        if norm < 1e-9:
-            raise InvalidInputError("goal.direction: must be a non-zero vector")
-        direction = direction / norm
-    return PlanRequest(id=rid, kind=kind, position=position, direction=direction, execute=execute)
+    direction = None if goal.get("direction") is None else _vector3(goal["direction"], "goal.direction")
+    try:
+        target = TipGoal(position, direction=direction)
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"goal.{exc}") from None
+    return PlanRequest(id=rid, kind=kind, goal=target, execute=execute)
 
 
 def request_id_of(payload: bytes) -> str | None:
@@ -173,8 +178,8 @@ def request_id_of(payload: bytes) -> str | None:
     return None
 
 
-def parse_state(payload: bytes, model: RobotModel) -> StateMessage:
-    """Parse and check a ``<prefix>/state`` message for ``model``.
+def parse_state(payload: bytes, model: Robot) -> StateMessage:
+    """Parse and check a ``<prefix>/state`` message for ``model`` (a Robot or RobotModel).
 
     Parameters
     ----------
@@ -227,10 +232,19 @@ def _to_json(value):
     raise TypeError(f"cannot encode {type(value).__name__}")
 
 
-def setpoint_message(trajectory_id: str, seq: int, t: float, cable_lengths: np.ndarray, final: bool) -> bytes:
+def setpoint_message(
+    trajectory_id: str, seq: int, t: float, cable_lengths: np.ndarray, final: bool, *, session: str = ""
+) -> bytes:
     """Encode one ``<prefix>/setpoints`` message."""
     return encode(
-        {"trajectory": trajectory_id, "seq": int(seq), "t": float(t), "cable_lengths": cable_lengths, "final": final}
+        {
+            "session": session,
+            "trajectory": trajectory_id,
+            "seq": int(seq),
+            "t": float(t),
+            "cable_lengths": cable_lengths,
+            "final": final,
+        }
     )
 
 

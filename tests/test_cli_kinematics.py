@@ -150,15 +150,16 @@ def test_models_text_and_json(capsys):
     data = run_json(capsys, "models")
     rows = {r["name"]: r for r in data["models"]}
     assert set(rows) == set(planner.available_models())
-    assert (rows["air-octor"]["sections"], rows["air-octor"]["cables"], rows["air-octor"]["kind"]) == (2, 3, "tendon")
-    assert (rows["octarm"]["sections"], rows["octarm"]["kind"]) == (3, "intrinsic")
+    air = rows["air-octor"]
+    assert (air["sections"], air["cables"], air["actuation"]) == (2, 3, "tendon")
+    assert (rows["octarm"]["sections"], rows["octarm"]["actuation"]) == (3, "intrinsic")
     assert rows["tendon-4c"]["cables"] == 4
 
 
 def test_model_from_a_file_path(capsys, tmp_path):
     path = tmp_path / "one.toml"
     path.write_text(
-        'name = "one"\n[[sections]]\nkind = "intrinsic"\nradius = 0.02\ncable_angles_deg = [0.0, 120.0, 240.0]\n'
+        'name = "one"\n[[sections]]\nactuation = "intrinsic"\nradius = 0.02\ncable_angles_deg = [0.0, 120.0, 240.0]\n'
         "length_min = 0.1\nlength_max = 0.2\nvelocity_max = 1.0\nacceleration_max = 1.0\njerk_max = 1.0\n"
     )
     data = run_json(capsys, "fk", "--model", str(path), "--config", "0.15", "0", "0")

@@ -654,7 +654,7 @@ def test_impossible_configs_raise():
 
 def _one_guide_section():
     return planner.Section(
-        kind="tendon",
+        actuation="tendon",
         radius=0.02,
         cable_angles=(-np.pi / 2, np.pi / 6, 5 * np.pi / 6),
         length_min=0.1,

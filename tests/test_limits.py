@@ -34,10 +34,10 @@ HYP = settings(max_examples=40, deadline=None, derandomize=True)
 # ---------------------------------------------------------------------------
 
 
-def _section(kind="intrinsic", n_cables=3, offset_deg=-90.0, **kw) -> Section:
+def _section(actuation="intrinsic", n_cables=3, offset_deg=-90.0, **kw) -> Section:
     angles = tuple(math.radians(offset_deg + 360.0 * i / n_cables) for i in range(n_cables))
     base = dict(
-        kind=kind,
+        actuation=actuation,
         radius=0.01,
         cable_angles=angles,
         length_min=0.25,
@@ -45,7 +45,7 @@ def _section(kind="intrinsic", n_cables=3, offset_deg=-90.0, **kw) -> Section:
         velocity_max=0.1,
         acceleration_max=0.5,
         jerk_max=5.0,
-        name=f"{kind}-{n_cables}",
+        name=f"{actuation}-{n_cables}",
     )
     base.update(kw)
     return Section(**base)
@@ -89,7 +89,7 @@ def section(request) -> Section:
 
 
 def _forward(sec: Section, s, kappa, phi):
-    """Cable lengths (..., N) from DESIGN.md: s sinc(kappa s / 2n) (1 + kappa d cos(psi - phi))."""
+    """Cable lengths (..., N), written here: s sinc(kappa s / 2n) (1 + kappa d cos(psi - phi))."""
     s, kappa, phi = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (s, kappa, phi)))
     chord = s if sec.guides is None else s * np.sinc(kappa * s / (2 * np.pi * sec.guides))
     return chord[..., None] * (1 + kappa[..., None] * sec.radius * np.cos(sec.psi - phi[..., None]))
@@ -137,16 +137,26 @@ def _slsqp_max_kappa(sec: Section, x0, free_phi: bool, phi: float = 0.0):
             c.append(np.atleast_1d(np.pi * sec.guides - k * s))
         return np.concatenate(c)
 
-    res = optimize.minimize(
-        lambda z: -z[1],
-        np.asarray(x0, dtype=float) * scale,
-        method="SLSQP",
-        constraints=[{"type": "ineq", "fun": cons}],
-        bounds=[(0.5 * sec.length_min, 3 * sec.length_max), (0.0, 1.0)] + ([(-10.0, 10.0)] if free_phi else []),
-        options={"ftol": 1e-15, "maxiter": 300},
-    )
+    def run(z0):
+        return optimize.minimize(
+            lambda z: -z[1],
+            z0,
+            method="SLSQP",
+            constraints=[{"type": "ineq", "fun": cons}],
+            bounds=[(0.5 * sec.length_min, 3 * sec.length_max), (0.0, 1.0)] + ([(-10.0, 10.0)] if free_phi else []),
+            options={"ftol": 1e-15, "maxiter": 300},
+        )
+
+    # SLSQP can stop early on a line-search failure (seen at a start with kappa = 0, and at corners of the
+    # feasible set); restart it from where it stopped until it stops improving.
+    res = run(np.asarray(x0, dtype=float) * scale)
+    for _ in range(5):
+        again = run(res.x)
+        if again.x[1] <= res.x[1] * (1 + 1e-12) and cons(again.x).min() >= cons(res.x).min() - 1e-12:
+            break
+        res = again
     s, k, p = unpack(res.x)
-    assert cons(res.x).min() > -1e-10, res
+    assert cons(res.x).min() > -1e-9, res  # m: the feasible set, to far below any length resolution
     return float(s), float(k), float(p)
 
 
@@ -342,7 +352,9 @@ def _brute_peaks(sec: Section, starts: int = 24):
     rng = np.random.default_rng(SEED + 5)
     found = []
     for _ in range(starts):
-        x0 = (rng.uniform(sec.length_min, sec.length_max), 0.0, rng.uniform(-np.pi, np.pi))
+        # a feasible start with a small bend: at kappa = 0 exactly the direction phi has no gradient
+        kappa0 = 0.1 * (sec.length_max - sec.length_min) / (sec.radius * (sec.length_max + sec.length_min))
+        x0 = (0.5 * (sec.length_min + sec.length_max), kappa0, rng.uniform(-np.pi, np.pi))
         found.append(_slsqp_max_kappa(sec, x0, free_phi=True)[1])
     values = []
     for v in sorted(found, reverse=True):

@@ -11,7 +11,7 @@ import pytest
 
 import planner
 from planner import InvalidInputError, Section, load_model, model_from_dict
-from planner.model import models_dir
+from planner.modelfile import models_dir
 
 ALL_MODELS = planner.available_models()
 
@@ -20,7 +20,7 @@ name = "tmp-robot"
 description = "test model"
 
 [defaults]
-kind = "tendon"
+actuation = "tendon"
 radius = 0.02
 guides = 6
 length_min = 0.15
@@ -147,7 +147,7 @@ BAD_CASES = [
     ("missing top name", lambda t: _drop_line(t, 'name = "tmp-robot"'), ["name", "missing"]),
     ("missing sections", lambda t: t[: t.index("[[sections]]")], ["sections", "missing"]),
     ("missing radius", lambda t: _drop_line(t, "radius"), ["sections[0].radius", "missing"]),
-    ("missing kind", lambda t: _drop_line(t, "kind"), ["sections[0].kind", "missing"]),
+    ("missing actuation", lambda t: _drop_line(t, "actuation"), ["sections[0].actuation", "missing"]),
     ("missing jerk", lambda t: _drop_line(t, "jerk_max"), ["jerk_max", "missing"]),
     (
         "missing cable angles",
@@ -169,8 +169,17 @@ BAD_CASES = [
         ["description", "string"],
     ),
     ("section name not string", lambda t: t.replace('name = "distal"', "name = 3"), ["sections[1].name", "string"]),
-    ("kind not string", lambda t: t.replace('kind = "tendon"', "kind = 1"), ["kind", "string"]),
-    ("unknown kind", lambda t: t.replace('kind = "tendon"', 'kind = "magic"'), ["kind", "magic"]),
+    (
+        "actuation not string",
+        lambda t: t.replace('actuation = "tendon"', "actuation = 1"),
+        ["[defaults].actuation", "string"],
+    ),
+    (
+        "unknown actuation",
+        lambda t: t.replace('actuation = "tendon"', 'actuation = "magic"'),
+        ["[defaults].actuation", "magic"],
+    ),
+    ("old key kind", lambda t: t.replace('actuation = "tendon"', 'kind = "tendon"'), ["kind", "actuation"]),
     ("guides float", lambda t: t.replace("guides = 6", "guides = 6.5"), ["guides", "integer"]),
     ("guides zero", lambda t: t.replace("guides = 6", "guides = 0"), ["guides", ">= 1"]),
     (
@@ -240,11 +249,11 @@ BAD_CASES = [
     (
         "unknown default key",
         lambda t: t.replace("guides = 6", "guides = 6\nmass = 1.0"),
-        ["sections[0].mass", "unknown"],
+        ["[defaults].mass", "unknown"],
     ),
     (
         "mixed kinds",
-        lambda t: t.replace('name = "distal"', 'name = "distal"\nkind = "intrinsic"\nguides = 0').replace(
+        lambda t: t.replace('name = "distal"', 'name = "distal"\nactuation = "intrinsic"\nguides = 0').replace(
             "actuator_min = 0.3\nactuator_max = 0.5\n", ""
         ),
         ["sections[1].guides"],
@@ -268,11 +277,11 @@ def test_bad_model_files_raise_naming_file_and_field(tmp_path, label, transform,
     assert "\n" not in message
 
 
-def test_mixed_section_kinds(tmp_path):
+def test_mixed_section_actuations(tmp_path):
     intrinsic = """
 name = "mixed"
 [[sections]]
-kind = "tendon"
+actuation = "tendon"
 guides = 4
 radius = 0.02
 cable_angles_deg = [0.0, 120.0, 240.0]
@@ -283,7 +292,7 @@ acceleration_max = 1.0
 jerk_max = 1.0
 
 [[sections]]
-kind = "intrinsic"
+actuation = "intrinsic"
 radius = 0.02
 cable_angles_deg = [0.0, 120.0, 240.0]
 length_min = 0.1
@@ -296,14 +305,14 @@ jerk_max = 1.0
     with pytest.raises(InvalidInputError) as info:
         load_model(path)
     assert str(path) in str(info.value)
-    assert "sections" in str(info.value) and "one kind" in str(info.value)
+    assert "sections" in str(info.value) and "one actuation" in str(info.value)
 
 
 def test_intrinsic_section_field_rules(tmp_path):
     base = """
 name = "intr"
 [[sections]]
-kind = "intrinsic"
+actuation = "intrinsic"
 radius = 0.02
 cable_angles_deg = [0.0, 120.0, 240.0]
 length_min = 0.1
@@ -318,7 +327,7 @@ jerk_max = 1.0
         with pytest.raises(InvalidInputError) as info:
             load_model(path)
         assert str(path) in str(info.value) and f"sections[0].{field}" in str(info.value), str(info.value)
-    path = write(tmp_path, base.replace('kind = "intrinsic"', 'kind = "tendon"'), "noguides.toml")
+    path = write(tmp_path, base.replace('actuation = "intrinsic"', 'actuation = "tendon"'), "noguides.toml")
     with pytest.raises(InvalidInputError, match=re.escape("sections[0].guides")):
         load_model(path)
 
@@ -360,7 +369,7 @@ def test_model_from_dict_and_section_validation():
     with pytest.raises(InvalidInputError, match="model: expected a table"):
         model_from_dict([1, 2])
     good = dict(
-        kind="tendon",
+        actuation="tendon",
         radius=0.02,
         cable_angles=(0.0, 2 * math.pi / 3, 4 * math.pi / 3),
         length_min=0.1,
@@ -375,7 +384,7 @@ def test_model_from_dict_and_section_validation():
         ("guides", True, "guides"),
         ("guides", None, "guides"),
         ("radius", float("nan"), "radius"),
-        ("kind", "x", "kind"),
+        ("actuation", "x", "actuation"),
         ("connector", float("inf"), "connector"),
         ("cable_angles", (0.0, 1.0, 2.0), "equally spaced"),
     ]:
@@ -394,3 +403,63 @@ def test_model_from_dict_and_section_validation():
     Section(**{**good, "cable_angles": tuple(2 * math.pi * i / 5 for i in range(5))})
     with pytest.raises(InvalidInputError, match="equally spaced"):
         Section(**{**good, "cable_angles": tuple(math.radians(a) for a in (0, 90, 180, 260))})
+
+
+def test_values_inherited_from_defaults_are_named_as_defaults(tmp_path):
+    path = write(tmp_path, GOOD.replace("radius = 0.02", "radius = -0.02"), "defaults.toml")
+    with pytest.raises(InvalidInputError, match=re.escape("[defaults].radius")):
+        load_model(path)
+    # the same value set in the section itself is named by the section
+    text = GOOD.replace('name = "distal"', 'name = "distal"\nradius = -0.02')
+    with pytest.raises(InvalidInputError, match=re.escape("sections[1].radius")):
+        load_model(write(tmp_path, text, "own.toml"))
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "field", "hint"),
+    [
+        ("radius = 0.02", "radius = 45", "[defaults].radius", "looks like mm (0.045 m)"),
+        ("length_min = 0.15\nlength_max = 0.25", "length_min = 150\nlength_max = 250", "[defaults].length_min", "mm"),
+        ("radius = 0.02", "radius = 2.0", "[defaults].radius", "mm (0.002 m) or cm (0.02 m)?"),
+        ("connector = 0.01", "connector = 10.0", "sections[0].connector", "mm (0.01 m)"),
+        ("velocity_max = 0.05", "velocity_max = 50.0", "[defaults].velocity_max", "mm/s (0.05 m/s)"),
+    ],
+)
+def test_implausible_si_values_are_refused_with_the_unit_they_look_like(tmp_path, old, new, field, hint):
+    path = write(tmp_path, GOOD.replace(old, new), "mm.toml")
+    with pytest.raises(InvalidInputError) as info:
+        load_model(path)
+    message = str(info.value)
+    assert field in message and hint in message and "allow_implausible" in message, message
+    model = load_model(path, allow_implausible=True)  # loads when the user insists
+    assert planner.plausibility_warnings(model) != []
+
+
+def test_shipped_models_are_plausible():
+    for name in ALL_MODELS:
+        assert planner.plausibility_warnings(load_model(name)) == [], name
+
+
+def test_a_model_whose_limits_admit_no_shape_is_refused_at_robot_construction(tmp_path):
+    # the distal cables can only be 0.15 + 0.01 + 0.15 .. 0.25 + 0.01 + 0.25 m long at the actuator
+    path = write(
+        tmp_path, GOOD.replace("actuator_min = 0.3\nactuator_max = 0.5", "actuator_min = 0.8\nactuator_max = 0.9")
+    )
+    model = load_model(path)
+    with pytest.raises(InvalidInputError, match="feasible set is empty") as info:
+        planner.Robot(model)
+    assert "section 2" in str(info.value) and "actuator" in str(info.value)
+    # travel that admits shapes but not the straight rest pose: said so
+    path = write(
+        tmp_path, GOOD.replace("actuator_min = 0.3\nactuator_max = 0.5", "actuator_min = 0.46\nactuator_max = 0.5")
+    )
+    with pytest.raises(InvalidInputError, match="rest pose"):
+        planner.Robot(load_model(path))
+
+
+def test_a_bare_shipped_name_never_picks_up_a_local_file(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "octarm").write_text("not a model")
+    assert load_model("octarm").name == "octarm"
+    with pytest.raises(InvalidInputError, match="not valid TOML"):
+        load_model("./octarm")

@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+from oracles import feasible_mask, sample_configs, section_lengths
 
 import planner
 from planner.errors import InvalidInputError
@@ -25,46 +26,8 @@ TOL = 1e-4  # m, the reach tolerance every reachable target must meet
 # helpers (numpy only; nothing from planner.reach)
 # ---------------------------------------------------------------------------
 
-
-def _lengths(model, config):
-    """Section lengths (..., n, N) of configurations (..., n, 3)."""
-    config = np.asarray(config, dtype=float)
-    return np.stack([planner.lengths_from_config(sec, config[..., j, :]) for j, sec in enumerate(model.sections)], -2)
-
-
-def _feasible_mask(model, configs):
-    """Mask (M,) of configurations (M, n, 3) inside every limit, from the public numpy functions."""
-    configs = np.asarray(configs, dtype=float)
-    ok = np.ones(configs.shape[0], dtype=bool)
-    for j, sec in enumerate(model.sections):
-        if sec.is_tendon:
-            ok &= configs[:, j, 1] * configs[:, j, 0] / (2 * sec.guides) <= np.pi / 2
-    safe = np.where(ok[:, None, None], configs, model.straight_config())
-    lengths = _lengths(model, safe)
-    cables = planner.tangle(model, lengths)
-    for j, sec in enumerate(model.sections):
-        ok &= np.all((lengths[:, j] >= sec.length_min) & (lengths[:, j] <= sec.length_max), axis=1)
-        if sec.actuator_min is not None:
-            ok &= np.all(cables[:, j] >= sec.actuator_min, axis=1)
-        if sec.actuator_max is not None:
-            ok &= np.all(cables[:, j] <= sec.actuator_max, axis=1)
-    return ok
-
-
-def sample_configs(model, rng, count):
-    """Feasible configurations: lengths uniform in each section box, actuator limits checked."""
-    out = []
-    while sum(len(c) for c in out) < count:
-        lengths = np.stack(
-            [rng.uniform(sec.length_min, sec.length_max, size=(4 * count, model.n_cables)) for sec in model.sections],
-            axis=1,
-        )
-        configs = np.stack(
-            [planner.config_from_lengths(sec, lengths[:, j]) for j, sec in enumerate(model.sections)], axis=1
-        )
-        # More than three cables: config_from_lengths projects onto an arc, so re-check the box.
-        out.append(configs[_feasible_mask(model, configs)])
-    return np.concatenate(out)[:count]
+_lengths = section_lengths
+_feasible_mask = feasible_mask
 
 
 def perturbed(model, rng, config, size=0.002):
@@ -114,10 +77,10 @@ def min_slack(model, config):
     return min(slack)
 
 
-@pytest.fixture(scope="module")
-def planners():
-    """One planner per shipped model (the solver cache makes the second build free)."""
-    return {name: ReachPlanner(planner.load_model(name)) for name in planner.available_models()}
+@pytest.fixture
+def planners(reach_planners):
+    """One compiled planner per shipped model, shared by the whole run (conftest)."""
+    return reach_planners
 
 
 # ---------------------------------------------------------------------------
@@ -244,7 +207,7 @@ def test_plan_reach_convenience():
     model = planner.load_model("octarm")
     rng = np.random.default_rng(6)
     config = sample_configs(model, rng, 1)[0]
-    result = plan_reach(model, planner.tip_position(model, config))
+    result = plan_reach(model, TipGoal(planner.tip_position(model, config)))
     assert result.status == "solved"
     assert_feasible(model, result)
 
@@ -347,10 +310,17 @@ def test_loose_solver_output_is_repaired(caplog):
 
 def test_bad_input_raises_and_the_planner_keeps_working(planners):
     model, reach = planner.load_model("air-octor"), planners["air-octor"]
-    bad_goals = [(np.nan, 0, 0.5), (0, np.inf, 0.5), (0, 0.5), [[0, 0, 0.5]], (1e9, 0, 0)]
+    bad_goals = [(np.nan, 0, 0.5), (0, np.inf, 0.5), (0, 0.5), [[0, 0, 0.5]]]
     for goal in bad_goals:
         with pytest.raises(InvalidInputError):
-            reach.solve(goal)
+            reach.solve(TipGoal(goal))
+    with pytest.raises(InvalidInputError, match=r"goal: expected a planner\.TipGoal"):
+        reach.solve((0.1, 0.0, 0.6))  # a bare array is not a goal
+    with pytest.raises(InvalidInputError, match="times the robot's reach"):
+        reach.solve(TipGoal((1e9, 0, 0)))
+    # a goal typed in millimetres: 840 m for a robot of about 1 m
+    with pytest.raises(InvalidInputError, match=r"looks like millimetres \(0.84 m\)"):
+        reach.solve(TipGoal((0.0, 0.0, 840.0)))
     with pytest.raises(InvalidInputError):
         reach.solve(TipGoal((0, 0, 0.5), direction=(0, 0, 0)))
     straight = model.straight_config()
@@ -364,10 +334,10 @@ def test_bad_input_raises_and_the_planner_keeps_working(planners):
     ]
     for kwargs in bad_starts:
         with pytest.raises(InvalidInputError):
-            reach.solve((0.1, 0.0, 0.6), **kwargs)
+            reach.solve(TipGoal((0.1, 0.0, 0.6)), **kwargs)
     rng = np.random.default_rng(10)
     config = sample_configs(model, rng, 1)[0]
-    result = reach.solve(planner.tip_position(model, config))
+    result = reach.solve(TipGoal(planner.tip_position(model, config)))
     assert result.status == ReachStatus.SOLVED
     assert_feasible(model, result)
 
@@ -387,10 +357,10 @@ def test_missing_compiler_falls_back_to_the_virtual_machine(monkeypatch, tmp_pat
     monkeypatch.setenv("PATH", str(tmp_path))
     monkeypatch.delenv("CC", raising=False)
     model = planner.load_model("paper-section")
-    caplog.set_level(logging.WARNING, logger="planner.reach")
-    reach = ReachPlanner(model, jit=True, table_size=123)  # options not built before: a fresh build
+    caplog.set_level(logging.WARNING, logger="planner")
+    reach = ReachPlanner(model, jit=True, table_size=123)
     assert "could not compile" in caplog.text
-    result = reach.solve((0.0, 0.0, 0.3))
+    result = reach.solve(TipGoal((0.0, 0.0, 0.3)))
     assert result.status == ReachStatus.SOLVED
     caplog.clear()
     ReachPlanner(model, jit=None, table_size=124)  # automatic: no compiler, no warning
@@ -398,7 +368,7 @@ def test_missing_compiler_falls_back_to_the_virtual_machine(monkeypatch, tmp_pat
 
 
 def test_results_are_read_only(planners):
-    result = planners["octarm"].solve((0.2, 0.1, 0.9))
+    result = planners["octarm"].solve(TipGoal((0.2, 0.1, 0.9)))
     with pytest.raises(ValueError):
         result.config[0, 0] = 1.0
 

@@ -262,20 +262,17 @@ def test_publisher_refuses_a_violating_setpoint_and_stops(rig):
     """The last gate: a setpoint that breaks a limit is never put on the wire."""
     import dataclasses
 
-    from planner.trajectory import plan_trajectory
-
     model, client, service, setpoints = rig["model"], rig["client"], rig["service"], rig["setpoints"]
     _wait_idle(client)
-    start = untangle(model, rig["sim"].position)
-    start = np.clip(start, model.length_min[:, None], model.length_max[:, None])
-    goal = model.straight_lengths()
-    traj = plan_trajectory(model, [start, goal], kind="lengths", rate_hz=service.rate_hz)
+    start = planner.start_from_measured(model, rig["sim"].position)
+    goal = planner.Waypoints.from_section_lengths(model, model.straight_lengths())
+    traj = planner.plan_trajectory(model, goal, start=start, rate_hz=service.rate_hz)
     bad_index = len(traj.t) // 2
     cables = np.array(traj.cable_lengths)
     cables[bad_index, 1, 0] = model.sections[1].actuator_max + 0.01  # beyond the winch travel
     broken = dataclasses.replace(traj, cable_lengths=cables)
     setpoints.clear()
-    assert service._install("broken", broken, None)
+    assert service.streamer.install("broken", broken, None)
     deadline = time.monotonic() + traj.duration + 5
     while service.status()["state"] != "idle" and time.monotonic() < deadline:
         time.sleep(0.02)
@@ -293,14 +290,14 @@ def test_publisher_refuses_a_violating_setpoint_and_stops(rig):
 
 
 def test_a_full_request_queue_answers_busy_at_once(rig):
-    from service.server import QUEUE_LENGTH
+    from service.plan_worker import QUEUE_LENGTH
 
     model, service, session = rig["model"], rig["service"], rig["client_session"]
     _wait_idle(rig["client"])
     goal = [float(v) for v in _goals(model)[0]]
     payload = messages.encode({"id": "q", "kind": "reach", "goal": {"position": goal}})
     extra = 6
-    with service._plan_lock:  # the planner thread blocks on its first request; the rest queue up
+    with service.worker.busy:  # the planner thread blocks on its first request; the rest queue up
         handlers = [session.get(f"{service.prefix}/plan", payload=payload, timeout=30.0)]
         deadline = time.monotonic() + 10
         while service.status()["counters"]["requests"] < 1 and time.monotonic() < deadline:
@@ -309,9 +306,9 @@ def test_a_full_request_queue_answers_busy_at_once(rig):
             session.get(f"{service.prefix}/plan", payload=payload, timeout=30.0) for _ in range(QUEUE_LENGTH + extra)
         ]
         deadline = time.monotonic() + 10
-        while not service._queries.full() and time.monotonic() < deadline:
+        while not service.worker.queue.full() and time.monotonic() < deadline:
             time.sleep(0.01)
-        assert service._queries.full()
+        assert service.worker.queue.full()
         time.sleep(0.2)  # the overflow requests are answered meanwhile, not after the lock
     replies = []
     for handler in handlers:

@@ -1,12 +1,5 @@
-"""Tangle / untangle against the paper's printed example and an independent cable-path construction,
-and the safety check that guards every setpoint.
-
-The geometric reference builds the guide discs of every section with its own rigid-body
-construction (each disc is the section's base disc turned by kappa*t about the line through the
-centre of curvature, scipy rotations, no code from ``planner``), places each cable's hole at
-radius d and angle psi in every disc (the common no-twist frame: the same psi in every disc) and
-sums the straight chords between consecutive holes, through the rigid connectors.
-"""
+"""Tangle / untangle against the paper's printed example and an independent cable-path construction
+(:func:`oracles.geometric_cable_lengths`), and the safety check that guards every setpoint."""
 
 from __future__ import annotations
 
@@ -15,76 +8,17 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
+from oracles import geometric_cable_lengths
 
 import planner
-from planner import InvalidInputError
+from planner import LENGTH_TOLERANCE as LIMIT_TOLERANCE
+from planner import InvalidInputError, limit_violations, section_length_violations
 from planner.kinematics import config_from_lengths, lengths_from_config
-from planner.safety import LIMIT_TOLERANCE, limit_violations, section_length_violations
 
 ALL_MODELS = planner.available_models()
 TENDON_MODELS = [n for n in ALL_MODELS if planner.load_model(n).is_tendon]
 INTRINSIC_MODELS = [n for n in ALL_MODELS if not planner.load_model(n).is_tendon]
 CM = 0.01
-
-
-# ---------------------------------------------------------------------------
-# Independent geometric construction of the cable paths
-# ---------------------------------------------------------------------------
-
-
-def disc_poses(s, kappa, phi, n):
-    """Poses (R, p) of the n + 1 discs of one section (base, n - 1 inner guides, end) in its base frame.
-
-    Disc i sits at arc length t = s i / n. The backbone is a circle of radius 1/kappa about the
-    centre c = -(cos phi, sin phi, 0)/kappa (the arc bends away from phi); every disc is the base
-    disc turned rigidly by kappa t about the axis through c along (sin phi, -cos phi, 0).
-    """
-    t = s * np.arange(n + 1) / n
-    if kappa == 0.0:
-        R = np.broadcast_to(np.eye(3), (n + 1, 3, 3))
-        p = np.stack([np.zeros(n + 1), np.zeros(n + 1), t], axis=-1)
-        return R, p
-    axis = np.array([math.sin(phi), -math.cos(phi), 0.0])
-    R = Rotation.from_rotvec(np.outer(kappa * t, axis)).as_matrix()
-    c = -np.array([math.cos(phi), math.sin(phi), 0.0]) / kappa
-    p = c - R @ c  # the base point (origin) rotated about the line through c
-    return R, p
-
-
-def geometric_cable_lengths(model, config):
-    """Tangled lengths (n_sections, N) of every cable from the base disc to its end disc, and the
-    length each cable spends in its own section (the untangled lengths), by summing chords."""
-    ns, nc = model.n_sections, model.n_cables
-    base_R, base_p = np.eye(3), np.zeros(3)
-    # holes[j][k]: positions (n_j + 1, N, 3) of the holes of section k's cables in section j's discs
-    holes = []
-    for j, sec in enumerate(model.sections):
-        s, kappa, phi = config[j]
-        R, p = disc_poses(s, kappa, phi, sec.guides)
-        R_w = base_R @ R  # discs in the world frame
-        p_w = base_p + p @ base_R.T
-        per_k = {}
-        for k in range(j, ns):
-            psi = model.sections[k].psi
-            local = sec.radius * np.stack([np.cos(psi), np.sin(psi), np.zeros(nc)], axis=-1)  # (N, 3)
-            per_k[k] = p_w[:, None, :] + np.einsum("dab,nb->dna", R_w, local)
-        holes.append(per_k)
-        # frame after the section and its straight connector (translation c along the local z)
-        base_p = p_w[-1] + sec.connector * R_w[-1][:, 2]
-        base_R = R_w[-1]
-    tangled = np.zeros((ns, nc))
-    own = np.zeros((ns, nc))
-    for k in range(ns):
-        for j in range(k + 1):
-            h = holes[j][k]
-            inside = np.linalg.norm(np.diff(h, axis=0), axis=-1).sum(axis=0)
-            tangled[k] += inside
-            if j == k:
-                own[k] = inside
-            else:  # straight chord through the connector to the hole in the next section's base disc
-                tangled[k] += np.linalg.norm(holes[j + 1][k][0] - h[-1], axis=-1)
-    return tangled, own
 
 
 def random_feasible_config(rng, model):
@@ -165,7 +99,8 @@ def eq17(s, kappa, phi, d, n):
 
 
 def test_tangle_matches_relative_rotation_rule_and_not_the_printed_pseudo_code():
-    """DESIGN item 2, with the paper's own equations in each section's own cable frame.
+    """The common-frame rule (the paper's Appendix B rotation is off for three sections), checked with
+    the paper's own equations in each section's own cable frame.
 
     tendon-3s: section k's cables sit at (-90, 30, 150) deg - 40 deg (k - 1) in the common frame, so in
     section j's own frame phi_own = phi + 40 deg (j - 1), and the cables of section k cross section j

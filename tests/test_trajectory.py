@@ -22,20 +22,24 @@ import math
 import numpy as np
 import pytest
 import ruckig
+from oracles import arc_lengths, geometric_cable_lengths, random_inside
 
 import planner
-from planner import InvalidInputError
-from planner import trajectory as traj_mod
-from planner.goals import Goal, load_goals, plan_goals
+from planner import InvalidInputError, MotionState, Waypoints
+from planner.goals import Goal, load_goals
 from planner.safety import limit_violations
 from planner.trajectory import (
     MotionLimits,
+    PiecewiseCubic,
     TrajectoryError,
-    actuator_map,
-    limits_from_model,
+    line_limits,
     plan_trajectory,
+    profile_pieces,
     rate_violations,
+    solve_ruckig,
 )
+from planner.trajectory import _plan as plan_module
+from planner.trajectory import limits_from_robot as limits_from_model
 from planner.trajio import csv_columns, read_csv, write_csv, write_npz
 
 ALL_MODELS = planner.available_models()
@@ -48,23 +52,18 @@ def model(request):
     return planner.load_model(request.param)
 
 
-def arc_lengths(model, lengths):
-    """The lengths of the constant-curvature arcs closest to ``lengths`` (identity for N = 3)."""
-    config = [planner.config_from_lengths(s, lengths[..., j, :]) for j, s in enumerate(model.sections)]
-    return np.stack([planner.lengths_from_config(s, c) for s, c in zip(model.sections, config)], axis=-2)
+def actuator_map(model):
+    return planner.Robot(model).actuators
 
 
-def random_inside(model, rng, count):
-    """``count`` random per-section length arrays (count, n, N) of arcs inside every limit."""
-    lo, hi = model.length_min[:, None], model.length_max[:, None]
-    out = []
-    while len(out) < count:
-        lengths = lo + (hi - lo) * rng.uniform(size=(model.n_sections, model.n_cables))
-        if model.n_cables > 3:
-            lengths = arc_lengths(model, lengths)
-        if not limit_violations(model, planner.tangle(model, lengths)):
-            out.append(lengths)
-    return np.array(out)
+def by_lengths(model, lengths):
+    """Waypoints given as per-section lengths."""
+    return Waypoints.from_section_lengths(model, lengths)
+
+
+def by_configs(model, configs):
+    """Waypoints given as configurations."""
+    return Waypoints.from_configs(model, configs)
 
 
 def fd_rates(t, x):
@@ -150,10 +149,10 @@ def test_profile_evaluation_matches_ruckig_at_time():
         v0 = rng.uniform(-0.08, 0.08, D)  # partly beyond the limit: brake pre-profiles
         a0 = rng.uniform(-0.3, 0.3, D)
         v1 = rng.uniform(-0.03, 0.03, D) if trial % 2 else np.zeros(D)
-        traj = traj_mod._ruckig(p0, v0, a0, p1, v1, np.zeros(D), vmax, amax, jmax)
-        pieces = traj_mod._pieces(traj, D)
+        traj = solve_ruckig(p0, v0, a0, p1, v1, np.zeros(D), vmax, amax, jmax)
+        pieces = profile_pieces(traj, D)
         starts = np.maximum.accumulate(pieces[0], axis=1)
-        profile = traj_mod.PiecewiseCubic(starts, *pieces[1:])
+        profile = PiecewiseCubic(starts, *pieces[1:])
         times = np.linspace(0.0, traj.duration * (1 - 1e-12), 301)
         pos, vel, acc = profile.evaluate(times)
         ref = np.array([np.concatenate(traj.at_time(t)) for t in times])
@@ -170,7 +169,7 @@ def test_line_limits_make_phase_synchronisation_straight():
         p1[rng.integers(D)] = p0[rng.integers(D)]
         lims = [rng.uniform(0.02, 0.1, D), rng.uniform(0.1, 0.5, D), rng.uniform(1, 5, D)]
         z = np.zeros(D)
-        traj = traj_mod._ruckig(p0, z, z, p1, z, z, *traj_mod._line_limits(p1 - p0, *lims))
+        traj = solve_ruckig(p0, z, z, p1, z, z, *line_limits(p1 - p0, *lims))
         pts = np.array([traj.at_time(t)[0] for t in np.linspace(0, traj.duration, 40)]) - p0
         u = (p1 - p0) / np.linalg.norm(p1 - p0)
         assert np.abs(pts - np.outer(pts @ u, u)).max() < 1e-13
@@ -189,7 +188,7 @@ def test_random_pairs_and_chains_stay_in_limits(model):
     rng = np.random.default_rng(10)
     for count in (2, 2, 2, 3, 5):
         waypoints = random_inside(model, rng, count)
-        traj = plan_trajectory(model, waypoints, kind="lengths")
+        traj = plan_trajectory(model, by_lengths(model, waypoints))
         assert_valid(model, traj, waypoints[0], waypoints[-1])
         assert traj.retime_factor == 1.0
         assert np.all(traj.rest_at)
@@ -206,7 +205,7 @@ def test_random_pairs_and_chains_stay_in_limits(model):
 def test_rest_to_rest_legs_are_straight_in_length_space(model):
     rng = np.random.default_rng(11)
     a, b = random_inside(model, rng, 2)
-    traj = plan_trajectory(model, [a, b], kind="lengths")
+    traj = plan_trajectory(model, by_lengths(model, [a, b]))
     rel = (traj.section_lengths - a).reshape(traj.t.size, -1)
     u = (b - a).ravel() / np.linalg.norm(b - a)
     assert np.abs(rel - np.outer(rel @ u, u)).max() < 1e-12
@@ -225,8 +224,8 @@ def test_pass_through_chains_stay_in_limits(model):
             # more than 3 cables: only collinear waypoints keep a pass-through leg on the arcs
             tau = np.array([0.0, 0.2, 0.45, 0.7, 1.0])
             waypoints = waypoints[0] + tau[:, None, None] * (waypoints[1] - waypoints[0])
-        rest = plan_trajectory(model, waypoints, kind="lengths")
-        traj = plan_trajectory(model, waypoints, kind="lengths", pass_through=True)
+        rest = plan_trajectory(model, by_lengths(model, waypoints))
+        traj = plan_trajectory(model, by_lengths(model, waypoints), pass_through=True)
         assert_valid(model, traj, waypoints[0], waypoints[-1])
         assert traj.rest_at[0] and traj.rest_at[-1]
         if monotone:  # no actuator reverses: every waypoint is passed with speed, and faster
@@ -240,7 +239,7 @@ def test_configurations_as_waypoints(model):
     configs = np.stack(
         [np.stack([planner.config_from_lengths(s, row[j]) for j, s in enumerate(model.sections)]) for row in lengths]
     )
-    traj = plan_trajectory(model, configs)  # kind defaults to "config" for (W, n, 3)
+    traj = plan_trajectory(model, by_configs(model, configs))
     first = np.stack([planner.lengths_from_config(s, configs[0, j]) for j, s in enumerate(model.sections)])
     last = np.stack([planner.lengths_from_config(s, configs[-1, j]) for j, s in enumerate(model.sections)])
     assert_valid(model, traj, first, last)
@@ -251,7 +250,7 @@ def test_dwell_holds_still():
     model = planner.load_model("tendon-3s")
     rng = np.random.default_rng(14)
     waypoints = random_inside(model, rng, 3)
-    traj = plan_trajectory(model, waypoints, kind="lengths", dwell=[0.0, 0.4, 0.25], pass_through=True)
+    traj = plan_trajectory(model, by_lengths(model, waypoints), dwell=[0.0, 0.4, 0.25], pass_through=True)
     assert_valid(model, traj, waypoints[0], waypoints[-1])
     assert np.all(traj.rest_at)
     t1 = traj.waypoint_times[1]
@@ -266,7 +265,7 @@ def test_dwell_at_the_start_and_state_at_any_time():
     model = planner.load_model("octarm")
     rng = np.random.default_rng(18)
     waypoints = random_inside(model, rng, 2)
-    traj = plan_trajectory(model, waypoints, kind="lengths", dwell=[0.3, 0.0])
+    traj = plan_trajectory(model, by_lengths(model, waypoints), dwell=[0.3, 0.0])
     assert_valid(model, traj, waypoints[0], waypoints[-1])
     assert traj.waypoint_times[0] == 0.0 and traj.waypoint_times[1] == traj.duration
     np.testing.assert_array_equal(traj.cable_velocity[traj.t < 0.3], 0.0)
@@ -290,19 +289,19 @@ def test_a_start_that_cannot_stop_in_time_is_an_outcome():
     here = np.array([[0.349, 0.30, 0.30]])
     goal = np.array([[0.30, 0.30, 0.30]])
     with pytest.raises(TrajectoryError, match="too fast to stop") as info:
-        plan_trajectory(model, [here, goal], kind="lengths", start_velocity=[[0.09, 0.0, 0.0]])
+        plan_trajectory(model, by_lengths(model, [goal]), start=MotionState(here, [[0.09, 0.0, 0.0]], np.zeros((1, 3))))
     assert info.value.status == "limits"
 
 
 def test_rate_and_single_point():
     model = planner.load_model("paper-section")
     a = model.straight_config()
-    traj = plan_trajectory(model, [a], rate_hz=1000)
+    traj = plan_trajectory(model, by_configs(model, [a]), rate_hz=1000)
     assert traj.t.tolist() == [0.0] and traj.duration == 0.0
     b = a.copy()
     b[0, 1] = 2.0
-    fast = plan_trajectory(model, [a, b], rate_hz=1000)
-    slow = plan_trajectory(model, [a, b], rate_hz=100)
+    fast = plan_trajectory(model, by_configs(model, [a, b]), rate_hz=1000)
+    slow = plan_trajectory(model, by_configs(model, [a, b]), rate_hz=100)
     assert fast.duration == slow.duration
     assert fast.n_samples > 9 * slow.n_samples
 
@@ -325,7 +324,7 @@ def test_tangled_rates_are_what_is_limited():
     b[0] = a[0] + 0.02 * np.sign(row)
     b[1] = a[1] - (planner.tangle(model, b)[1] - planner.tangle(model, a)[1])  # distal cables do not move
     assert limit_violations(model, planner.tangle(model, b)) == []
-    traj = plan_trajectory(model, [a, b], kind="lengths")
+    traj = plan_trajectory(model, by_lengths(model, [a, b]))
     assert_valid(model, traj, a, b)
     np.testing.assert_allclose(traj.cable_lengths[:, 1], np.broadcast_to(traj.cable_lengths[0, 1], (traj.t.size, 3)))
     vmax = traj.limits.velocity
@@ -337,24 +336,24 @@ def test_limits_override_tightens():
     model = planner.load_model("air-octor")
     rng = np.random.default_rng(16)
     a, b = random_inside(model, rng, 2)
-    base = plan_trajectory(model, [a, b], kind="lengths")
+    base = plan_trajectory(model, by_lengths(model, [a, b]))
     slow = MotionLimits(velocity=0.02, acceleration=[0.1, 0.2], jerk=limits_from_model(model).jerk * 0.5)
-    traj = plan_trajectory(model, [a, b], kind="lengths", limits=slow)
+    traj = plan_trajectory(model, by_lengths(model, [a, b]), limits=slow)
     assert traj.duration > base.duration
     assert_valid(model, traj, a, b)
     np.testing.assert_array_equal(traj.limits.velocity, np.full((2, 3), 0.02))
     np.testing.assert_array_equal(traj.limits.acceleration, [[0.1] * 3, [0.2] * 3])
     with pytest.raises(InvalidInputError, match="may only tighten"):
-        plan_trajectory(model, [a, b], kind="lengths", limits=MotionLimits(1.0, 0.1, 1.0))
+        plan_trajectory(model, by_lengths(model, [a, b]), limits=MotionLimits(1.0, 0.1, 1.0))
     with pytest.raises(InvalidInputError, match="per-section"):
-        plan_trajectory(model, [a, b], kind="lengths", limits=MotionLimits([0.01, 0.01, 0.01], 0.1, 1.0))
+        plan_trajectory(model, by_lengths(model, [a, b]), limits=MotionLimits([0.01, 0.01, 0.01], 0.1, 1.0))
 
 
 def test_rate_violations_detects_too_fast_setpoints():
     model = planner.load_model("tendon-4c")
     rng = np.random.default_rng(17)
     a, b = random_inside(model, rng, 2)
-    traj = plan_trajectory(model, [a, b], kind="lengths")
+    traj = plan_trajectory(model, by_lengths(model, [a, b]))
     assert rate_violations(traj.t, traj.cable_lengths, traj.limits, model) == []
     problems = rate_violations(traj.t * 0.9, traj.cable_lengths, traj.limits, model)
     assert problems and "exceeds limit" in problems[0]
@@ -366,21 +365,21 @@ def test_retiming_path(monkeypatch):
     rng = np.random.default_rng(19)
     waypoints = random_inside(model, rng, 3)
     calls = []
-    real = traj_mod.rate_violations
+    real = plan_module.rate_violations
 
     def flaky(*args):
         calls.append(1)
         return ["pretend violation"] if len(calls) <= 2 else real(*args)
 
-    base = plan_trajectory(model, waypoints, kind="lengths", pass_through=True)
-    monkeypatch.setattr(traj_mod, "rate_violations", flaky)
-    traj = plan_trajectory(model, waypoints, kind="lengths", pass_through=True)
+    base = plan_trajectory(model, by_lengths(model, waypoints), pass_through=True)
+    monkeypatch.setattr(plan_module, "rate_violations", flaky)
+    traj = plan_trajectory(model, by_lengths(model, waypoints), pass_through=True)
     assert traj.retime_factor == pytest.approx(0.97**2)
     assert traj.duration > base.duration
     assert_valid(model, traj, waypoints[0], waypoints[-1])
-    monkeypatch.setattr(traj_mod, "rate_violations", lambda *args: ["always"])
+    monkeypatch.setattr(plan_module, "rate_violations", lambda *args: ["always"])
     with pytest.raises(TrajectoryError, match="always") as info:
-        plan_trajectory(model, waypoints, kind="lengths")
+        plan_trajectory(model, by_lengths(model, waypoints))
     assert info.value.status == "rates"
 
 
@@ -395,13 +394,11 @@ def test_preemption_continues_smoothly(name):
     rng = np.random.default_rng(20)
     for _ in range(5):
         a, b, c = random_inside(model, rng, 3)
-        first = plan_trajectory(model, [a, b], kind="lengths")
+        first = plan_trajectory(model, by_lengths(model, [a, b]))
         k = int(rng.integers(1, first.n_samples - 1))
         v = first.section_velocity[k]
         acc = first.section_acceleration[k]
-        second = plan_trajectory(
-            model, [first.section_lengths[k], c], kind="lengths", start_velocity=v, start_acceleration=acc
-        )
+        second = plan_trajectory(model, by_lengths(model, [c]), start=MotionState(first.section_lengths[k], v, acc))
         assert_valid(model, second, first.section_lengths[k], c)
         np.testing.assert_array_equal(second.section_velocity[0], v)
         np.testing.assert_array_equal(second.section_acceleration[0], acc)
@@ -433,7 +430,7 @@ def test_moving_starts_either_stay_in_limits_or_report(caplog):
             v = amap.section_rates(rng.uniform(-1, 1, a.shape) * limits.velocity)
             acc = amap.section_rates(rng.uniform(-0.5, 0.5, a.shape) * limits.acceleration)
             try:
-                traj = plan_trajectory(model, [a, c], kind="lengths", start_velocity=v, start_acceleration=acc)
+                traj = plan_trajectory(model, by_lengths(model, [c]), start=MotionState(a, v, acc))
             except TrajectoryError as exc:
                 assert exc.status == "limits"
                 assert "too fast to stop" in str(exc)
@@ -452,15 +449,13 @@ def test_moving_start_with_a_single_waypoint_returns_to_it():
     model = planner.load_model("paper-section")
     rng = np.random.default_rng(22)
     a, b = random_inside(model, rng, 2)
-    first = plan_trajectory(model, [a, b], kind="lengths")
+    first = plan_trajectory(model, by_lengths(model, [a, b]))
     k = first.n_samples // 3
     here = first.section_lengths[k]
     traj = plan_trajectory(
         model,
-        [here],
-        kind="lengths",
-        start_velocity=first.section_velocity[k],
-        start_acceleration=first.section_acceleration[k],
+        by_lengths(model, [here]),
+        start=MotionState(here, first.section_velocity[k], first.section_acceleration[k]),
     )
     assert traj.duration > 0
     assert_valid(model, traj, here, here)
@@ -471,66 +466,16 @@ def test_moving_start_with_a_single_waypoint_returns_to_it():
 # ---------------------------------------------------------------------------
 
 
-def rz(angle):
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def ry(angle):
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-def arc_frame(s, kappa, phi, u):
-    """Frame (R, p) at arc length u of a section (s, kappa, phi), in its base frame."""
-    rot = rz(phi) @ ry(-kappa * u) @ rz(-phi)
-    if kappa * u < 1e-12:
-        pos = np.array([0.0, 0.0, u])
-    else:
-        pos = np.array(
-            [
-                math.cos(phi) * (math.cos(kappa * u) - 1) / kappa,
-                math.sin(phi) * (math.cos(kappa * u) - 1) / kappa,
-                math.sin(kappa * u) / kappa,
-            ]
-        )
-    return rot, pos
-
-
-def geometric_cable_lengths(model, config):
-    """Cable lengths (n, N) from straight chords between guide-disc holes along the backbone."""
-    n, N = model.n_sections, model.n_cables
-    out = np.zeros((n, N))
-    for k in range(n):
-        for i, psi in enumerate(model.sections[k].psi):
-            rot, pos = np.eye(3), np.zeros(3)
-            holes = []
-            for j in range(k + 1):
-                sec = model.sections[j]
-                s, kappa, phi = config[j]
-                hole = sec.radius * np.array([math.cos(psi), math.sin(psi), 0.0])
-                for m in range(sec.guides + 1):
-                    r_u, p_u = arc_frame(s, kappa, phi, s * m / sec.guides)
-                    holes.append(pos + rot @ (p_u + r_u @ hole))
-                r_s, p_s = arc_frame(s, kappa, phi, s)
-                pos = pos + rot @ p_s
-                rot = rot @ r_s
-                pos = pos + rot @ np.array([0.0, 0.0, sec.connector])
-            holes = np.array(holes)
-            out[k, i] = np.sum(np.linalg.norm(np.diff(holes, axis=0), axis=1))
-    return out
-
-
 @pytest.mark.parametrize("name", TENDON_MODELS)
 def test_cable_setpoints_equal_geometric_paths(name):
     model = planner.load_model(name)
     assert len({s.radius for s in model.sections}) == 1  # connector chords are axial only then
     rng = np.random.default_rng(30)
     waypoints = random_inside(model, rng, 3)
-    traj = plan_trajectory(model, waypoints, kind="lengths", pass_through=True)
+    traj = plan_trajectory(model, by_lengths(model, waypoints), pass_through=True)
     for k in np.linspace(0, traj.n_samples - 1, 15).round().astype(int):
         np.testing.assert_allclose(
-            traj.cable_lengths[k], geometric_cable_lengths(model, traj.config[k]), rtol=0, atol=1e-12
+            traj.cable_lengths[k], geometric_cable_lengths(model, traj.config[k])[0], rtol=0, atol=1e-12
         )
 
 
@@ -545,26 +490,36 @@ def test_bad_input_raises_invalid_input_error():
     b = a.copy()
     b[:, 1] = 1.0
     lengths = np.stack([planner.lengths_from_config(s, a[j]) for j, s in enumerate(model.sections)])
+    waypoint_cases = [
+        (lambda: by_configs(model, np.zeros((2, 3, 4))), "waypoints"),
+        (lambda: by_configs(model, [[a[0]]]), "waypoints"),
+        (lambda: by_configs(model, [a, np.full_like(a, np.nan)]), "finite"),
+        (lambda: by_configs(model, [a, b * [10, 1, 1]]), r"waypoints\[1\]: outside"),
+        (lambda: by_lengths(model, [lengths, lengths * 2]), "outside"),
+        (lambda: by_lengths(model, np.zeros((3, 3))), "> 0"),
+    ]
+    for make, pattern in waypoint_cases:
+        with pytest.raises(InvalidInputError, match=pattern):
+            make()
+    wp = by_configs(model, [a, b])
+    zero = np.zeros((3, 3))
     cases = [
-        (dict(waypoints=np.zeros((2, 3, 4))), "waypoints"),
-        (dict(waypoints=[[a[0]]]), "waypoints"),
-        (dict(waypoints=[a, np.full_like(a, np.nan)]), "finite"),
-        (dict(waypoints=[a, b * [10, 1, 1]]), r"waypoints\[1\]: outside"),
-        (dict(waypoints=[a, b], kind="angles"), "kind"),
-        (dict(waypoints=[a, b], rate_hz=0.0), "rate_hz"),
-        (dict(waypoints=[a, b], rate_hz=True), "rate_hz"),
-        (dict(waypoints=[a, b], dwell=[0.1]), "dwell"),
-        (dict(waypoints=[a, b], dwell=[0.0, -1.0]), "dwell"),
-        (dict(waypoints=[a, b], start=a[:2]), "start"),
-        (dict(waypoints=[a, b], start_velocity=np.full((3, 3), 0.5)), "start_velocity"),
-        (dict(waypoints=[a, b], start_velocity=np.zeros((3, 2))), "start_velocity"),
-        (dict(waypoints=[a, b], start_acceleration=np.full((3, 3), 10.0)), "start_acceleration"),
-        (dict(waypoints=[a, b], limits="fast"), "limits"),
-        (dict(waypoints=[lengths, lengths * 2], kind="lengths"), "outside"),
+        (dict(rate_hz=0.0), "rate_hz"),
+        (dict(rate_hz=True), "rate_hz"),
+        (dict(dwell=[0.1]), "dwell"),
+        (dict(dwell=[0.0, -1.0]), "dwell"),
+        (dict(start=a), "start: expected a planner.MotionState"),
+        (dict(start=MotionState.at_rest(lengths[:2])), "start"),
+        (dict(start=MotionState(lengths, np.full((3, 3), 0.5), zero)), "start.section_velocity"),
+        (dict(start=MotionState(lengths, zero, np.full((3, 3), 10.0))), "start.section_acceleration"),
+        (dict(limits="fast"), "limits"),
+        (dict(pass_through=1), "pass_through"),
     ]
     for kwargs, pattern in cases:
         with pytest.raises(InvalidInputError, match=pattern):
-            plan_trajectory(model, **kwargs)
+            plan_trajectory(model, wp, **kwargs)
+    with pytest.raises(InvalidInputError, match=r"start\.section_velocity"):
+        MotionState(lengths, np.zeros((3, 2)), zero)
     # accelerating at the velocity limit: cannot be continued with finite jerk
     v = np.zeros((3, 3))
     v[0, 0] = 0.0499
@@ -572,11 +527,30 @@ def test_bad_input_raises_invalid_input_error():
     acc[0, 0] = 0.2
     amap = actuator_map(model)
     with pytest.raises(InvalidInputError, match="velocity reaches"):
-        plan_trajectory(model, [a, b], start_velocity=amap.section_rates(v), start_acceleration=amap.section_rates(acc))
+        plan_trajectory(model, wp, start=MotionState(lengths, amap.section_rates(v), amap.section_rates(acc)))
     with pytest.raises(InvalidInputError, match=r"limits\.velocity"):
         MotionLimits(velocity=-1.0, acceleration=1.0, jerk=1.0)
-    with pytest.raises(InvalidInputError, match="model"):
-        plan_trajectory("tendon-3s", [a, b])
+    with pytest.raises(InvalidInputError, match="robot"):
+        plan_trajectory("tendon-3s", wp)
+    with pytest.raises(InvalidInputError, match="built for robot 'tendon-3s', not 'air-octor'"):
+        plan_trajectory(planner.load_model("air-octor"), wp)
+
+
+def test_bare_arrays_are_never_read_as_waypoints():
+    """Three cables per section: lengths and configurations have the same shape; nothing is guessed."""
+    model = planner.load_model("air-octor")
+    lengths = random_inside(model, np.random.default_rng(42), 2)
+    assert lengths.shape[1:] == (model.n_sections, 3)  # the shape a configuration has too
+    for bare in (lengths, lengths.tolist(), model.straight_config()):
+        with pytest.raises(InvalidInputError, match=r"Waypoints\.from_configs.*Waypoints\.from_section_lengths"):
+            plan_trajectory(model, bare)
+    # said what they are, they mean what they are
+    traj = plan_trajectory(model, by_lengths(model, lengths))
+    np.testing.assert_array_equal(traj.section_lengths[-1], lengths[-1])
+    # the same numbers read as (s, kappa, phi) are a feasible shape too, with its tip somewhere else entirely:
+    # exactly the silent wrong result that typed waypoints rule out
+    misread = plan_trajectory(model, by_configs(model, lengths))
+    assert np.linalg.norm(misread.tip_position[-1] - traj.tip_position[-1]) > 0.05
 
 
 def test_four_cable_lengths_must_be_arcs():
@@ -586,23 +560,17 @@ def test_four_cable_lengths_must_be_arcs():
     bad = b.copy()
     bad[0] += [1e-4, -1e-4, 1e-4, -1e-4]  # l1 + l3 != l2 + l4
     with pytest.raises(InvalidInputError, match=r"waypoints\[1\]: .*constant-curvature arc"):
-        plan_trajectory(model, [a, bad], kind="lengths")
-    with pytest.raises(InvalidInputError, match="start_velocity"):
-        plan_trajectory(model, [a, b], kind="lengths", start_velocity=np.full((2, 4), 1e-3) * [1, -1, 1, -1])
+        by_lengths(model, [a, bad])
+    with pytest.raises(InvalidInputError, match=r"start\.section_velocity"):
+        plan_trajectory(
+            model,
+            by_lengths(model, [b]),
+            start=MotionState(a, np.full((2, 4), 1e-3) * [1, -1, 1, -1], np.zeros((2, 4))),
+        )
     # pass-through legs that would leave the arcs fall back to rest points
     chain = random_inside(model, rng, 4)
-    traj = plan_trajectory(model, chain, kind="lengths", pass_through=True)
+    traj = plan_trajectory(model, by_lengths(model, chain), pass_through=True)
     assert_valid(model, traj, chain[0], chain[-1])
-
-
-def test_kind_resolution_for_four_cables():
-    model = planner.load_model("tendon-4c")
-    rng = np.random.default_rng(40)
-    lengths = random_inside(model, rng, 2)
-    traj = plan_trajectory(model, lengths)  # (W, n, 4): unambiguous lengths
-    np.testing.assert_array_equal(traj.section_lengths[-1], lengths[-1])
-    with pytest.raises(InvalidInputError, match="trailing shape"):
-        plan_trajectory(model, lengths, kind="config")
 
 
 # ---------------------------------------------------------------------------
@@ -613,7 +581,7 @@ def test_kind_resolution_for_four_cables():
 def test_csv_round_trip(tmp_path, model):
     rng = np.random.default_rng(50)
     waypoints = random_inside(model, rng, 3)
-    traj = plan_trajectory(model, waypoints, kind="lengths", rate_hz=200)
+    traj = plan_trajectory(model, by_lengths(model, waypoints), rate_hz=200)
     path = write_csv(tmp_path / "traj.csv", model, traj)
     header = path.read_text().splitlines()[0].split(",")
     assert header == csv_columns(model)
@@ -634,7 +602,7 @@ def test_csv_round_trip(tmp_path, model):
 def test_npz_holds_every_array(tmp_path):
     model = planner.load_model("air-octor")
     rng = np.random.default_rng(51)
-    traj = plan_trajectory(model, random_inside(model, rng, 2), kind="lengths")
+    traj = plan_trajectory(model, by_lengths(model, random_inside(model, rng, 2)))
     path = write_npz(tmp_path / "traj.npz", model, traj)
     with np.load(path) as data:
         np.testing.assert_array_equal(data["cable_lengths"], traj.cable_lengths)
@@ -677,10 +645,10 @@ def test_load_goals(tmp_path):
     path.write_text(GOALS)
     goals = load_goals(path)
     assert goals.model == "tendon-3s"
-    assert [g.name for g in goals.goals] == ["a", "goal 2"]
-    assert goals.goals[0] == Goal(position=(-0.10, 0.13, 0.60), dwell=0.1, name="a")
+    assert [g.label(i) for i, g in enumerate(goals.goals)] == ["a", "goal 2"]
+    assert goals.goals[0] == Goal(planner.TipGoal((-0.10, 0.13, 0.60)), dwell=0.1, name="a")
     path.write_text("[[goals]]\nposition = [0, 0, 1]\ndirection = [0, 0, 2]\n")
-    assert load_goals(path).goals[0].direction == (0.0, 0.0, 1.0)
+    assert load_goals(path).goals[0].target.direction == (0.0, 0.0, 1.0)
 
 
 @pytest.mark.parametrize(
@@ -709,11 +677,12 @@ def test_bad_goals_files_name_file_and_field(tmp_path, text, field):
     assert str(path) in str(info.value)
 
 
-def test_plan_goals_wrong_model(tmp_path):
+def test_goals_for_another_model_are_refused(tmp_path):
     path = tmp_path / "goals.toml"
     path.write_text(GOALS)
     with pytest.raises(InvalidInputError, match="not 'air-octor'"):
-        plan_goals(planner.load_model("air-octor"), load_goals(path))
+        load_goals(path).goals_for(planner.load_robot("air-octor"))
+    assert len(load_goals(path).goals_for(planner.load_robot("tendon-3s"))) == 2
 
 
 def test_cli_trajectory_writes_csv_and_png(tmp_path, capsys):
@@ -771,8 +740,8 @@ def test_shipped_examples_are_reachable(name):
     from pathlib import Path
 
     path = Path(__file__).resolve().parent.parent / "examples" / f"{name}-goals.toml"
-    model = planner.load_model(name)
-    plan = plan_goals(model, load_goals(path), rate_hz=100)
+    model = planner.load_robot(name)
+    plan = planner.plan_motion(model, None, load_goals(path).goals_for(model), rate_hz=100)
     assert plan.status == "solved", plan.message
     assert limit_violations(model, plan.trajectory.cable_lengths) == []
 
@@ -780,3 +749,17 @@ def test_shipped_examples_are_reachable(name):
 def test_ruckig_is_the_community_edition():
     """The design relies on chaining segments: intermediate waypoints are not available."""
     assert ruckig.Ruckig(3).max_number_of_waypoints == 0
+
+
+def test_ruckig_is_the_pinned_minor_version():
+    """The vectorised sampler reads Ruckig's internal profile layout (profiles[0][d].brake, .t, .p, ...):
+    the dependency is pinned to the minor version it was checked against, and this fails loudly when a
+    different one is installed (then rerun test_profile_evaluation_matches_ruckig_at_time and re-pin)."""
+    from importlib.metadata import version
+
+    major, minor = (int(x) for x in version("ruckig").split(".")[:2])
+    assert (major, minor) == (0, 19), f"ruckig {version('ruckig')} installed; the profile layout is checked for 0.19"
+    prof = solve_ruckig(*(np.zeros(2),) * 3, np.ones(2), *(np.zeros(2),) * 2, *(np.ones(2),) * 3).profiles[0][0]
+    for name in ("t", "p", "v", "a", "j"):
+        assert len(getattr(prof, name)) in (7, 8), name
+    assert hasattr(prof.brake, "duration") and len(prof.brake.t) == 2

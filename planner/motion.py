@@ -1,0 +1,287 @@
+"""The motion API: from a start state through goals to one checked trajectory.
+
+:class:`MotionPlanner` is what every user of the planner calls -- the zenoh
+service for each request, offline generation from a goals file, the command
+line and the demo -- so they share one policy:
+
+1. the start is a :class:`planner.MotionState` (at rest, moving, or projected
+   from measured cable lengths with :func:`start_from_measured`);
+2. each goal is reach-planned from the previous solution (the first from the
+   start), and planning stops at the first goal that is not solved;
+3. one jerk-limited trajectory runs from the start through every solved goal
+   (rest-to-rest, or passing through with ``pass_through``), holding each
+   goal's dwell; with ``allow_partial`` it runs through the goals solved before
+   the first failure, otherwise there is no trajectory unless every goal is
+   solved.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.errors import InvalidInputError, check_array, check_bool, check_number
+from planner.feasibility import limit_report
+from planner.goals import Goal
+from planner.reach import ReachPlanner, ReachResult, ReachStatus, TipGoal
+from planner.robot import Robot, as_robot
+from planner.tangle import tangle, untangle
+from planner.trajectory import (
+    MotionLimits,
+    MotionState,
+    Trajectory,
+    TrajectoryError,
+    TrajectoryStatus,
+    Waypoints,
+    plan_trajectory,
+)
+
+log = logging.getLogger("planner.motion")
+
+
+@dataclass(frozen=True, eq=False)
+class MotionPlan:
+    """Outcome of :meth:`MotionPlanner.plan`.
+
+    Attributes
+    ----------
+    status : ReachStatus
+        ``"solved"``: every goal reached and the trajectory planned; otherwise the
+        reach status of the first goal that was not solved (``"unreachable"`` or
+        ``"failed"``), or ``"failed"`` when the trajectory could not be generated.
+    trajectory : Trajectory or None
+        From the start through every solved goal (see the module docstring).
+    reaches : tuple of ReachResult
+        One per goal attempted, in order.
+    reached : int
+        Number of goals the trajectory covers (0 without one).
+    message : str
+        Human-readable summary naming any goal that was not reached.
+    start : MotionState
+        Where the plan starts.
+    trajectory_status : TrajectoryStatus or None
+        Why the trajectory failed, when it did.
+    """
+
+    status: ReachStatus
+    trajectory: Trajectory | None
+    reaches: tuple[ReachResult, ...]
+    reached: int
+    message: str
+    start: MotionState
+    trajectory_status: TrajectoryStatus | None = None
+
+
+class MotionPlanner:
+    """Plans motions for one robot; build once (it owns a :class:`planner.ReachPlanner`), plan often.
+
+    Parameters
+    ----------
+    robot : Robot or RobotModel
+    rate_hz : float
+        Sample rate of the trajectories (Hz).
+    limits : MotionLimits, optional
+        Actuator limits (may only tighten the robot's).
+    reach : ReachPlanner, optional
+        The reach planner to use (default: a new one with ``reach_options``).
+    **reach_options
+        Options of the new reach planner (:class:`planner.ReachOptions`).
+    """
+
+    def __init__(
+        self,
+        robot,
+        *,
+        rate_hz: float = 500.0,
+        limits: MotionLimits | None = None,
+        reach: ReachPlanner | None = None,
+        **reach_options,
+    ):
+        self.robot = as_robot(robot)
+        self.rate_hz = check_number(rate_hz, "rate_hz", low=0.0, high=1e6, unit="Hz")
+        if limits is not None and not isinstance(limits, MotionLimits):
+            raise InvalidInputError(f"limits: expected a MotionLimits, got {type(limits).__name__}")
+        self.limits = limits
+        if reach is not None and reach_options:
+            raise InvalidInputError("reach: give a ReachPlanner or reach options, not both")
+        if reach is not None and reach.robot.name != self.robot.name:
+            raise InvalidInputError(f"reach: the planner is for {reach.robot.name!r}, not {self.robot.name!r}")
+        self.reach = reach if reach is not None else ReachPlanner(self.robot, **reach_options)
+
+    def plan(
+        self,
+        start: MotionState | None,
+        goals: Sequence[Goal | TipGoal],
+        *,
+        pass_through: bool = False,
+        allow_partial: bool = False,
+        reach_only: bool = False,
+        on_goal: Callable[[int, ReachResult], None] | None = None,
+    ) -> MotionPlan:
+        """Reach-plan every goal in turn, then one trajectory from ``start`` through all of them.
+
+        Parameters
+        ----------
+        start : MotionState or None
+            Where the motion starts; ``None``: at rest in the robot's straight
+            mid-length pose.
+        goals : sequence of Goal or TipGoal
+            In order; a bare :class:`TipGoal` is a goal without dwell.
+        pass_through : bool
+            Pass intermediate goals without stopping (see :func:`planner.plan_trajectory`).
+        allow_partial : bool
+            When a goal is not solved, still plan through the goals before it.
+        reach_only : bool
+            Solve the goals but plan no trajectory (``trajectory`` is None): a plan-only
+            request that will not be executed.
+        on_goal : callable, optional
+            Called as ``on_goal(index, reach_result)`` after every reach solve (progress).
+
+        Returns
+        -------
+        MotionPlan
+
+        Raises
+        ------
+        InvalidInputError
+            Bad input (a start outside the limits, no goals, ...).
+        """
+        robot = self.robot
+        start = MotionState.at_rest(robot.straight_lengths) if start is None else start
+        if not isinstance(start, MotionState):
+            raise InvalidInputError(f"start: expected a planner.MotionState or None, got {type(start).__name__}")
+        goals = tuple(g if isinstance(g, Goal) else Goal(g) for g in goals)
+        if not goals:
+            raise InvalidInputError("goals: need at least one goal")
+        pass_through = check_bool(pass_through, "pass_through")
+        allow_partial = check_bool(allow_partial, "allow_partial")
+        reach_only = check_bool(reach_only, "reach_only")
+        reaches: list[ReachResult] = []
+        solved_lengths = []
+        failure = None
+        previous = {"start_lengths": np.array(start.section_lengths)}
+        for i, goal in enumerate(goals):
+            result = self.reach.solve(goal.target, **previous)
+            reaches.append(result)
+            if on_goal is not None:
+                on_goal(i, result)
+            if result.status != ReachStatus.SOLVED:
+                failure = (i, goal, result)
+                break
+            log.info("%s solved: tip error %.3g m", goal.label(i), result.position_error)
+            solved_lengths.append(np.asarray(result.section_lengths))
+            previous = {"start": np.asarray(result.config)}
+        reached = len(solved_lengths)
+        if failure is not None:
+            i, goal, result = failure
+            status = result.status
+            message = (
+                f"{goal.label(i)} (goals[{i}], position {list(goal.target.position)} m) is {status}: "
+                f"{result.message}; {reached} of {len(goals)} goals reached"
+            )
+            if not allow_partial or reached == 0:
+                return MotionPlan(status, None, tuple(reaches), 0, message, start)
+        else:
+            status = ReachStatus.SOLVED
+            message = f"all {len(goals)} goals reached" if len(goals) > 1 else reaches[0].message
+        if reach_only:
+            return MotionPlan(status, None, tuple(reaches), reached, message, start)
+        try:
+            traj = plan_trajectory(
+                robot,
+                Waypoints.from_section_lengths(robot, np.stack(solved_lengths)),
+                start=start,
+                dwell=np.array([g.dwell for g in goals[:reached]]),
+                rate_hz=self.rate_hz,
+                limits=self.limits,
+                pass_through=pass_through,
+            )
+        except TrajectoryError as exc:
+            return MotionPlan(
+                ReachStatus.FAILED,
+                None,
+                tuple(reaches),
+                0,
+                f"no trajectory to the solution ({exc.status}): {exc}",
+                start,
+                exc.status,
+            )
+        return MotionPlan(status, traj, tuple(reaches), reached, message, start)
+
+
+def plan_motion(robot, start: MotionState | None, goals: Sequence[Goal | TipGoal], **options) -> MotionPlan:
+    """One-shot convenience: ``MotionPlanner(robot, ...).plan(start, goals, ...)``.
+
+    ``options`` are split between the planner (``rate_hz``, ``limits``, reach
+    options) and :meth:`MotionPlanner.plan` (``pass_through``, ``allow_partial``,
+    ``on_goal``). The reach NLP is not compiled to C unless ``jit=True`` is given
+    (compilation pays off only over many solves).
+    """
+    plan_keys = ("pass_through", "allow_partial", "reach_only", "on_goal")
+    plan_options = {k: options.pop(k) for k in plan_keys if k in options}
+    options.setdefault("jit", False)
+    return MotionPlanner(robot, **options).plan(start, goals, **plan_options)
+
+
+def start_from_measured(robot, cable_lengths) -> MotionState:
+    """A rest state from measured tangled cable lengths, projected into the limits.
+
+    Untangles the measurement, clips every section length into its box and, with
+    more than three cables, projects each section onto the nearest arc. Measured
+    noise of a controller holding a limit is thereby absorbed; a measurement that
+    is still outside a limit after that (an actuator beyond its travel) is refused.
+
+    Parameters
+    ----------
+    robot : Robot or RobotModel
+    cable_lengths : array_like, shape (n_sections, N)
+        Measured tangled lengths (m).
+
+    Returns
+    -------
+    MotionState
+        At rest at the projected lengths.
+
+    Raises
+    ------
+    InvalidInputError
+        If the lengths do not untangle, or the projected shape breaks a limit.
+    """
+    robot = as_robot(robot)
+    measured = check_array(cable_lengths, "cable_lengths", last_dims=(robot.n_sections, robot.n_cables))
+    lengths = untangle(robot, measured)
+    lengths = np.clip(lengths, robot.length_min[:, None], robot.length_max[:, None])
+    lengths = robot.actuators.project(lengths)
+    report = limit_report(robot, lengths, tangle(robot, lengths))
+    if not report.ok:
+        raise InvalidInputError(
+            f"measured state: outside the limits after projection: {'; '.join(report.messages(robot))}"
+        )
+    return MotionState.at_rest(lengths)
+
+
+def choose_start(robot: Robot, commanded: MotionState, measured_cables=None) -> tuple[MotionState, str]:
+    """Where the next plan starts when the robot is not executing: the measured state, else the commanded one.
+
+    Parameters
+    ----------
+    robot : Robot
+    commanded : MotionState
+        The last commanded state (at rest when idle).
+    measured_cables : ndarray, shape (n_sections, N), optional
+        The controller's latest measured cable lengths, if fresh enough to use.
+
+    Returns
+    -------
+    start : MotionState
+    source : {"measured", "commanded"}
+    """
+    if measured_cables is not None:
+        try:
+            return start_from_measured(robot, measured_cables), "measured"
+        except InvalidInputError as exc:
+            log.warning("measured state not usable (%s); starting from the commanded state", exc)
+    return commanded, "commanded"

@@ -1,0 +1,59 @@
+"""Composable CasADi/IPOPT shape NLPs over ``(s, kx, ky)`` per section.
+
+Build the symbolic robot once (:func:`shape_variables`), add the constraint
+blocks the problem needs (:func:`length_box`, :func:`actuator_travel`,
+:func:`bend_limit`, or all three with :func:`limits`), write an objective from
+the pose expressions and costs (:func:`tip_pose`, :func:`tip_error_cost`,
+:func:`least_motion_cost`), and solve it with :class:`ShapeSolver`::
+
+    v = shape_variables(robot)
+    p = casadi.SX.sym("p", 3)
+    pos, tangent = tip_pose(v)
+    problem = ShapeProblem(v, p, casadi.sumsqr(pos - p), limits(v, margin=1e-9))
+    outcome = ShapeSolver(problem, ipopt_options()).solve(v.to_z(robot.straight_config), [0.1, 0.0, 0.7])
+    config = v.to_config(outcome.z)
+
+The reach planner (:mod:`planner.reach`) is assembled this way.
+"""
+
+from planner.nlp._solver import (
+    CONVERGED,
+    POLISH_OPTIONS,
+    ShapeProblem,
+    ShapeSolver,
+    SolveOutcome,
+    find_compiler,
+    ipopt_options,
+)
+from planner.nlp._terms import (
+    Constraints,
+    actuator_travel,
+    bend_limit,
+    least_motion_cost,
+    length_box,
+    limits,
+    tip_error_cost,
+    tip_pose,
+)
+from planner.nlp._variables import ShapeVariables, canonical_config, shape_variables
+
+__all__ = [
+    "CONVERGED",
+    "POLISH_OPTIONS",
+    "Constraints",
+    "ShapeProblem",
+    "ShapeSolver",
+    "ShapeVariables",
+    "SolveOutcome",
+    "actuator_travel",
+    "bend_limit",
+    "canonical_config",
+    "find_compiler",
+    "ipopt_options",
+    "least_motion_cost",
+    "length_box",
+    "limits",
+    "shape_variables",
+    "tip_error_cost",
+    "tip_pose",
+]

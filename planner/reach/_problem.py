@@ -1,0 +1,37 @@
+"""The reach NLP, assembled from the composable terms of :mod:`planner.nlp`.
+
+Objective, scaled: ``|p - p_goal|^2 / L^2`` (L: the robot's reach) plus
+``w |t - t_goal|^2`` when a direction is given, plus ``eps`` times the mean
+squared change of every section length from the start (each divided by its
+length range): among redundant solutions the one with the least actuator motion
+wins. Constraints: every limit of the robot (:func:`planner.nlp.limits`).
+Parameters: goal position (3), goal direction (3), direction weight (1), start
+section lengths (n N); the NLP is built once per planner and reused.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from planner.nlp import ShapeProblem, least_motion_cost, limits, shape_variables, tip_error_cost
+from planner.reach._types import ReachOptions, TipGoal
+from planner.robot import Robot
+
+
+def reach_problem(robot: Robot, options: ReachOptions) -> ShapeProblem:
+    """The reach NLP of ``robot`` (goal and start are parameters, see :func:`reach_parameters`)."""
+    v = shape_variables(robot)
+    p = ca.SX.sym("p", 7 + robot.n_sections * robot.n_cables)
+    goal_position, goal_direction, weight, start_lengths = p[0:3], p[3:6], p[6], p[7:]
+    objective = tip_error_cost(v, goal_position, goal_direction, weight) + options.regularization * least_motion_cost(
+        v, start_lengths
+    )
+    return ShapeProblem(v, p, objective, limits(v, options.margin))
+
+
+def reach_parameters(goal: TipGoal, start_lengths: np.ndarray) -> np.ndarray:
+    """The parameter vector of :func:`reach_problem` for a goal and the start's section lengths (n, N)."""
+    direction = (0.0, 0.0, 1.0) if goal.direction is None else goal.direction
+    weight = 0.0 if goal.direction is None else goal.direction_weight
+    return np.concatenate([goal.position, direction, [weight], np.asarray(start_lengths, dtype=float).ravel()])

@@ -1,0 +1,136 @@
+"""Initial guesses of the reach planner: the start, then a seed table and a whole-trunk arc.
+
+The first solve starts from the start configuration. If it does not reach the
+goal, up to ``max_seeds`` more are tried: poses of a table of feasible
+configurations sampled once per planner (lengths uniform in each section's box,
+fixed seed) whose tips (and tangents) lie nearest the goal, and, second, a
+"whole trunk" arc bent towards the goal's azimuth (the tip moves towards
+``-(cos phi, sin phi)`` when a section bends in direction ``phi``). Seeds within
+``spread`` of a seed already tried, or of a point a solve ended at, are skipped:
+they lead back into a basin already explored.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.kinematics import tip_transform
+from planner.nlp import ShapeVariables
+from planner.reach._types import TipGoal
+from planner.sampling import random_feasible_configs
+
+TABLE_SEED = 20060101
+POOL_SIZE = 64
+
+
+@dataclass(frozen=True, eq=False)
+class SeedTable:
+    """Feasible poses in solver coordinates with their tip positions and tangents.
+
+    Attributes
+    ----------
+    z : ndarray, shape (M, 3 n)
+    tip, tangent : ndarray, shape (M, 3)
+    """
+
+    z: np.ndarray
+    tip: np.ndarray
+    tangent: np.ndarray
+
+    @classmethod
+    def sample(cls, v: ShapeVariables, size: int) -> SeedTable:
+        """``size`` feasible poses drawn with a fixed seed (reproducible plans)."""
+        n = v.robot.n_sections
+        if size == 0:
+            return cls(np.empty((0, 3 * n)), np.empty((0, 3)), np.empty((0, 3)))
+        config = random_feasible_configs(v.robot, size, np.random.default_rng(TABLE_SEED), max_rounds=50)
+        T = tip_transform(v.robot, config)
+        z = np.stack([v.to_z(c) for c in config])
+        return cls(z, T[:, :3, 3], T[:, :3, 2])
+
+    def nearest(self, goal: TipGoal, count: int, reach: float) -> list[np.ndarray]:
+        """The ``count`` poses whose tip pose is nearest the goal, nearest first."""
+        if not len(self.z) or count == 0:
+            return []
+        d = np.sum((self.tip - np.asarray(goal.position)) ** 2, axis=1) / reach**2
+        if goal.direction is not None:
+            d = d + goal.direction_weight * np.sum((self.tangent - np.asarray(goal.direction)) ** 2, axis=1)
+        count = min(count, len(d))
+        idx = np.argpartition(d, count - 1)[:count]
+        idx = idx[np.argsort(d[idx])]
+        return [self.z[i] for i in idx]
+
+
+def arc_seed(v: ShapeVariables, goal: TipGoal) -> np.ndarray | None:
+    """Every section on one circle through the base, tangent to z, through the goal (None on the axis)."""
+    x, y, zg = goal.position
+    r = math.hypot(x, y)
+    if r < 1e-9 * v.robot.reach:
+        return None
+    kappa = 2.0 * r / (r * r + zg * zg)
+    theta = math.atan2(2.0 * r * zg, zg * zg - r * r) % (2 * math.pi)
+    phi = math.atan2(-y, -x)
+    connectors = sum(sec.connector for sec in v.robot.sections)
+    total = max(theta / kappa - connectors, 1e-9)
+    mids = v.s_low + 0.5 * v.s_range
+    s = np.clip(mids * total / mids.sum(), v.s_low, v.s_low + v.s_range)
+    k = np.minimum(kappa, 0.9 * v.k_scale)
+    config = np.stack([s, k, np.full_like(s, phi)], axis=-1)
+    return v.to_z(config)
+
+
+class Seeds:
+    """The start, then fallbacks that explore new ground (see the module docstring).
+
+    Fallbacks come from a pool -- the seed-table poses nearest the goal, with the
+    whole-trunk arc second -- taken in that order, skipping any within ``spread``
+    (solver coordinates) of a seed already tried or of a point a solve ended at.
+    When the pool runs dry the spread is halved.
+    """
+
+    def __init__(
+        self, v: ShapeVariables, table: SeedTable, goal: TipGoal, start_z: np.ndarray, max_seeds: int, spread: float
+    ):
+        self._v = v
+        self._table = table
+        self._goal = goal
+        self._first: np.ndarray | None = start_z
+        self._left = max_seeds
+        self._spread = spread
+        self._visited: list[np.ndarray] = []
+        self._pool: list[np.ndarray] | None = None  # built on first use: most solves need no fallback
+
+    def _fill_pool(self) -> list[np.ndarray]:
+        pool = self._table.nearest(self._goal, POOL_SIZE, self._v.robot.reach)
+        arc = arc_seed(self._v, self._goal)
+        if arc is not None:
+            pool.insert(min(1, len(pool)), arc)
+        return pool
+
+    def visit(self, z: np.ndarray) -> None:
+        """Record a point a solve ended at."""
+        self._visited.append(np.asarray(z, dtype=float))
+
+    def next(self) -> np.ndarray | None:
+        """The next initial guess, or ``None`` when the seeds are used up."""
+        if self._first is not None:
+            z, self._first = self._first, None
+            self._visited.append(z)
+            return z
+        if self._left <= 0:
+            return None
+        if self._pool is None:
+            self._pool = self._fill_pool()
+        spread = self._spread
+        while spread > 1e-3:
+            for i, z in enumerate(self._pool):
+                if all(np.linalg.norm(z - visited) >= spread for visited in self._visited):
+                    del self._pool[i]
+                    self._visited.append(z)
+                    self._left -= 1
+                    return z
+            spread *= 0.5
+        return None

@@ -1,0 +1,223 @@
+"""Goal, options, status and result of the reach planner."""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.errors import InvalidInputError, check_direction, check_int, check_number, check_vector3
+
+#: Goals farther from the base than this many times the robot's reach are refused as input errors
+#: (almost always millimetres typed into an SI goal, or a goal in another frame).
+FARTHEST_GOAL = 10.0
+
+
+class ReachStatus(enum.StrEnum):
+    """Outcome of a reach solve (compares equal to its string value).
+
+    Attributes
+    ----------
+    SOLVED : "solved"
+        The tip reaches the goal within its tolerances.
+    UNREACHABLE : "unreachable"
+        The solver converged but the goal is out of reach within the limits;
+        the result is the closest feasible configuration found.
+    FAILED : "failed"
+        No solve converged; the result is the best feasible configuration seen
+        (at worst the start).
+    """
+
+    SOLVED = "solved"
+    UNREACHABLE = "unreachable"
+    FAILED = "failed"
+
+
+@dataclass(frozen=True)
+class TipGoal:
+    """Where the tip should go.
+
+    Parameters
+    ----------
+    position : array_like, shape (3,)
+        Tip position in the base frame (m). Stored as a tuple of floats.
+    direction : array_like, shape (3,), optional
+        Wanted tip tangent (backbone direction at the tip) in the base frame;
+        normalised on construction. ``None`` (default): position only.
+    position_tolerance : float
+        Largest acceptable tip position error (m), > 0. Default 1e-4 (0.1 mm).
+    direction_tolerance : float
+        Largest acceptable angle between the tip tangent and ``direction``
+        (rad), > 0. Default 1e-3 (0.057 deg). Ignored without a direction.
+    direction_weight : float
+        Weight of the direction error against the position error, > 0: an
+        angle of ``a`` rad costs as much as a position error of
+        ``sqrt(direction_weight) * a * L`` with ``L`` the robot's longest reach.
+        Default 1.
+
+    Raises
+    ------
+    InvalidInputError
+        On a non-finite or wrongly shaped vector, a zero direction, or a
+        non-positive tolerance or weight.
+    """
+
+    position: tuple[float, float, float]
+    direction: tuple[float, float, float] | None = None
+    position_tolerance: float = 1e-4
+    direction_tolerance: float = 1e-3
+    direction_weight: float = 1.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "position", tuple(float(v) for v in check_vector3(self.position, "position")))
+        if self.direction is not None:
+            object.__setattr__(self, "direction", tuple(float(v) for v in check_direction(self.direction, "direction")))
+        for key, unit in (("position_tolerance", "m"), ("direction_tolerance", "rad"), ("direction_weight", "")):
+            object.__setattr__(self, key, check_number(getattr(self, key), key, low=0.0, unit=unit))
+
+
+def check_goal_range(goal: TipGoal, reach: float) -> None:
+    """Refuse a goal more than :data:`FARTHEST_GOAL` reaches from the base, saying which unit it looks like."""
+    distance = math.hypot(*goal.position)
+    if distance <= FARTHEST_GOAL * reach:
+        return
+    hint = "give a goal in the robot's base frame, in metres"
+    for factor, unit in ((1e3, "millimetres"), (1e2, "centimetres")):
+        if distance / factor <= 2.0 * reach:
+            hint = f"it looks like {unit} ({distance / factor:.4g} m); give the goal in metres"
+            break
+    raise InvalidInputError(
+        f"position: the goal is {distance:.4g} m from the base, {distance / reach:.0f} times the robot's reach "
+        f"({reach:.4g} m); {hint}"
+    )
+
+
+@dataclass(frozen=True)
+class ReachOptions:
+    """Options of :class:`planner.ReachPlanner` (all keyword arguments of its constructor).
+
+    Parameters
+    ----------
+    tol : float
+        IPOPT convergence tolerance on the scaled problem. Default 1e-6, which
+        puts the tip within a few micrometres of a reachable goal (median
+        about 0.1 um); goals on the workspace boundary are polished further.
+    max_iter : int
+        IPOPT iteration limit per seed. Default 100.
+    max_seeds : int
+        Extra seeds tried after the start when it does not reach the goal
+        (0: only the start). Default 6.
+    table_size : int
+        Feasible poses sampled (with a fixed seed) for the seed table. Default 20000.
+    seed_spread : float
+        Fallback seeds closer than this (Euclidean, in the solver's scaled
+        coordinates) to a seed already tried or to a point a solve ended at are
+        skipped. Default 0.5.
+    regularization : float
+        Weight ``eps`` of the least-motion term. Its bias on the tip position is
+        proportional to it and to the distance from the start: well below
+        1 um at the default 1e-6 (1e-4 gave up to 20 um). Default 1e-6.
+    margin : float
+        Every length constraint is tightened by this much (m) so that the
+        returned point is strictly inside the limits. Default 1e-9.
+    jit : bool or None
+        Compile the NLP functions to C: ``True`` always (falls back to the
+        virtual machine with a warning when compilation fails), ``False`` never,
+        ``None`` (default) when a C compiler is found.
+    time_budget : float or None
+        Wall-clock budget per :meth:`ReachPlanner.solve` (s): no new seed is
+        started once it is spent. ``None`` (default): no budget.
+    ipopt_options : mapping or None
+        Extra IPOPT options (expert use), overriding the planner's own; stored
+        as a sorted tuple of ``(name, value)`` pairs.
+    """
+
+    tol: float = 1e-6
+    max_iter: int = 100
+    max_seeds: int = 6
+    table_size: int = 20000
+    seed_spread: float = 0.5
+    regularization: float = 1e-6
+    margin: float = 1e-9
+    jit: bool | None = None
+    time_budget: float | None = None
+    ipopt_options: tuple = ()
+
+    def __post_init__(self):
+        check_number(self.tol, "tol", low=0.0)
+        for key in ("regularization", "margin", "seed_spread"):
+            check_number(getattr(self, key), key, low=0.0, strict=False)
+        check_int(self.max_iter, "max_iter", low=1)
+        check_int(self.max_seeds, "max_seeds", low=0)
+        check_int(self.table_size, "table_size", low=0)
+        if self.jit is not None and not isinstance(self.jit, bool):
+            raise InvalidInputError(f"jit: must be True, False or None, got {self.jit!r}")
+        if self.time_budget is not None:
+            check_number(self.time_budget, "time_budget", low=0.0, unit="s")
+        extra = self.ipopt_options
+        if extra is None:
+            extra = ()
+        elif isinstance(extra, dict):
+            extra = tuple(sorted(extra.items()))
+        if not isinstance(extra, tuple) or not all(
+            isinstance(item, tuple) and len(item) == 2 and isinstance(item[0], str) for item in extra
+        ):
+            raise InvalidInputError(f"ipopt_options: expected a dict of IPOPT options, got {self.ipopt_options!r}")
+        object.__setattr__(self, "ipopt_options", tuple(sorted(extra)))
+
+
+@dataclass(frozen=True, eq=False)
+class ReachResult:
+    """Answer of :meth:`planner.ReachPlanner.solve`. Arrays are read-only.
+
+    Attributes
+    ----------
+    status : ReachStatus
+        ``"solved"``, ``"unreachable"`` or ``"failed"`` (see :class:`ReachStatus`).
+    config : ndarray, shape (n_sections, 3)
+        ``(s [m], kappa [1/m], phi [rad])`` per section, base first; ``kappa >= 0``,
+        ``phi`` in (-pi, pi], ``phi = 0`` where ``kappa = 0``. Always inside every
+        limit, whatever the status.
+    section_lengths : ndarray, shape (n_sections, N)
+        Untangled length of every cable through its own section (m).
+    cable_lengths : ndarray, shape (n_sections, N)
+        Tangled cable lengths at the actuators (m), :func:`planner.tangle`.
+    position_error : float
+        Distance from the tip to the goal position (m).
+    direction_error : float or None
+        Angle between the tip tangent and the goal direction (rad); ``None``
+        when the goal has no direction.
+    tip_position : ndarray, shape (3,)
+        Tip position of ``config`` (m).
+    tip_direction : ndarray, shape (3,)
+        Unit tip tangent of ``config``.
+    solve_time : float
+        Wall-clock time of the whole solve, all seeds and checks included (s).
+    iterations : int
+        IPOPT iterations summed over all seeds.
+    attempts : int
+        IPOPT solves run (seeds and polishing); 0 when the start already
+        reaches the goal.
+    message : str
+        Human-readable summary.
+    """
+
+    status: ReachStatus
+    config: np.ndarray
+    section_lengths: np.ndarray
+    cable_lengths: np.ndarray
+    position_error: float
+    direction_error: float | None
+    tip_position: np.ndarray
+    tip_direction: np.ndarray
+    solve_time: float
+    iterations: int
+    attempts: int
+    message: str
+
+    @property
+    def success(self) -> bool:
+        """True when ``status`` is ``"solved"``."""
+        return self.status == ReachStatus.SOLVED

@@ -1,0 +1,99 @@
+"""Numpy verification of solver answers: the solver's word is never taken."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner.errors import InvalidInputError
+from planner.feasibility import limit_report
+from planner.kinematics import section_lengths_from_configs, tip_transform
+from planner.reach._types import TipGoal
+from planner.robot import Robot
+from planner.tangle import tangle
+
+# A converged answer between these many tolerances from the goal is polished.
+POLISH_WITHIN = 20.0
+POLISH_ABOVE = 0.1
+
+
+@dataclass(frozen=True, eq=False)
+class Candidate:
+    """A configuration checked with the numpy kinematics against every limit, and its goal errors.
+
+    Attributes
+    ----------
+    config : ndarray, shape (n, 3)
+    section_lengths, cable_lengths : ndarray, shape (n, N)
+    tip_position, tip_direction : ndarray, shape (3,)
+    position_error : float
+        m.
+    direction_error : float or None
+        rad.
+    cost : float
+        The scaled tip-pose error (the NLP's objective without the least-motion term).
+    reached : bool
+        Within the goal's tolerances.
+    converged : bool
+        The solve that produced it converged.
+    """
+
+    config: np.ndarray
+    section_lengths: np.ndarray
+    cable_lengths: np.ndarray
+    tip_position: np.ndarray
+    tip_direction: np.ndarray
+    position_error: float
+    direction_error: float | None
+    cost: float
+    reached: bool
+    converged: bool
+
+    @classmethod
+    def evaluate(cls, robot: Robot, config, goal: TipGoal, converged: bool) -> Candidate | None:
+        """Check ``config`` with the numpy kinematics; ``None`` if it breaks any limit.
+
+        Strict (no slack): the solver's margin keeps its answers strictly inside, so
+        anything on or beyond a limit goes to the repair.
+        """
+        try:
+            lengths = section_lengths_from_configs(robot, config)
+            cables = tangle(robot, lengths)
+        except InvalidInputError:
+            return None
+        if not limit_report(robot, lengths, cables, tolerance=0.0).ok:
+            return None
+        return cls.checked(robot, config, lengths, cables, goal, converged)
+
+    @classmethod
+    def checked(cls, robot: Robot, config, lengths, cables, goal: TipGoal, converged: bool, T=None) -> Candidate:
+        """Candidate from a configuration whose limits have been checked already (``T``: its tip frame)."""
+        if T is None:
+            T = tip_transform(robot, config)
+        tip, tangent = T[:3, 3], T[:3, 2]
+        position_error = float(np.linalg.norm(tip - np.asarray(goal.position)))
+        cost = (position_error / robot.reach) ** 2
+        direction_error = None
+        reached = position_error <= goal.position_tolerance
+        if goal.direction is not None:
+            d = np.asarray(goal.direction)
+            direction_error = float(np.arctan2(np.linalg.norm(np.cross(tangent, d)), tangent @ d))
+            cost += goal.direction_weight * float(np.sum((tangent - d) ** 2))
+            reached = reached and direction_error <= goal.direction_tolerance
+        return cls(config, lengths, cables, tip, tangent, position_error, direction_error, cost, reached, converged)
+
+    def worth_polishing(self, goal: TipGoal) -> bool:
+        """Within 20 tolerances of the goal but not within a tenth of one (typically: near a limit)."""
+        errors = [(self.position_error, goal.position_tolerance)]
+        if goal.direction is not None:
+            errors.append((self.direction_error, goal.direction_tolerance))
+        near = all(e <= POLISH_WITHIN * tol for e, tol in errors)
+        coarse = any(e > POLISH_ABOVE * tol for e, tol in errors)
+        return near and coarse
+
+    def better_than(self, other: Candidate | None) -> bool:
+        """Reaching the goal beats not reaching it; then lower cost; then convergence."""
+        if other is None:
+            return True
+        return (not self.reached, self.cost, not self.converged) < (not other.reached, other.cost, not other.converged)

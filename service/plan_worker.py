@@ -1,0 +1,191 @@
+"""The plan worker: plan requests from a bounded queue, one at a time, through the motion API.
+
+Zenoh's own threads only enqueue (or answer "busy" at once when the queue is
+full), so they never block on a solve. The worker parses the request, picks the
+start (the stream's commanded state a little ahead when executing, else the
+fresh measured state, else the last commanded one), calls
+:meth:`planner.MotionPlanner.plan`, and hands an executed trajectory to the
+streamer, replanning if the stream moved past the splice point meanwhile.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable
+
+from planner import InvalidInputError, MotionPlanner, ReachStatus
+from service import messages
+from service.messages import ReplyStatus
+from service.state_intake import StateIntake
+from service.streamer import SetpointStreamer
+
+log = logging.getLogger(__name__)
+
+#: Plan requests that may wait for the planner; more are answered "rejected" (busy) at once.
+QUEUE_LENGTH = 64
+#: Attempts to splice a new trajectory into a running stream before giving up.
+SPLICE_ATTEMPTS = 3
+
+
+class PlanWorker:
+    """Answers plan requests; see the module docstring.
+
+    Parameters
+    ----------
+    motion : MotionPlanner
+    streamer : SetpointStreamer
+    intake : StateIntake
+    on_change : callable, optional
+        Called after a trajectory was handed to the streamer (status update).
+    """
+
+    def __init__(
+        self,
+        motion: MotionPlanner,
+        streamer: SetpointStreamer,
+        intake: StateIntake,
+        *,
+        on_change: Callable[[], None] | None = None,
+    ):
+        self.motion = motion
+        self.streamer = streamer
+        self.intake = intake
+        self._on_change = on_change
+        self.queue: queue.Queue = queue.Queue(maxsize=QUEUE_LENGTH)
+        self.busy = threading.Lock()  # held while a request is being planned
+        self._lock = threading.Lock()
+        self._counters = {"requests": 0, "rejected": 0, "busy": 0, "failed": 0}
+        self._last_plan_seconds = 0.01
+
+    def counters(self) -> dict:
+        """``requests``, ``rejected``, ``busy`` and ``failed`` so far."""
+        with self._lock:
+            return dict(self._counters)
+
+    def _count(self, key: str) -> None:
+        with self._lock:
+            self._counters[key] += 1
+
+    # ------------------------------------------------------------------ queue
+
+    def submit(self, query, reply: Callable[[object, dict], None]) -> None:
+        """Queue a zenoh query (called on zenoh's thread); a full queue is answered busy at once."""
+        try:
+            self.queue.put_nowait(query)
+        except queue.Full:
+            self._count("busy")
+            with query:
+                reply(query, rejected(_request_id(query), f"busy: {QUEUE_LENGTH} requests are waiting"))
+
+    def run(self, stop: threading.Event, reply: Callable[[object, dict], None]) -> None:
+        """Answer queued queries until ``stop`` is set, then refuse what is still waiting."""
+        while not stop.is_set():
+            try:
+                query = self.queue.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            with query:
+                reply(query, self.answer(query))
+        while True:
+            try:
+                query = self.queue.get_nowait()
+            except queue.Empty:
+                return
+            with query:
+                reply(query, rejected(_request_id(query), "the service is shutting down"))
+
+    def answer(self, query) -> dict:
+        """The reply to one query; a bug never takes the service down."""
+        payload = b"" if query.payload is None else query.payload.to_bytes()
+        try:
+            return self.handle(payload)
+        except Exception as exc:
+            log.exception("plan request failed")
+            self._count("failed")
+            return {
+                **rejected(messages.request_id_of(payload), f"internal error: {type(exc).__name__}: {exc}"),
+                "status": ReplyStatus.FAILED,
+            }
+
+    # ------------------------------------------------------------------ planning
+
+    def handle(self, payload: bytes) -> dict:
+        """Answer one plan request payload (bytes) with a reply message (dict)."""
+        self._count("requests")
+        try:
+            request = messages.parse_plan_request(payload)
+        except InvalidInputError as exc:
+            self._count("rejected")
+            return rejected(messages.request_id_of(payload), str(exc))
+        with self.busy:
+            try:
+                return self._plan(request)
+            except InvalidInputError as exc:
+                self._count("rejected")
+                return rejected(request.id, str(exc))
+
+    def _plan(self, request: messages.PlanRequest) -> dict:
+        for _attempt in range(SPLICE_ATTEMPTS):
+            t0 = time.perf_counter()
+            lead = max(0.02, 3.0 * self._last_plan_seconds)
+            splice = self.streamer.splice_point(lead)
+            if splice is not None:
+                index, start = splice
+            else:
+                index, start = None, self.intake.fresh() or self.streamer.commanded()
+            plan = self.motion.plan(start, [request.goal], reach_only=not request.execute)
+            reach = plan.reaches[0]
+            reply = {
+                "id": request.id,
+                "status": ReplyStatus(plan.status),
+                "message": plan.message,
+                "config": reach.config,
+                "section_lengths": reach.section_lengths,
+                "cable_lengths": reach.cable_lengths,
+                "position_error": reach.position_error,
+                "direction_error": reach.direction_error,
+                "solve_time": reach.solve_time,
+                "trajectory": None,
+            }
+            if not request.execute:
+                return reply
+            if plan.status != ReachStatus.SOLVED:
+                if reach.status == ReachStatus.SOLVED:  # the trajectory failed
+                    return reply
+                reply["message"] = f"{plan.message}; not executed (only solved plans are executed)"
+                return reply
+            self._last_plan_seconds = time.perf_counter() - t0
+            traj = plan.trajectory
+            if self.streamer.install(request.id, traj, index):
+                reply["trajectory"] = {"id": request.id, "duration": traj.duration, "samples": traj.n_samples}
+                if self._on_change is not None:
+                    self._on_change()
+                return reply
+            log.info("stream moved past the splice point while planning; replanning")
+        return {
+            **rejected(request.id, "could not splice the new trajectory into the running stream; try again"),
+            "status": ReplyStatus.FAILED,
+        }
+
+
+def _request_id(query) -> str | None:
+    return None if query.payload is None else messages.request_id_of(query.payload.to_bytes())
+
+
+def rejected(request_id: str | None, message: str) -> dict:
+    """A reply that answers no plan (status "rejected")."""
+    return {
+        "id": request_id,
+        "status": ReplyStatus.REJECTED,
+        "message": message,
+        "config": None,
+        "section_lengths": None,
+        "cable_lengths": None,
+        "position_error": None,
+        "direction_error": None,
+        "solve_time": None,
+        "trajectory": None,
+    }

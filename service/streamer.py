@@ -1,0 +1,192 @@
+"""The setpoint streamer: one tangled setpoint per control tick, spliced preemption, the safety gate.
+
+Every sample passes :func:`planner.limit_violations` immediately before it is
+published; a violation stops the stream and is reported, it is never published.
+The sample is copied under the lock and published outside it, so a slow or
+stalled transport never blocks the plan worker or the state intake. The clock
+and the sleep are injectable: tests drive :meth:`SetpointStreamer.tick` directly.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from planner import MotionState, Robot, Trajectory, TrajectoryState, limit_violations
+from service import messages
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class _Active:
+    """A trajectory being streamed (mutable, guarded by the streamer's lock)."""
+
+    trajectory_id: str
+    trajectory: Trajectory
+    index: int = 0  # next sample to publish
+    pending: tuple[int, _Active] | None = None  # (splice index, replacement)
+
+
+class SetpointStreamer:
+    """Streams the samples of the active trajectory and splices replacements in without a jump.
+
+    Parameters
+    ----------
+    robot : Robot
+    publish : callable
+        ``publish(payload: bytes)``: puts one setpoint message on the wire.
+    rate_hz : float
+        Control rate (Hz); every trajectory must be sampled at it.
+    session : str
+        The publishing service's session id, carried in every setpoint.
+    clock, sleep : callable
+        ``time.perf_counter`` and ``time.sleep`` by default.
+    on_change : callable, optional
+        Called (outside the lock) when streaming starts, finishes or stops on an error.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        publish: Callable[[bytes], None],
+        *,
+        rate_hz: float,
+        session: str = "",
+        clock: Callable[[], float] = time.perf_counter,
+        sleep: Callable[[float], None] = time.sleep,
+        on_change: Callable[[], None] | None = None,
+    ):
+        self.robot = robot
+        self.rate_hz = float(rate_hz)
+        self.session = session
+        self._publish = publish
+        self._clock = clock
+        self._sleep = sleep
+        self._on_change = on_change
+        self._lock = threading.Lock()
+        self._active: _Active | None = None
+        self._seq = 0
+        self._published = 0
+        self._last_error: str | None = None
+        self._commanded = MotionState.at_rest(robot.straight_lengths)
+
+    # ------------------------------------------------------------------ state read by the others
+
+    def snapshot(self) -> dict:
+        """``executing``, ``trajectory`` (id or None), ``seq`` (next), ``published`` and ``last_error``."""
+        with self._lock:
+            active = self._active
+            return {
+                "executing": active is not None,
+                "trajectory": active.trajectory_id if active else None,
+                "seq": self._seq,
+                "published": self._published,
+                "last_error": self._last_error,
+            }
+
+    def commanded(self) -> MotionState:
+        """The state of the last published setpoint (the rest pose before any)."""
+        with self._lock:
+            return self._commanded
+
+    def splice_point(self, lead: float) -> tuple[int, TrajectoryState] | None:
+        """Where a replacement can start while executing: a sample ``lead`` s ahead of the stream, and its state.
+
+        ``None`` when idle. The point is on the trajectory being streamed; a replacement still
+        waiting for its splice is superseded by the one installed at this point.
+        """
+        with self._lock:
+            active = self._active
+            if active is None:
+                return None
+            traj = active.trajectory
+            ahead = int(np.ceil(lead * self.rate_hz))
+            index = min(active.index + ahead, traj.n_samples - 1)
+            return index, traj.state_at_sample(index)
+
+    def install(self, trajectory_id: str, trajectory: Trajectory, splice: int | None) -> bool:
+        """Hand a checked trajectory to the stream; False if the stream moved meanwhile (plan again).
+
+        ``splice`` is ``None`` for a start from rest (only accepted while idle), else the sample index
+        of the running trajectory (from :meth:`splice_point`) at which to switch.
+        """
+        new = _Active(trajectory_id=trajectory_id, trajectory=trajectory)
+        with self._lock:
+            active = self._active
+            if splice is None:
+                if active is not None:
+                    return False
+                self._active = new
+                started = True
+            else:
+                if active is None or active.index > splice:
+                    return False
+                active.pending = (splice, new)  # replaces a replacement still waiting
+                started = False
+        if started and self._on_change is not None:
+            self._on_change()
+        return True
+
+    def stop(self, reason: str) -> None:
+        """Stop streaming at once (the controller holds its last setpoint)."""
+        with self._lock:
+            self._active = None
+            self._last_error = reason
+
+    # ------------------------------------------------------------------ streaming
+
+    def tick(self) -> bool:
+        """Publish the next sample, if executing; returns whether one was published."""
+        with self._lock:
+            active = self._active
+            if active is None:
+                return False
+            if active.pending is not None and active.index >= active.pending[0]:
+                active = self._active = active.pending[1]
+            traj, i, seq = active.trajectory, active.index, self._seq
+            final = i == traj.n_samples - 1
+            active.index = i + 1
+        cables = traj.cable_lengths[i]
+        problems = limit_violations(self.robot, cables)
+        if problems:
+            error = f"setpoint {i} of trajectory {active.trajectory_id} refused: {problems[0]}"
+            log.error("%s; streaming stopped", error)
+            with self._lock:
+                if self._active is active:
+                    self._active = None
+                self._last_error = error
+            if self._on_change is not None:
+                self._on_change()
+            return False
+        payload = messages.setpoint_message(
+            active.trajectory_id, seq, float(traj.t[i]), cables, final, session=self.session
+        )
+        self._publish(payload)
+        with self._lock:
+            self._seq = seq + 1
+            self._published += 1
+            self._commanded = traj.state_at_sample(i)
+            if final and self._active is active:
+                self._active = None
+        if final and self._on_change is not None:
+            self._on_change()
+        return True
+
+    def run(self, stop: threading.Event) -> None:
+        """Tick at the control rate until ``stop`` is set (the streaming thread's body)."""
+        period = 1.0 / self.rate_hz
+        next_tick = self._clock()
+        while not stop.is_set():
+            self.tick()
+            next_tick += period
+            delay = next_tick - self._clock()
+            if delay > 0:
+                self._sleep(delay)
+            elif delay < -10 * period:  # fell far behind (machine stalled): do not burst
+                next_tick = self._clock()

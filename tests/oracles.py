@@ -1,0 +1,127 @@
+"""Independent oracles shared by the tests: nothing here comes from the code under test's own formulas.
+
+* :func:`geometric_cable_lengths` builds the guide discs of every section with a rigid-body
+  construction of its own (each disc is the section's base disc turned by kappa*t about the line
+  through the centre of curvature, scipy rotations), places each cable's hole at radius d and angle
+  psi in every disc (the common no-twist frame: the same psi in every disc) and sums the straight
+  chords between consecutive holes, through the rigid connectors.
+* :func:`feasible_mask` judges configurations against every limit with comparisons written here,
+  from the per-section length formula and the tangle (both checked against the geometry above).
+* the samplers draw shapes inside every limit by rejection.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+import planner
+
+
+def disc_poses(s, kappa, phi, n):
+    """Poses (R, p) of the n + 1 discs of one section (base, n - 1 inner guides, end) in its base frame.
+
+    Disc i sits at arc length t = s i / n. The backbone is a circle of radius 1/kappa about the
+    centre c = -(cos phi, sin phi, 0)/kappa (the arc bends away from phi); every disc is the base
+    disc turned rigidly by kappa t about the axis through c along (sin phi, -cos phi, 0).
+    """
+    t = s * np.arange(n + 1) / n
+    if kappa == 0.0:
+        R = np.broadcast_to(np.eye(3), (n + 1, 3, 3))
+        p = np.stack([np.zeros(n + 1), np.zeros(n + 1), t], axis=-1)
+        return R, p
+    axis = np.array([math.sin(phi), -math.cos(phi), 0.0])
+    R = Rotation.from_rotvec(np.outer(kappa * t, axis)).as_matrix()
+    c = -np.array([math.cos(phi), math.sin(phi), 0.0]) / kappa
+    p = c - R @ c  # the base point (origin) rotated about the line through c
+    return R, p
+
+
+def geometric_cable_lengths(model, config):
+    """Tangled lengths (n_sections, N) of every cable from the base disc to its end disc, and the
+    length each cable spends in its own section (the untangled lengths), by summing chords."""
+    ns, nc = model.n_sections, model.n_cables
+    base_R, base_p = np.eye(3), np.zeros(3)
+    # holes[j][k]: positions (n_j + 1, N, 3) of the holes of section k's cables in section j's discs
+    holes = []
+    for j, sec in enumerate(model.sections):
+        s, kappa, phi = config[j]
+        R, p = disc_poses(s, kappa, phi, sec.guides)
+        R_w = base_R @ R  # discs in the world frame
+        p_w = base_p + p @ base_R.T
+        per_k = {}
+        for k in range(j, ns):
+            psi = model.sections[k].psi
+            local = sec.radius * np.stack([np.cos(psi), np.sin(psi), np.zeros(nc)], axis=-1)  # (N, 3)
+            per_k[k] = p_w[:, None, :] + np.einsum("dab,nb->dna", R_w, local)
+        holes.append(per_k)
+        # frame after the section and its straight connector (translation c along the local z)
+        base_p = p_w[-1] + sec.connector * R_w[-1][:, 2]
+        base_R = R_w[-1]
+    tangled = np.zeros((ns, nc))
+    own = np.zeros((ns, nc))
+    for k in range(ns):
+        for j in range(k + 1):
+            h = holes[j][k]
+            inside = np.linalg.norm(np.diff(h, axis=0), axis=-1).sum(axis=0)
+            tangled[k] += inside
+            if j == k:
+                own[k] = inside
+            else:  # straight chord through the connector to the hole in the next section's base disc
+                tangled[k] += np.linalg.norm(holes[j + 1][k][0] - h[-1], axis=-1)
+    return tangled, own
+
+
+def section_lengths(model, config):
+    """Section lengths (..., n, N) of configurations (..., n, 3), section by section."""
+    config = np.asarray(config, dtype=float)
+    return np.stack([planner.lengths_from_config(sec, config[..., j, :]) for j, sec in enumerate(model.sections)], -2)
+
+
+def feasible_mask(model, configs):
+    """Mask (M,) of configurations (M, n, 3) inside every limit, with the comparisons written here."""
+    configs = np.asarray(configs, dtype=float)
+    ok = np.ones(configs.shape[0], dtype=bool)
+    for j, sec in enumerate(model.sections):
+        if sec.is_tendon:
+            ok &= configs[:, j, 1] * configs[:, j, 0] / (2 * sec.guides) <= np.pi / 2
+    straight = np.array([[sec.length_mid, 0.0, 0.0] for sec in model.sections])
+    safe = np.where(ok[:, None, None], configs, straight)
+    lengths = section_lengths(model, safe)
+    cables = planner.tangle(model, lengths)
+    for j, sec in enumerate(model.sections):
+        ok &= np.all((lengths[:, j] >= sec.length_min) & (lengths[:, j] <= sec.length_max), axis=1)
+        if sec.actuator_min is not None:
+            ok &= np.all(cables[:, j] >= sec.actuator_min, axis=1)
+        if sec.actuator_max is not None:
+            ok &= np.all(cables[:, j] <= sec.actuator_max, axis=1)
+    return ok
+
+
+def sample_configs(model, rng, count):
+    """Feasible configurations (count, n, 3): lengths uniform in each section box, limits checked here."""
+    out = []
+    while sum(len(c) for c in out) < count:
+        lengths = np.stack(
+            [rng.uniform(sec.length_min, sec.length_max, size=(4 * count, model.n_cables)) for sec in model.sections],
+            axis=1,
+        )
+        configs = np.stack(
+            [planner.config_from_lengths(sec, lengths[:, j]) for j, sec in enumerate(model.sections)], axis=1
+        )
+        # More than three cables: config_from_lengths projects onto an arc, so re-check the box.
+        out.append(configs[feasible_mask(model, configs)])
+    return np.concatenate(out)[:count]
+
+
+def arc_lengths(model, lengths):
+    """The lengths of the constant-curvature arcs closest to ``lengths`` (identity for N = 3)."""
+    config = [planner.config_from_lengths(s, lengths[..., j, :]) for j, s in enumerate(model.sections)]
+    return np.stack([planner.lengths_from_config(s, c) for s, c in zip(model.sections, config)], axis=-2)
+
+
+def random_inside(model, rng, count):
+    """``count`` random per-section length arrays (count, n, N) of arcs inside every limit."""
+    return section_lengths(model, sample_configs(model, rng, count))
