@@ -7,8 +7,6 @@ common phi frame) and the Python API.
 
 from planner.errors import InvalidInputError
 from planner.feasibility import (
-    ARC_TOLERANCE,
-    LENGTH_TOLERANCE,
     config_violations,
     configs_feasible,
     section_length_violations,
@@ -44,6 +42,7 @@ from planner.reach import ReachOptions, ReachPlanner, ReachResult, ReachStatus, 
 from planner.robot import ActuatorMap, Robot
 from planner.safety import limit_violations
 from planner.tangle import tangle, untangle
+from planner.tolerances import ARC_TOLERANCE, LENGTH_TOLERANCE
 from planner.trajectory import (
     MotionLimits,
     MotionState,

@@ -22,37 +22,29 @@ itself and then calls the same report.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from planner.arcs import any_true, sections_first
+from planner.arcs import any_true, sections_first, sections_last
 from planner.errors import InvalidInputError, check_array
 from planner.kinematics import section_lengths_from_configs
-from planner.robot import Robot, as_robot
+from planner.robot import BoxBounds, Robot, as_robot
 from planner.tangle import tangle
-
-#: Slack (m) on every length and actuator travel limit: far below any actuator's
-#: resolution, far above the floating-point round-off of the tangle map.
-LENGTH_TOLERANCE = 1e-9
-#: Largest distance (m) of a section's lengths from a constant-curvature arc with
-#: N > 3 cables. Rest-to-rest trajectory legs are exact to round-off; legs through
-#: moving states inherit Ruckig's ~1e-8 m end-position precision.
-ARC_TOLERANCE = 1e-6
+from planner.tolerances import ARC_TOLERANCE, LENGTH_TOLERANCE
 
 
-@dataclass(frozen=True, eq=False)
-class LimitReport:
-    """Outcome of every check on a batch of shapes (see :func:`limit_report`).
+class LimitReport(NamedTuple):
+    """Outcome of every check on a batch of shapes (see :func:`limit_report`); immutable.
 
     Attributes
     ----------
-    ok : ndarray of bool, shape (...)
+    ok : ndarray of bool, shape (...), or bool for one shape
         Per shape: every check passed.
     below_length, above_length : ndarray of bool, shape (..., n_sections, N) or None
-        Section lengths outside their box (None: none outside).
+        Section lengths outside their box (None: every shape feasible).
     below_actuator, above_actuator : ndarray of bool, shape (..., n_sections, N) or None
-        Tangled lengths outside the actuator travel (None: none outside).
+        Tangled lengths outside the actuator travel (None: every shape feasible, or no travel limits).
     off_arc : ndarray of float, shape (..., n_sections) or None
         Distance of each section from its nearest arc (m); None for N = 3 or when
         every section of every shape is within :data:`ARC_TOLERANCE` of its arc.
@@ -60,7 +52,7 @@ class LimitReport:
         The lengths that were checked (m).
     """
 
-    ok: np.ndarray
+    ok: np.ndarray | bool
     below_length: np.ndarray | None
     above_length: np.ndarray | None
     below_actuator: np.ndarray | None
@@ -116,33 +108,49 @@ def limit_report(
     -------
     LimitReport
     """
-    L = sections_first(section_lengths)
-    lo = (robot.length_min - tolerance).reshape(-1, 1, *(1,) * (L.ndim - 2))
-    hi = (robot.length_max + tolerance).reshape(lo.shape)
-    bad = (L < lo) | (L > hi)
-    below_length = above_length = below_actuator = above_actuator = off_arc = None
-    if any_true(bad):
-        below_length = section_lengths < (robot.length_min - tolerance)[:, None]
-        above_length = section_lengths > (robot.length_max + tolerance)[:, None]
-    if robot.has_actuator_limits:
-        C = sections_first(cable_lengths)
-        act = (C < (robot.actuator_min - tolerance).reshape(lo.shape)) | (
-            C > (robot.actuator_max + tolerance).reshape(lo.shape)
-        )
-        if any_true(act):
-            bad = bad | act
-            below_actuator = cable_lengths < (robot.actuator_min - tolerance)[:, None]
-            above_actuator = cable_lengths > (robot.actuator_max + tolerance)[:, None]
-    ok = ~np.any(bad, axis=(0, 1))
-    if robot.actuators.residual is not None:
-        off = robot.actuators.off_arc_sections(section_lengths)
-        far = off > ARC_TOLERANCE
-        if any_true(far):
-            ok = ok & ~np.any(far, axis=-1)
-            off_arc = off
-    return LimitReport(
-        ok, below_length, above_length, below_actuator, above_actuator, off_arc, section_lengths, cable_lengths
+    return report_sections_first(
+        robot, sections_first(section_lengths), sections_first(cable_lengths), tolerance, section_lengths, cable_lengths
     )
+
+
+def report_sections_first(robot: Robot, L, C, tolerance: float, section_lengths=None, cable_lengths=None):
+    """:func:`limit_report` of lengths in the sections-first layout (n_sections, N, ...).
+
+    The hot path of the safety gate: every box is compared for all sections at once in the
+    layout the tangle computes in; the per-kind masks that name the violations are formed
+    only when some shape is infeasible. ``section_lengths`` and ``cable_lengths`` are the
+    same arrays in the public layout (..., n_sections, N), made when needed.
+    """
+    if tolerance == LENGTH_TOLERANCE:
+        box = robot.box
+    else:
+        box = BoxBounds.of(robot, tolerance)
+    lo_l, hi_l, lo_a, hi_a = box.shaped(L.ndim)
+    bad = (L < lo_l) | (L > hi_l)
+    if lo_a is not None:
+        bad |= (C < lo_a) | (C > hi_a)
+    off = None
+    if robot.actuators.residual is not None:
+        if section_lengths is None:
+            section_lengths = sections_last(L)
+        off = robot.actuators.off_arc_sections(section_lengths)
+        if not any_true(off > ARC_TOLERANCE):
+            off = None
+    if not any_true(bad) and off is None:
+        ok = np.ones(L.shape[2:], dtype=bool) if L.ndim > 2 else True
+        return LimitReport(ok, None, None, None, None, None, section_lengths, cable_lengths)
+    if section_lengths is None:
+        section_lengths = sections_last(L)
+    if cable_lengths is None:
+        cable_lengths = sections_last(C)
+    below_l, above_l = sections_last(L < lo_l), sections_last(L > hi_l)
+    below_a = above_a = None
+    if lo_a is not None:
+        below_a, above_a = sections_last(C < lo_a), sections_last(C > hi_a)
+    ok = ~np.any(bad, axis=(0, 1))
+    if off is not None:
+        ok = ok & ~np.any(off > ARC_TOLERANCE, axis=-1)
+    return LimitReport(ok, below_l, above_l, below_a, above_a, off, section_lengths, cable_lengths)
 
 
 def section_length_violations(robot, section_lengths, *, tolerance: float = LENGTH_TOLERANCE) -> list[str]:

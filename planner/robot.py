@@ -29,6 +29,7 @@ import numpy as np
 
 from planner.errors import InvalidInputError
 from planner.model import RobotModel, Section
+from planner.tolerances import LENGTH_TOLERANCE
 
 
 def _readonly(arr) -> np.ndarray:
@@ -107,6 +108,41 @@ class ActuatorMap:
 
 
 @dataclass(frozen=True, eq=False)
+class BoxBounds:
+    """The length and actuator travel boxes widened by a tolerance, as (n_sections, 1) columns (m).
+
+    ``robot.box`` holds them at :data:`planner.tolerances.LENGTH_TOLERANCE` (the safety gate's
+    hot path); :meth:`of` builds them for any other tolerance.
+    """
+
+    length_lo: np.ndarray
+    length_hi: np.ndarray
+    actuator_lo: np.ndarray | None  # None: no section has a travel limit
+    actuator_hi: np.ndarray | None
+
+    @classmethod
+    def of(cls, robot: Robot, tolerance: float) -> BoxBounds:
+        """The boxes of ``robot`` widened by ``tolerance`` (m)."""
+        act = robot.has_actuator_limits
+        return cls(
+            _readonly((robot.length_min - tolerance)[:, None]),
+            _readonly((robot.length_max + tolerance)[:, None]),
+            _readonly((robot.actuator_min - tolerance)[:, None]) if act else None,
+            _readonly((robot.actuator_max + tolerance)[:, None]) if act else None,
+        )
+
+    def shaped(self, ndim: int) -> tuple:
+        """The four bounds shaped to broadcast against sections-first lengths (n_sections, N, ...) of ``ndim``."""
+        if ndim == 2:
+            return self.length_lo, self.length_hi, self.actuator_lo, self.actuator_hi
+        extra = (slice(None), slice(None)) + (None,) * (ndim - 2)
+        return tuple(
+            None if b is None else b[extra]
+            for b in (self.length_lo, self.length_hi, self.actuator_lo, self.actuator_hi)
+        )
+
+
+@dataclass(frozen=True, eq=False)
 class ThroughTable:
     """Proximal section j and the angles of every more distal cable that runs through it.
 
@@ -168,6 +204,9 @@ class Robot:
         Longest reach from the base (m): every section at length_max plus connectors.
     velocity_max, acceleration_max, jerk_max : ndarray, shape (n_sections, N)
         Actuator motion limits (m/s, m/s^2, m/s^3).
+    box : BoxBounds
+        The length and travel boxes widened by the feasibility contract's
+        :data:`planner.tolerances.LENGTH_TOLERANCE`.
     """
 
     model: RobotModel
@@ -185,6 +224,7 @@ class Robot:
     velocity_max: np.ndarray
     acceleration_max: np.ndarray
     jerk_max: np.ndarray
+    box: BoxBounds
 
     def __init__(self, model: RobotModel):
         if not isinstance(model, RobotModel):
@@ -210,6 +250,7 @@ class Robot:
         values["straight_cables"] = _readonly(values["actuators"].cables(values["straight_lengths"]))
         for key, value in values.items():
             object.__setattr__(self, key, value)
+        object.__setattr__(self, "box", BoxBounds.of(self, LENGTH_TOLERANCE))
         _check_feasible_set(self)
 
     def __repr__(self) -> str:

@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.arcs import any_true, sections_first, sections_last
+from planner.arcs import any_true, sections_first
 from planner.errors import InvalidInputError
-from planner.feasibility import LENGTH_TOLERANCE, limit_report
+from planner.feasibility import limit_report, report_sections_first
 from planner.robot import as_robot
 from planner.tangle import untangle_sections_first
+from planner.tolerances import LENGTH_TOLERANCE
 
 
 def limit_violations(robot, cable_lengths, *, tolerance: float = LENGTH_TOLERANCE) -> list[str]:
@@ -48,10 +49,11 @@ def limit_violations(robot, cable_lengths, *, tolerance: float = LENGTH_TOLERANC
         return [f"non-finite setpoint at index {tuple(int(i) for i in bad)}"]
     if any_true(arr <= 0):
         return [f"setpoints do not untangle: cable lengths must be > 0 m, got min {arr.min():g}"]
-    lengths = sections_first(arr).copy()
+    cables = sections_first(arr) if arr.ndim == 2 else np.ascontiguousarray(sections_first(arr))
     try:
-        lengths = untangle_sections_first(robot, lengths)
+        lengths = untangle_sections_first(robot, cables.copy())
     except InvalidInputError as exc:
         travel = limit_report(robot, arr, arr, tolerance=tolerance).messages(robot)
         return [m for m in travel if " actuator " in m] + [f"setpoints do not untangle: {exc}"]
-    return limit_report(robot, sections_last(lengths), arr, tolerance=tolerance).messages(robot)
+    report = report_sections_first(robot, lengths, cables, tolerance, cable_lengths=arr)
+    return [] if report.below_length is None and report.off_arc is None else report.messages(robot)

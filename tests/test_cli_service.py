@@ -12,6 +12,8 @@ import pytest
 
 from service.demo import free_port
 
+pytestmark = pytest.mark.integration
+
 CLI = [sys.executable, "-m", "service.cli"]
 
 

@@ -3,9 +3,9 @@ the feasible-shape sampler; the arc condition with more than three cables."""
 
 import numpy as np
 import pytest
-from oracles import feasible_mask, section_lengths
 
 import planner
+from oracles import feasible_mask, section_lengths
 from planner import ARC_TOLERANCE, limit_violations
 from planner.errors import InvalidInputError
 from planner.feasibility import configs_feasible, limit_report

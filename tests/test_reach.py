@@ -10,9 +10,9 @@ import math
 
 import numpy as np
 import pytest
-from oracles import feasible_mask, sample_configs, section_lengths
 
 import planner
+from oracles import feasible_mask, sample_configs, section_lengths
 from planner.errors import InvalidInputError
 from planner.reach import ReachOptions, ReachPlanner, ReachResult, ReachStatus, TipGoal, plan_reach
 from planner.safety import limit_violations

@@ -24,6 +24,8 @@ from service.demo import demo_configs, free_port
 from service.server import PlannerService
 from service.transport import make_config, open_session
 
+pytestmark = pytest.mark.integration
+
 MODEL = "air-octor"
 
 
@@ -108,6 +110,7 @@ def test_request_reply_without_execution(rig):
     assert limit_violations(model, np.array(reply["cable_lengths"])) == []
 
 
+@pytest.mark.slow
 def test_execute_streams_in_order_and_controller_reaches_goal(rig):
     model, client, sim, setpoints = rig["model"], rig["client"], rig["sim"], rig["setpoints"]
     _wait_idle(client)
@@ -132,6 +135,7 @@ def test_execute_streams_in_order_and_controller_reaches_goal(rig):
     assert np.linalg.norm(reached - goal) < 1e-3
 
 
+@pytest.mark.slow
 def test_preemption_keeps_the_stream_continuous(rig):
     model, client, setpoints, service = rig["model"], rig["client"], rig["setpoints"], rig["service"]
     _wait_idle(client)
@@ -258,6 +262,7 @@ def test_concurrent_clients_are_all_answered(rig):
         assert all(r["status"] == "solved" for r in replies)
 
 
+@pytest.mark.slow
 def test_publisher_refuses_a_violating_setpoint_and_stops(rig):
     """The last gate: a setpoint that breaks a limit is never put on the wire."""
     import dataclasses

@@ -8,9 +8,9 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from oracles import geometric_cable_lengths
 
 import planner
+from oracles import geometric_cable_lengths
 from planner import LENGTH_TOLERANCE as LIMIT_TOLERANCE
 from planner import InvalidInputError, limit_violations, section_length_violations
 from planner.kinematics import config_from_lengths, lengths_from_config

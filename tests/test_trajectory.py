@@ -22,9 +22,9 @@ import math
 import numpy as np
 import pytest
 import ruckig
-from oracles import arc_lengths, geometric_cable_lengths, random_inside
 
 import planner
+from oracles import arc_lengths, geometric_cable_lengths, random_inside
 from planner import InvalidInputError, MotionState, Waypoints
 from planner.goals import Goal, load_goals
 from planner.safety import limit_violations

@@ -1,0 +1,177 @@
+"""The service's roles without the transport: the streamer's ticks, splices and safety gate, and that a
+publisher stalled by congestion never blocks state intake or planning (the sample is published outside
+the streamer's lock). Driven tick by tick with an injected clock: no sleeps."""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import planner
+from oracles import random_inside
+from service import messages
+from service.plan_worker import PlanWorker
+from service.state_intake import StateIntake
+from service.streamer import SetpointStreamer
+
+
+class Wire:
+    """Collects published payloads; can be made to stall like a congested transport."""
+
+    def __init__(self):
+        self.sent = []
+        self.release = threading.Event()
+        self.release.set()
+        self.entered = threading.Event()
+
+    def __call__(self, payload: bytes) -> None:
+        self.entered.set()
+        assert self.release.wait(10.0), "the test never released the stalled publisher"
+        self.sent.append(messages.decode(payload))
+
+
+@pytest.fixture
+def robot(robots):
+    return robots["air-octor"]
+
+
+def _trajectory(robot, rng, rate_hz=500.0):
+    a, b = random_inside(robot, rng, 2)
+    return planner.plan_trajectory(robot, planner.Waypoints.from_section_lengths(robot, [a, b]), rate_hz=rate_hz)
+
+
+def test_ticks_publish_every_sample_in_order_then_idle(robot):
+    wire = Wire()
+    streamer = SetpointStreamer(robot, wire, rate_hz=500.0, session="s1")
+    traj = _trajectory(robot, np.random.default_rng(1))
+    assert streamer.tick() is False  # idle: nothing to publish
+    assert streamer.install("t1", traj, None)
+    assert not streamer.install("t2", traj, None)  # executing: a start from rest is refused
+    while streamer.tick():
+        pass
+    assert [m["seq"] for m in wire.sent] == list(range(traj.n_samples))
+    assert [m["t"] for m in wire.sent] == traj.t.tolist()
+    assert wire.sent[-1]["final"] and not any(m["final"] for m in wire.sent[:-1])
+    assert {m["session"] for m in wire.sent} == {"s1"}
+    np.testing.assert_array_equal([m["cable_lengths"] for m in wire.sent], traj.cable_lengths)
+    snap = streamer.snapshot()
+    assert snap == {
+        "executing": False,
+        "trajectory": None,
+        "seq": traj.n_samples,
+        "published": traj.n_samples,
+        "last_error": None,
+    }
+    np.testing.assert_array_equal(streamer.commanded().section_lengths, traj.section_lengths[-1])
+
+
+def test_a_splice_switches_at_its_sample_without_a_jump(robot):
+    wire = Wire()
+    streamer = SetpointStreamer(robot, wire, rate_hz=500.0)
+    rng = np.random.default_rng(2)
+    first = _trajectory(robot, rng)
+    streamer.install("first", first, None)
+    for _ in range(20):
+        streamer.tick()
+    index, state = streamer.splice_point(0.02)
+    assert index == 20 + 10  # 20 ms ahead at 500 Hz
+    np.testing.assert_array_equal(state.section_lengths, first.section_lengths[index])
+    goal = random_inside(robot, rng, 1)
+    second = planner.plan_trajectory(robot, planner.Waypoints.from_section_lengths(robot, goal), start=state)
+    assert streamer.install("second", second, index)
+    while streamer.tick():
+        pass
+    ids = [m["trajectory"] for m in wire.sent]
+    assert ids == ["first"] * index + ["second"] * second.n_samples
+    np.testing.assert_array_equal(wire.sent[index]["cable_lengths"], second.cable_lengths[0])
+    np.testing.assert_allclose(wire.sent[index]["cable_lengths"], first.cable_lengths[index], atol=1e-12)
+    # a splice point the stream has passed is refused
+    streamer.install("third", first, None)
+    for _ in range(5):
+        streamer.tick()
+    assert not streamer.install("late", second, 2)
+
+
+def test_the_gate_refuses_a_violating_sample_and_stops(robot):
+    wire = Wire()
+    changes = []
+    streamer = SetpointStreamer(robot, wire, rate_hz=500.0, on_change=lambda: changes.append(1))
+    traj = _trajectory(robot, np.random.default_rng(3))
+    cables = np.array(traj.cable_lengths)
+    cables[7, 1, 0] = np.nan
+    streamer.install("bad", dataclasses.replace(traj, cable_lengths=cables), None)
+    while streamer.tick():
+        pass
+    assert len(wire.sent) == 7 and all(np.isfinite(m["cable_lengths"]).all() for m in wire.sent)
+    snap = streamer.snapshot()
+    assert not snap["executing"] and "refused" in snap["last_error"] and "non-finite" in snap["last_error"]
+    assert changes  # the service is told (status update)
+
+
+def test_a_stalled_publisher_blocks_neither_state_intake_nor_planning(robot):
+    wire = Wire()
+    streamer = SetpointStreamer(robot, wire, rate_hz=500.0)
+    intake = StateIntake(robot, state_timeout=5.0)
+    worker = PlanWorker(planner.MotionPlanner(robot, jit=False), streamer, intake)
+    streamer.install("t", _trajectory(robot, np.random.default_rng(4)), None)
+    wire.release.clear()  # congestion: the next put blocks
+    ticker = threading.Thread(target=streamer.tick)
+    ticker.start()
+    assert wire.entered.wait(5.0)
+    state = messages.state_message(0.0, robot.straight_cables)
+    goal = planner.tip_position(robot, robot.straight_config) - [0.0, 0.0, 0.01]
+    request = messages.encode({"id": "r", "kind": "reach", "goal": {"position": goal.tolist()}})
+    t0 = time.perf_counter()
+    for _ in range(50):
+        intake.on_payload(state)
+    reply = worker.handle(request)  # plan-only, from the stream's splice point
+    elapsed = time.perf_counter() - t0
+    assert ticker.is_alive(), "the publisher was released too early for the test to mean anything"
+    assert intake.counters()["state"] == 50
+    assert reply["status"] == "solved", reply["message"]
+    assert streamer.snapshot()["executing"]
+    assert elapsed < 5.0
+    wire.release.set()
+    ticker.join(5.0)
+    assert len(wire.sent) == 1
+
+
+def test_run_keeps_the_rate_on_an_injected_clock_and_does_not_burst_after_a_stall(robot):
+    now = [0.0]
+    sleeps = []
+
+    def sleep(dt):
+        sleeps.append(dt)
+        now[0] += dt
+
+    wire = Wire()
+    stop = threading.Event()
+    streamer = SetpointStreamer(
+        robot,
+        lambda p: (wire(p), stop.set() if len(wire.sent) >= 60 else None),
+        rate_hz=100.0,
+        clock=lambda: now[0],
+        sleep=sleep,
+    )
+    traj = _trajectory(robot, np.random.default_rng(5), rate_hz=100.0)
+    assert traj.n_samples > 60
+    streamer.install("t", traj, None)
+    original = streamer.tick
+
+    def stalling_tick():
+        published = original()
+        if len(wire.sent) == 30:
+            now[0] += 1.0  # the machine stalls for 100 periods
+        return published
+
+    streamer.tick = stalling_tick
+    streamer.run(stop)
+    assert len(wire.sent) == 60
+    assert sleeps[:28] == pytest.approx([0.01] * 28)
+    # after the stall the loop resumes from the current time: no burst of back-to-back ticks
+    after = sleeps[29:]
+    assert len(after) >= 25 and after == pytest.approx([0.01] * len(after))
