@@ -52,6 +52,7 @@ from planner.trajectory import (
     TrajectoryStatus,
     Waypoints,
     limits_from_robot,
+    plan_stop,
     plan_trajectory,
 )
 
@@ -109,6 +110,7 @@ __all__ = [
     "model_from_dict",
     "plan_motion",
     "plan_reach",
+    "plan_stop",
     "plan_trajectory",
     "plausibility_warnings",
     "s_at_kappa_max",

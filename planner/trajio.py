@@ -1,16 +1,19 @@
-"""Trajectory files: CSV (setpoint table), NPZ (all arrays) and a PNG overview plot.
+"""Trajectory files: CSV (setpoint table) and NPZ (all arrays). Plots: :mod:`planner.plots`.
 
 CSV layout: one header line naming every column with its unit, then one row
-per sample, comma separated, every number with 17 significant digits (so it
-reads back bit for bit)::
+per sample, comma separated, every number in its shortest form that reads back
+bit for bit (Python's ``repr``)::
 
-    t [s], section1.s [m], section1.kappa [1/m], section1.phi [rad], ...,
+    t [s], goal [number], section1.s [m], section1.kappa [1/m], section1.phi [rad], ...,
     section1.length1 [m], ..., section1.cable1 [m], ..., tip.x [m], tip.y [m], tip.z [m]
 
-``sectionJ.lengthI`` is cable I's length through section J only (untangled);
-``sectionJ.cableI`` is the tangled setpoint of that cable at its actuator.
-Files are written to a temporary name and renamed, so a failed write never
-leaves a partial file behind.
+``t`` is ``k / rate`` for every sample but the last, which is exactly the end
+of the motion (0.25 to 1.25 periods after the one before it). ``goal`` is the
+1-based number of the goal the sample moves towards or holds at (as in the
+command's table and the plot). ``sectionJ.lengthI`` is cable I's length
+through section J only (untangled); ``sectionJ.cableI`` is the tangled
+setpoint of that cable at its actuator. Files are written to a temporary name
+and renamed, so a failed write never leaves a partial file behind.
 """
 
 from __future__ import annotations
@@ -24,8 +27,6 @@ from pathlib import Path
 import numpy as np
 
 from planner.errors import InvalidInputError
-from planner.kinematics import backbone
-from planner.model import RobotModel
 from planner.trajectory import Trajectory
 
 log = logging.getLogger(__name__)
@@ -41,6 +42,8 @@ class TrajectoryTable:
     ----------
     t : ndarray, shape (K,)
         Sample times (s).
+    goal : ndarray of int, shape (K,)
+        1-based number of the goal each sample moves towards or holds at.
     config : ndarray, shape (K, n_sections, 3)
         (s [m], kappa [1/m], phi [rad]).
     section_lengths, cable_lengths : ndarray, shape (K, n_sections, N)
@@ -50,16 +53,17 @@ class TrajectoryTable:
     """
 
     t: np.ndarray
+    goal: np.ndarray
     config: np.ndarray
     section_lengths: np.ndarray
     cable_lengths: np.ndarray
     tip_position: np.ndarray
 
 
-def csv_columns(model: RobotModel) -> list[str]:
-    """Column names (with units) of a trajectory CSV for ``model``."""
+def csv_columns(model) -> list[str]:
+    """Column names (with units) of a trajectory CSV for ``model`` (a Robot or RobotModel)."""
     n, N = model.n_sections, model.n_cables
-    cols = ["t [s]"]
+    cols = ["t [s]", "goal [number]"]
     for j in range(1, n + 1):
         cols += [f"section{j}.s [m]", f"section{j}.kappa [1/m]", f"section{j}.phi [rad]"]
     cols += [f"section{j}.length{i} [m]" for j in range(1, n + 1) for i in range(1, N + 1)]
@@ -81,7 +85,7 @@ def _table(traj) -> np.ndarray:
     )
 
 
-def _check_model(model: RobotModel, traj) -> None:
+def _check_model(model, traj) -> None:
     name = getattr(traj, "model_name", "")
     if name and name != model.name:
         raise InvalidInputError(f"model: the trajectory was planned for {name!r}, not {model.name!r}")
@@ -100,14 +104,14 @@ def _atomic(path: Path, write: Callable[[Path], None]) -> None:
             tmp.unlink()
 
 
-def write_csv(path, model: RobotModel, traj: Trajectory, *, progress: Callable[[int], None] | None = None) -> Path:
+def write_csv(path, model, traj: Trajectory, *, progress: Callable[[int], None] | None = None) -> Path:
     """Write the setpoint table of ``traj`` as CSV (see the module docstring).
 
     Parameters
     ----------
     path : str or Path
-    model : RobotModel
-        The model the trajectory was planned for.
+    model : Robot or RobotModel
+        The robot the trajectory was planned for.
     traj : Trajectory
     progress : callable, optional
         Called with the number of rows written after every chunk.
@@ -120,6 +124,7 @@ def write_csv(path, model: RobotModel, traj: Trajectory, *, progress: Callable[[
     path = Path(path)
     _check_model(model, traj)
     table = _table(traj)
+    goal = (traj.waypoint_index(traj.t) + 1).tolist()
     header = ",".join(csv_columns(model))
 
     def write(tmp: Path) -> None:
@@ -127,7 +132,8 @@ def write_csv(path, model: RobotModel, traj: Trajectory, *, progress: Callable[[
             fh.write(header + "\n")
             for begin in range(0, table.shape[0], _CHUNK):
                 chunk = table[begin : begin + _CHUNK]
-                np.savetxt(fh, chunk, fmt="%.17g", delimiter=",")
+                numbers = zip(chunk.tolist(), goal[begin : begin + _CHUNK])
+                fh.write("".join(f"{row[0]!r},{g}," + ",".join(map(repr, row[1:])) + "\n" for row, g in numbers))
                 if progress is not None:
                     progress(chunk.shape[0])
 
@@ -136,7 +142,7 @@ def write_csv(path, model: RobotModel, traj: Trajectory, *, progress: Callable[[
     return path
 
 
-def read_csv(path, model: RobotModel) -> TrajectoryTable:
+def read_csv(path, model) -> TrajectoryTable:
     """Read a trajectory CSV written by :func:`write_csv`.
 
     Raises
@@ -167,7 +173,7 @@ def read_csv(path, model: RobotModel) -> TrajectoryTable:
         raise InvalidInputError(f"{path}: expected {len(want)} columns per row, got {data.shape[1]}")
     n, N = model.n_sections, model.n_cables
     K = data.shape[0]
-    col = 1
+    col = 2
     config = data[:, col : col + 3 * n].reshape(K, n, 3)
     col += 3 * n
     lengths = data[:, col : col + n * N].reshape(K, n, N)
@@ -175,10 +181,13 @@ def read_csv(path, model: RobotModel) -> TrajectoryTable:
     cables = data[:, col : col + n * N].reshape(K, n, N)
     col += n * N
     tip = data[:, col : col + 3]
-    return TrajectoryTable(t=data[:, 0], config=config, section_lengths=lengths, cable_lengths=cables, tip_position=tip)
+    goal = data[:, 1].astype(int)
+    return TrajectoryTable(
+        t=data[:, 0], goal=goal, config=config, section_lengths=lengths, cable_lengths=cables, tip_position=tip
+    )
 
 
-def write_npz(path, model: RobotModel, traj: Trajectory) -> Path:
+def write_npz(path, model, traj: Trajectory) -> Path:
     """Write every array of ``traj`` (and its limits and metadata) to a NumPy ``.npz`` file.
 
     Keys: the :class:`~planner.trajectory.Trajectory` array fields by name,
@@ -201,6 +210,7 @@ def write_npz(path, model: RobotModel, traj: Trajectory) -> Path:
             "cable_velocity",
             "cable_acceleration",
             "waypoint_times",
+            "waypoint_dwell",
             "rest_at",
         )
     }
@@ -220,81 +230,4 @@ def write_npz(path, model: RobotModel, traj: Trajectory) -> Path:
             np.savez(fh, **arrays)
 
     _atomic(path, write)
-    return path
-
-
-def plot_trajectory(path, model: RobotModel, traj: Trajectory, *, snapshots: int = 8) -> Path:
-    """Save a PNG overview: setpoints, lengths and rates against time with limits, and 3-D backbones.
-
-    Panels: tangled cable setpoints with the actuator travel limits; untangled
-    section lengths with the length box; cable velocities with the velocity
-    limits; ``snapshots`` backbone shapes in 3-D (:func:`planner.backbone`).
-    Uses matplotlib's non-interactive Agg backend.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    _check_model(model, traj)
-    N = model.n_cables
-    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    fig = plt.figure(figsize=(14, 9), layout="constrained")
-    grid = fig.add_gridspec(3, 2)
-    ax_c = fig.add_subplot(grid[0, 0])
-    ax_l = fig.add_subplot(grid[1, 0], sharex=ax_c)
-    ax_v = fig.add_subplot(grid[2, 0], sharex=ax_c)
-    ax_3d = fig.add_subplot(grid[:, 1], projection="3d")
-    t = traj.t
-    for j, section in enumerate(model.sections):
-        color = colors[j % len(colors)]
-        label = section.name or f"section {j + 1}"
-        for i in range(N):
-            kw = {"label": label} if i == 0 else {}
-            ax_c.plot(t, traj.cable_lengths[:, j, i], color=color, lw=1, **kw)
-            ax_l.plot(t, traj.section_lengths[:, j, i], color=color, lw=1, **kw)
-            ax_v.plot(t, traj.cable_velocity[:, j, i], color=color, lw=1, **kw)
-        for bound in (section.actuator_min, section.actuator_max):
-            if bound is not None:
-                ax_c.axhline(bound, color=color, ls="--", lw=0.8)
-        for bound in (section.length_min, section.length_max):
-            ax_l.axhline(bound, color=color, ls="--", lw=0.8)
-        vmax = float(np.max(traj.limits.velocity[j]))
-        for bound in (-vmax, vmax):
-            ax_v.axhline(bound, color=color, ls="--", lw=0.8)
-    ax_c.set_ylabel("cable setpoint [m]")
-    ax_c.set_title(f"{model.name}: tangled setpoints (dashed: actuator travel limits)")
-    ax_l.set_ylabel("section length [m]")
-    ax_l.set_title("untangled per-section lengths (dashed: length limits)")
-    ax_v.set_ylabel("cable velocity [m/s]")
-    ax_v.set_xlabel("t [s]")
-    ax_v.set_title("setpoint velocities (dashed: velocity limits)")
-    for ax in (ax_c, ax_l, ax_v):
-        ax.grid(True, lw=0.3)
-        ax.legend(loc="upper right", fontsize="small")
-    count = max(2, min(int(snapshots), traj.t.size))
-    index = np.unique(np.linspace(0, traj.t.size - 1, count).round().astype(int))
-    shapes = backbone(model, traj.config[index])
-    cmap = plt.get_cmap("viridis")
-    for k, (i, pts) in enumerate(zip(index, shapes)):
-        ax_3d.plot(pts[:, 0], pts[:, 1], pts[:, 2], color=cmap(k / max(1, len(index) - 1)), label=f"t = {t[i]:.2f} s")
-    ax_3d.plot(*traj.tip_position.T, color="k", lw=0.6, ls=":", label="tip path")
-    span = float(np.max(np.ptp(shapes.reshape(-1, 3), axis=0))) or 1.0
-    centre = 0.5 * (shapes.reshape(-1, 3).max(axis=0) + shapes.reshape(-1, 3).min(axis=0))
-    for setter, c in zip((ax_3d.set_xlim, ax_3d.set_ylim, ax_3d.set_zlim), centre):
-        setter(c - 0.55 * span, c + 0.55 * span)
-    ax_3d.set_xlabel("x [m]")
-    ax_3d.set_ylabel("y [m]")
-    ax_3d.set_zlabel("z [m]")
-    ax_3d.set_title("backbone snapshots")
-    ax_3d.legend(loc="upper left", fontsize="small")
-
-    def write(tmp: Path) -> None:
-        fig.savefig(tmp, dpi=100, format="png")
-
-    try:
-        _atomic(path, write)
-    finally:
-        plt.close(fig)
     return path

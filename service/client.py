@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import logging
 import os
+import time
 
 import zenoh
 
@@ -14,6 +15,10 @@ from service import messages
 log = logging.getLogger(__name__)
 
 _ids = itertools.count(1)
+
+
+class NoServiceError(TimeoutError):
+    """No planner service is alive on the prefix (no liveliness token), or it did not answer in time."""
 
 
 def new_request_id() -> str:
@@ -36,16 +41,33 @@ class PlannerClient:
     def __init__(self, session: zenoh.Session, prefix: str, *, timeout: float = 10.0):
         self.session = session
         self.prefix = prefix
-        self.timeout = timeout
+        self.timeout = float(timeout)
 
-    def request_raw(self, payload: bytes) -> dict:
-        """Send any payload to ``<prefix>/plan`` and return the decoded reply."""
-        replies = self.session.get(f"{self.prefix}/plan", payload=payload, timeout=self.timeout)
+    def alive(self, timeout: float = 1.0) -> bool:
+        """Whether a service's liveliness token ``<prefix>/alive`` is visible (waits up to ``timeout`` s)."""
+        for reply in self.session.liveliness().get(f"{self.prefix}/alive", timeout=timeout):
+            if reply.ok is not None:
+                return True
+        return False
+
+    def _query(self, key: str, payload: bytes | None) -> dict:
+        t0 = time.monotonic()
+        replies = self.session.get(key, payload=payload, timeout=self.timeout)
         for reply in replies:
             if reply.ok is not None:
                 return messages.decode(reply.ok.payload.to_bytes())
             raise InvalidInputError(f"service replied with an error: {reply.err.payload.to_string()}")
-        raise TimeoutError(f"no reply from {self.prefix}/plan within {self.timeout} s (is the service running?)")
+        waited = time.monotonic() - t0
+        if not self.alive(timeout=min(1.0, self.timeout)):
+            raise NoServiceError(
+                f"no planner service on {self.prefix} (no liveliness token at {self.prefix}/alive after "
+                f"{waited:.1f} s): is `continuum serve` running, with this prefix, and connected to this endpoint?"
+            )
+        raise NoServiceError(f"no reply from {key} within {waited:.1f} s although the service is alive (busy?)")
+
+    def request_raw(self, payload: bytes) -> dict:
+        """Send any payload to ``<prefix>/plan`` and return the decoded reply."""
+        return self._query(f"{self.prefix}/plan", payload)
 
     def reach(self, position, direction=None, *, execute: bool = False, request_id: str | None = None) -> dict:
         """Request a reach plan for a tip position (m) and optional tip direction."""
@@ -55,9 +77,10 @@ class PlannerClient:
         request = {"id": request_id or new_request_id(), "kind": "reach", "goal": goal, "execute": execute}
         return self.request_raw(messages.encode(request))
 
+    def stop(self, *, request_id: str | None = None) -> dict:
+        """Ask the service to brake the running motion to rest, within the limits."""
+        return self.request_raw(messages.encode({"id": request_id or new_request_id(), "kind": "stop"}))
+
     def status(self) -> dict:
         """Query ``<prefix>/status``."""
-        for reply in self.session.get(f"{self.prefix}/status", timeout=self.timeout):
-            if reply.ok is not None:
-                return messages.decode(reply.ok.payload.to_bytes())
-        raise TimeoutError(f"no reply from {self.prefix}/status within {self.timeout} s")
+        return self._query(f"{self.prefix}/status", None)

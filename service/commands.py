@@ -1,4 +1,4 @@
-"""``continuum serve``, ``controller-sim``, ``request`` and ``demo``."""
+"""``continuum serve``, ``controller-sim``, ``request`` and ``demo``: the zenoh side of the command line."""
 
 from __future__ import annotations
 
@@ -6,12 +6,13 @@ import argparse
 import json
 import logging
 import signal
+import sys
 import threading
 
 import numpy as np
 
-import planner
-from planner.errors import InvalidInputError
+from planner.modelfile import load_model
+from service.cli import DEFAULT_MODEL, add_json_option, add_model_option, load_robot_arg
 from service.transport import DEFAULT_ENDPOINT, default_prefix, make_config, open_session
 
 log = logging.getLogger("continuum")
@@ -39,9 +40,14 @@ def _add_zenoh_options(p: argparse.ArgumentParser, *, listen_default: list[str],
     p.set_defaults(listen_default=listen_default, connect_default=connect_default)
 
 
-def _session_from(args):
+def _endpoints(args) -> tuple[list[str], list[str]]:
     listen = args.listen if args.listen is not None else args.listen_default
     connect = args.connect if args.connect is not None else args.connect_default
+    return listen, connect
+
+
+def _session_from(args):
+    listen, connect = _endpoints(args)
     return open_session(make_config(listen=listen, connect=connect, config_file=args.zenoh_config))
 
 
@@ -56,56 +62,81 @@ def _wait_for_interrupt() -> None:
         signal.signal(signal.SIGINT, previous)
 
 
-def _cmd_serve(args) -> int:
+def _where(args) -> str:
+    if args.zenoh_config:
+        return f"zenoh configuration {args.zenoh_config}"
+    listen, connect = _endpoints(args)
+    parts = [
+        f"listening on {', '.join(listen)}" if listen else "",
+        f"connected to {', '.join(connect)}" if connect else "",
+    ]
+    return "; ".join(p for p in parts if p) or "no endpoints"
+
+
+def cmd_serve(args) -> int:
     from service.server import PlannerService
 
-    model = planner.load_model(args.model)
+    robot = load_robot_arg(args)
     session = _session_from(args)
     try:
-        with PlannerService(model, session, prefix=args.prefix, rate_hz=args.rate) as service:
-            log.warning("planner service for %s on %s/* (Ctrl-C to stop)", model.name, service.prefix)
+        with PlannerService(robot, session, prefix=args.prefix, rate_hz=args.rate) as service:
+            log.info(
+                "ready: planner service for %s on %s/* (%s; Ctrl-C to stop)", robot.name, service.prefix, _where(args)
+            )
             _wait_for_interrupt()
+            log.info("stopped the planner service for %s", robot.name)
     finally:
         session.close()
     return 0
 
 
-def _cmd_controller_sim(args) -> int:
+def cmd_controller_sim(args) -> int:
     from service.controller_sim import ControllerSim
 
-    model = planner.load_model(args.model)
+    robot = load_robot_arg(args)
     session = _session_from(args)
     try:
         with ControllerSim(
-            model, session, prefix=args.prefix, rate_hz=args.rate, state_rate_hz=args.state_rate, kp=args.kp, kd=args.kd
+            robot, session, prefix=args.prefix, rate_hz=args.rate, state_rate_hz=args.state_rate, kp=args.kp, kd=args.kd
         ) as sim:
-            log.warning("simulated controller for %s on %s/* (Ctrl-C to stop)", model.name, sim.prefix)
+            log.info(
+                "ready: simulated controller for %s on %s/* (%s; Ctrl-C to stop)", robot.name, sim.prefix, _where(args)
+            )
             _wait_for_interrupt()
     finally:
         session.close()
     return 0
 
 
-def _cmd_request(args) -> int:
-    from service.client import PlannerClient
+def _request_prefix(args) -> str:
+    if args.prefix:
+        return args.prefix
+    name = args.robot or load_model(args.model, allow_implausible=args.force).name
+    return default_prefix(name)
 
-    model_name = args.robot or planner.load_model(args.model).name
-    prefix = args.prefix or default_prefix(model_name)
+
+def cmd_request(args) -> int:
+    from service.client import NoServiceError, PlannerClient
+
+    prefix = _request_prefix(args)
     session = _session_from(args)
     try:
         client = PlannerClient(session, prefix, timeout=args.timeout)
-        if args.what == "status":
+        if args.action == "status":
             reply = client.status()
+        elif args.action == "stop":
+            reply = client.stop()
         else:
-            direction = args.direction
-            reply = client.reach([args.x, args.y, args.z], direction, execute=args.execute)
-    except TimeoutError as exc:
-        print(f"continuum request: {exc}")
+            reply = client.reach([args.x, args.y, args.z], args.direction, execute=args.execute)
+    except NoServiceError as exc:
+        print(f"continuum request: {exc}", file=sys.stderr)
         return 1
     finally:
         session.close()
-    if args.json or args.what == "status":
+    if args.json:
         print(json.dumps(reply, indent=2))
+    elif args.action == "status":
+        print(_status_text(reply))
     else:
         print(f"{reply.get('id')}: {reply.get('status')} - {reply.get('message')}")
         if reply.get("config") is not None:
@@ -115,54 +146,73 @@ def _cmd_request(args) -> int:
         if reply.get("trajectory"):
             t = reply["trajectory"]
             print(f"  executing trajectory {t['id']}: {t['duration']:.3f} s, {t['samples']} samples")
-    return 0 if reply.get("status") in ("solved", None) or args.what == "status" else 1
+    if args.action == "status":
+        return 0
+    return 0 if reply.get("status") in ("solved", "stopped") else 1
 
 
-def _cmd_demo(args) -> int:
+def _status_text(status: dict) -> str:
+    counters = ", ".join(f"{k} {v}" for k, v in status.get("counters", {}).items())
+    age = status.get("measured_state_age")
+    lines = [
+        f"{status.get('robot')}: {status.get('state')}"
+        + (f" (trajectory {status['trajectory']})" if status.get("trajectory") else ""),
+        f"  session {status.get('session')}, next seq {status.get('seq')}",
+        f"  measured state: {'none yet' if age is None else f'{age:.3f} s old'}",
+        f"  last error: {status.get('last_error') or 'none'}",
+        f"  counters: {counters}",
+    ]
+    return "\n".join(lines)
+
+
+def cmd_demo(args) -> int:
     from service.demo import run_demo
 
-    return run_demo(model_name=args.model, plot=args.plot, rate_hz=args.rate, port=args.port)
+    return run_demo(model_name=args.model, plot=args.plot, rate_hz=args.rate, port=args.port, as_json=args.json)
 
 
 def register(sub) -> None:
     """Add the transport commands to the ``continuum`` parser."""
-    model_help = f"model name ({', '.join(planner.available_models())}) or TOML file (default: air-octor)"
-
     p = sub.add_parser("serve", help="run the planner service over zenoh")
-    p.add_argument("--model", default="air-octor", help=model_help)
+    add_model_option(p)
     p.add_argument("--rate", type=float, default=500.0, help="setpoint rate in Hz (default: 500)")
     _add_zenoh_options(p, listen_default=[DEFAULT_ENDPOINT], connect_default=[])
-    p.set_defaults(func=_cmd_serve)
+    p.set_defaults(func=cmd_serve, long_running=True)
 
     p = sub.add_parser("controller-sim", help="run a simulated PD controller that follows the setpoints")
-    p.add_argument("--model", default="air-octor", help=model_help)
+    add_model_option(p)
     p.add_argument("--rate", type=float, default=1000.0, help="servo loop rate in Hz (default: 1000)")
     p.add_argument("--state-rate", type=float, default=100.0, help="state publish rate in Hz (default: 100)")
     p.add_argument("--kp", type=float, default=3600.0, help="PD stiffness in 1/s^2 (default: 3600)")
     p.add_argument("--kd", type=float, default=120.0, help="PD damping in 1/s (default: 120)")
     _add_zenoh_options(p, listen_default=[], connect_default=[DEFAULT_ENDPOINT])
-    p.set_defaults(func=_cmd_controller_sim)
+    p.set_defaults(func=cmd_controller_sim, long_running=True)
 
     p = sub.add_parser("request", help="send a request to a running service and print the reply")
-    p.add_argument("what", choices=["reach", "status"], help="reach: plan a tip position; status: query the service")
-    p.add_argument("--model", default="air-octor", help=model_help + "; only its name is used, for the prefix")
-    p.add_argument("--robot", help="robot name for the prefix instead of loading --model")
-    p.add_argument("--x", type=float, default=0.0, help="tip x in m")
-    p.add_argument("--y", type=float, default=0.0, help="tip y in m")
-    p.add_argument("--z", type=float, default=0.0, help="tip z in m")
-    p.add_argument("--direction", type=float, nargs=3, metavar=("DX", "DY", "DZ"), help="tip tangent goal")
-    p.add_argument("--execute", action="store_true", help="stream the trajectory to the controller")
-    p.add_argument("--timeout", type=float, default=10.0, help="reply timeout in s (default: 10)")
-    p.add_argument("--json", action="store_true", help="print the raw JSON reply")
-    _add_zenoh_options(p, listen_default=[], connect_default=[DEFAULT_ENDPOINT])
-    p.set_defaults(func=_cmd_request)
+    actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)
+    for name, text in (
+        ("reach", "plan a tip goal (and with --execute stream it to the controller)"),
+        ("status", "query what the service is doing"),
+        ("stop", "brake the running motion to rest within the limits"),
+    ):
+        q = actions.add_parser(name, help=text)
+        add_model_option(q)
+        q.set_defaults(func=cmd_request, command="request", command_parser=q)
+        q.add_argument("--robot", help="robot name for the prefix instead of loading --model")
+        if name == "reach":
+            q.add_argument("--x", type=float, required=True, help="goal tip position x (m, base frame)")
+            q.add_argument("--y", type=float, required=True, help="goal tip position y (m)")
+            q.add_argument("--z", type=float, required=True, help="goal tip position z (m)")
+            q.add_argument("--direction", type=float, nargs=3, metavar=("DX", "DY", "DZ"), help="tip tangent goal")
+            q.add_argument("--execute", action="store_true", help="stream the trajectory to the controller")
+        q.add_argument("--timeout", type=float, default=10.0, help="reply timeout in s (default: 10)")
+        add_json_option(q)
+        _add_zenoh_options(q, listen_default=[], connect_default=[DEFAULT_ENDPOINT])
 
     p = sub.add_parser("demo", help="service + simulated controller + goals on loopback, with a table and a plot")
-    p.add_argument("--model", default="air-octor", help=model_help)
+    p.add_argument("--model", default=DEFAULT_MODEL, help="model name or TOML file (default: air-octor)")
     p.add_argument("--rate", type=float, default=500.0, help="setpoint rate in Hz (default: 500)")
     p.add_argument("--port", type=int, default=0, help="loopback TCP port (default: a free one)")
     p.add_argument("--plot", default="demo.png", help="where to save the plot (default: demo.png; '' for none)")
-    p.set_defaults(func=_cmd_demo)
-
-
-__all__ = ["InvalidInputError", "register"]
+    add_json_option(p)
+    p.set_defaults(func=cmd_demo)

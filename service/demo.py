@@ -3,11 +3,14 @@
 Starts the planner service and the simulated controller as two zenoh peers on
 127.0.0.1, sends a few reach goals from a third peer (the operator), follows
 execution, prints a table (goal, status, solve time, final tip error computed
-from the untangled *measured* state) and saves a plot.
+from the untangled *measured* state) and saves a plot: the measured shapes in
+3-D with the goals numbered as in the table, every cable's setpoint and
+measured length, and the tracking error between them.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import random
 import socket
@@ -17,9 +20,10 @@ import time
 import numpy as np
 
 import planner
-from planner import configs_from_section_lengths, limit_violations, tangle, tip_position, untangle
+from planner import configs_from_section_lengths, limit_violations, plots, tangle, tip_position, untangle
 from planner.robot import as_robot
 from service import messages
+from service.cli import check_output_paths
 from service.client import PlannerClient
 from service.controller_sim import ControllerSim
 from service.server import PlannerService
@@ -72,16 +76,19 @@ def run_demo(
     rate_hz: float = 500.0,
     port: int = 0,
     settle: float = 0.4,
+    as_json: bool = False,
 ) -> int:
     """Run the demo; returns the process exit status (0 when every goal was reached within 1 mm)."""
     model = planner.load_robot(model_name)
+    if plot:
+        check_output_paths(plot)
     port = port or free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     # Zenoh peers do not forward for each other: the operator connects to the
     # controller too, to see its state.
     sim_endpoint = f"tcp/127.0.0.1:{free_port()}"
     goals = [tip_position(model, c) for c in demo_configs(model)]
-    recorded = {"setpoint_t": [], "setpoints": [], "state_t": [], "state": []}
+    recorded = {"setpoint_t": [], "setpoints": [], "trajectory": [], "state_t": [], "state": []}
     t0 = time.perf_counter()
     rec_lock = threading.Lock()
 
@@ -90,6 +97,7 @@ def run_demo(
         with rec_lock:
             recorded["setpoint_t"].append(time.perf_counter() - t0)
             recorded["setpoints"].append(msg["cable_lengths"])
+            recorded["trajectory"].append(msg["trajectory"])
 
     def on_state(sample):
         msg = messages.decode(sample.payload.to_bytes())
@@ -97,7 +105,8 @@ def run_demo(
             recorded["state_t"].append(time.perf_counter() - t0)
             recorded["state"].append(msg["cable_lengths"])
 
-    print(f"continuum demo: robot {model.name} ({model.n_sections} sections), zenoh peers on {endpoint}")
+    if not as_json:
+        print(f"continuum demo: robot {model.name} ({model.n_sections} sections), zenoh peers on {endpoint}")
     server_session = open_session(make_config(listen=[endpoint]))
     sim_session = open_session(make_config(listen=[sim_endpoint], connect=[endpoint]))
     client_session = open_session(make_config(connect=[endpoint, sim_endpoint]))
@@ -121,25 +130,29 @@ def run_demo(
                 measured = untangle(model, sim.position)
                 reached = tip_position(model, configs_from_section_lengths(model, measured))
                 rows.append(
-                    (
-                        i + 1,
-                        goal,
-                        reply["status"],
-                        reply.get("solve_time"),
-                        float(np.linalg.norm(reached - goal)),
-                        reply["trajectory"]["duration"] if reply.get("trajectory") else None,
-                    )
+                    {
+                        "goal": i + 1,
+                        "position": [float(v) for v in goal],
+                        "status": str(reply["status"]),
+                        "solve_time": reply.get("solve_time"),
+                        "tip_error": float(np.linalg.norm(reached - goal)),
+                        "duration": reply["trajectory"]["duration"] if reply.get("trajectory") else None,
+                    }
                 )
             for sub in subs:
                 sub.undeclare()
     finally:
         for session in (client_session, sim_session, server_session):
             session.close()
-    _print_table(rows)
     if plot:
-        _plot(model, goals, recorded, rows, plot)
-        print(f"plot saved to {plot}")
-    ok = all(r[2] == "solved" and r[4] < 1e-3 for r in rows)
+        plot_demo(plot, model, goals, recorded)
+    ok = all(r["status"] == "solved" and r["tip_error"] < 1e-3 for r in rows)
+    if as_json:
+        print(json.dumps({"model": model.name, "goals": rows, "plot": plot or None, "ok": ok}, indent=2))
+    else:
+        _print_table(rows)
+        if plot:
+            print(f"plot saved to {plot}")
     return 0 if ok else 1
 
 
@@ -170,63 +183,81 @@ def _print_table(rows) -> None:
         f"{'goal':>4}  {'x [m]':>8} {'y [m]':>8} {'z [m]':>8}  {'status':<11} {'solve [ms]':>10} "
         f"{'motion [s]':>10} {'tip error [mm]':>14}"
     )
-    for i, goal, status, solve, err, duration in rows:
-        solve_text = f"{solve * 1e3:10.2f}" if solve is not None else f"{'-':>10}"
-        dur_text = f"{duration:10.2f}" if duration is not None else f"{'-':>10}"
+    for r in rows:
+        x, y, z = r["position"]
+        solve_text = f"{r['solve_time'] * 1e3:10.2f}" if r["solve_time"] is not None else f"{'-':>10}"
+        dur_text = f"{r['duration']:10.2f}" if r["duration"] is not None else f"{'-':>10}"
         print(
-            f"{i:>4}  {goal[0]:8.4f} {goal[1]:8.4f} {goal[2]:8.4f}  {status:<11} {solve_text} {dur_text} "
-            f"{err * 1e3:14.4f}"
+            f"{r['goal']:>4}  {x:8.4f} {y:8.4f} {z:8.4f}  {r['status']:<11} {solve_text} {dur_text} "
+            f"{r['tip_error'] * 1e3:14.4f}"
         )
     print("tip error: distance from the goal to the tip computed from the controller's measured, untangled state")
 
 
-def _plot(model, goals, recorded, rows, path) -> None:
+def plot_demo(path, model, goals, recorded) -> None:
+    """Measured shapes in 3-D, setpoints against measured lengths per cable, and the tracking error."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    with_state = np.array(recorded["state"]) if recorded["state"] else None
-    fig = plt.figure(figsize=(13, 5.5))
-    ax3 = fig.add_subplot(1, 2, 1, projection="3d")
-    if with_state is not None:
-        picks = np.linspace(0, len(with_state) - 1, 12).astype(int)
-        for k, idx in enumerate(picks):
-            config = configs_from_section_lengths(model, untangle(model, with_state[idx]))
-            pts = planner.backbone(model, config)
-            ax3.plot(pts[:, 0], pts[:, 1], pts[:, 2], color=plt.cm.viridis(k / len(picks)), lw=1.5)
-    g = np.array(goals)
-    ax3.scatter(g[:, 0], g[:, 1], g[:, 2], color="red", marker="x", s=60, label="goals")
-    ax3.set_xlabel("x [m]")
-    ax3.set_ylabel("y [m]")
-    ax3.set_zlabel("z [m]")
-    ax3.set_title(f"{model.name}: measured shapes (untangled) over time")
-    ax3.legend()
-    n = model.n_sections
-    sp = np.array(recorded["setpoints"]) if recorded["setpoints"] else None
-    origin = recorded["setpoint_t"][0] if recorded["setpoint_t"] else 0.0  # first setpoint at t = 0
-    recorded = {
-        **recorded,
-        "setpoint_t": np.subtract(recorded["setpoint_t"], origin),
-        "state_t": np.subtract(recorded["state_t"], origin),
-    }
+    if not recorded["setpoints"] or not recorded["state"]:
+        raise RuntimeError("the demo recorded no setpoints or no state: nothing to plot")
+    origin = recorded["setpoint_t"][0]  # the first setpoint is t = 0
+    sp_t = np.subtract(recorded["setpoint_t"], origin)
+    sp = np.array(recorded["setpoints"])
+    st_t = np.subtract(recorded["state_t"], origin)
+    st = np.array(recorded["state"])
+    keep = st_t >= sp_t[0] - 0.2
+    st_t, st = st_t[keep], st[keep]
+    n, N = model.n_sections, model.n_cables
+    colors = plots.cable_colors(n, N)
+    fig = plt.figure(figsize=(15, 4 + 2.6 * (n + 1)), layout="constrained")
+    grid = fig.add_gridspec(n + 1, 2, width_ratios=(1.0, 1.3))
+    ax3 = fig.add_subplot(grid[:, 0], projection="3d")
+    picks = np.linspace(0, len(st) - 1, 14).astype(int)
+    configs = configs_from_section_lengths(model, untangle(model, st[picks]))
+    plots.draw_backbones(fig, ax3, model, configs, st_t[picks], goals, list(range(1, len(goals) + 1)))
+    ax3.set_title(f"{model.name}: measured shapes (untangled), colour: time")
+    starts = [
+        sp_t[recorded["trajectory"].index(f"goal-{i + 1}")]
+        for i in range(len(goals))
+        if f"goal-{i + 1}" in recorded["trajectory"]
+    ]
+    axes = []
     for j, sec in enumerate(model.sections):
-        ax = fig.add_subplot(n, 2, 2 * (j + 1))
-        if sp is not None:
-            ax.plot(recorded["setpoint_t"], sp[:, j, :], lw=1.0)
-        if with_state is not None:
-            ax.plot(recorded["state_t"], with_state[:, j, :], "k:", lw=0.8)
+        ax = fig.add_subplot(grid[j, 1], sharex=axes[0] if axes else None)
+        axes.append(ax)
+        for i in range(N):
+            ax.plot(sp_t, sp[:, j, i], color=colors[j][i], lw=1.1, label=f"cable {i + 1} setpoint")
+            ax.plot(st_t, st[:, j, i], color=colors[j][i], lw=0.9, ls=":", label=f"cable {i + 1} measured")
         own = j == 0 or not model.is_tendon  # the actuator length is the section length
         lo = sec.actuator_min if sec.actuator_min is not None else (sec.length_min if own else None)
         hi = sec.actuator_max if sec.actuator_max is not None else (sec.length_max if own else None)
-        for limit in (lo, hi):
+        label = "actuator travel limits" if sec.actuator_min is not None else "section length limits"
+        for k, limit in enumerate((lo, hi)):
             if limit is not None:
-                ax.axhline(limit, color="red", lw=0.8, ls="--")
-        ax.set_ylabel(f"{sec.name} [m]")
-        if j == 0:
-            ax.set_title("cable setpoints (solid), measured (dotted), travel limits (red)")
-        if j == n - 1:
-            ax.set_xlabel("time [s]")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+                ax.axhline(limit, color="red", lw=0.8, ls="--", label=label if k == 0 else None)
+        ax.set_ylabel(f"{sec.name} cables [m]")
+        ax.set_title(f"section {j + 1} ({sec.name}): setpoints (solid) and measured lengths (dotted)")
+        ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize="x-small")
+    ax_err = fig.add_subplot(grid[n, 1], sharex=axes[0])
+    axes.append(ax_err)
+    for j in range(n):
+        for i in range(N):
+            ref = np.interp(st_t, sp_t, sp[:, j, i])
+            ax_err.plot(
+                st_t,
+                1e3 * (st[:, j, i] - ref),
+                color=colors[j][i],
+                lw=0.9,
+                label=f"{model.sections[j].name} cable {i + 1}",
+            )
+    ax_err.set_ylabel("measured - setpoint [mm]")
+    ax_err.set_xlabel("t [s] (from the first setpoint)")
+    ax_err.set_title("tracking error of the controller")
+    ax_err.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize="x-small")
+    for ax in axes:
+        ax.grid(True, lw=0.3)
+    plots.mark_goals(axes, starts, list(range(1, len(starts) + 1)))
+    plots.save_figure(fig, path)

@@ -22,8 +22,9 @@ from planner import InvalidInputError, Robot, TipGoal
 MAX_PAYLOAD = 64 * 1024
 #: Longest request id accepted (characters).
 MAX_ID_LENGTH = 128
-#: Request kinds the service knows. ``"grasp"`` is reserved for whole-arm grasps.
-KNOWN_KINDS = ("reach",)
+#: Request kinds the service knows: ``"reach"`` plans (and executes) a tip goal, ``"stop"`` brakes
+#: the running motion to rest. ``"grasp"`` is reserved for whole-arm grasps.
+KNOWN_KINDS = ("reach", "stop")
 RESERVED_KINDS = ("grasp",)
 
 
@@ -34,6 +35,7 @@ class ReplyStatus(enum.StrEnum):
     UNREACHABLE = "unreachable"
     FAILED = "failed"
     REJECTED = "rejected"
+    STOPPED = "stopped"
 
 
 _PLAN_KEYS = {"id", "kind", "goal", "execute"}
@@ -50,16 +52,16 @@ class PlanRequest:
     id : str
         Caller's request id, echoed in the reply and used as the trajectory id.
     kind : str
-        ``"reach"``.
-    goal : TipGoal
-        Tip position (m, base frame) and optional tangent.
+        ``"reach"`` or ``"stop"``.
+    goal : TipGoal or None
+        Tip position (m, base frame) and optional tangent (``None`` for a stop).
     execute : bool
-        Stream the trajectory to the controller when the plan succeeds.
+        Stream the trajectory to the controller when the plan succeeds (a stop always executes).
     """
 
     id: str
     kind: str
-    goal: TipGoal
+    goal: TipGoal | None
     execute: bool
 
 
@@ -120,7 +122,8 @@ def parse_plan_request(payload: bytes) -> PlanRequest:
     ----------
     payload : bytes
         UTF-8 JSON: ``{"id": str, "kind": "reach", "goal": {"position": [x, y, z],
-        "direction": [dx, dy, dz] (optional)}, "execute": bool (optional, false)}``.
+        "direction": [dx, dy, dz] (optional)}, "execute": bool (optional, false)}``, or
+        ``{"id": str, "kind": "stop"}``.
 
     Returns
     -------
@@ -143,6 +146,11 @@ def parse_plan_request(payload: bytes) -> PlanRequest:
         raise InvalidInputError(f"kind: {kind!r} is not available in this version; allowed: {', '.join(KNOWN_KINDS)}")
     if kind not in KNOWN_KINDS:
         raise InvalidInputError(f"kind: unknown kind {_describe(kind)}; allowed: {', '.join(KNOWN_KINDS)}")
+    if kind == "stop":
+        extra = sorted(set(data) - {"id", "kind"})
+        if extra:
+            raise InvalidInputError(f"request: a stop takes only 'id' and 'kind', got {extra[0]!r}")
+        return PlanRequest(id=rid, kind=kind, goal=None, execute=True)
     execute = data.get("execute", False)
     if not isinstance(execute, bool):
         raise InvalidInputError(f"execute: expected true or false, got {_describe(execute)}")

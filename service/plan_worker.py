@@ -16,7 +16,7 @@ import threading
 import time
 from collections.abc import Callable
 
-from planner import InvalidInputError, MotionPlanner, ReachStatus
+from planner import InvalidInputError, MotionPlanner, ReachStatus, TrajectoryError, plan_stop
 from service import messages
 from service.messages import ReplyStatus
 from service.state_intake import StateIntake
@@ -28,6 +28,8 @@ log = logging.getLogger(__name__)
 QUEUE_LENGTH = 64
 #: Attempts to splice a new trajectory into a running stream before giving up.
 SPLICE_ATTEMPTS = 3
+#: How far ahead of the stream (s) a stop is spliced in: a braking profile takes about a millisecond to plan.
+STOP_LEAD = 0.01
 
 
 class PlanWorker:
@@ -122,6 +124,8 @@ class PlanWorker:
             return rejected(messages.request_id_of(payload), str(exc))
         with self.busy:
             try:
+                if request.kind == "stop":
+                    return self._stop(request)
                 return self._plan(request)
             except InvalidInputError as exc:
                 self._count("rejected")
@@ -167,6 +171,35 @@ class PlanWorker:
             log.info("stream moved past the splice point while planning; replanning")
         return {
             **rejected(request.id, "could not splice the new trajectory into the running stream; try again"),
+            "status": ReplyStatus.FAILED,
+        }
+
+    def _stop(self, request: messages.PlanRequest) -> dict:
+        """Brake the running motion to rest within the limits, spliced in a few ticks ahead."""
+        reply = {**rejected(request.id, ""), "status": ReplyStatus.STOPPED}
+        for _attempt in range(SPLICE_ATTEMPTS):
+            splice = self.streamer.splice_point(STOP_LEAD)
+            if splice is None:
+                reply["message"] = "already at rest: nothing was executing"
+                return reply
+            index, state = splice
+            try:
+                traj = plan_stop(self.motion.robot, state, rate_hz=self.motion.rate_hz, limits=self.motion.limits)
+            except TrajectoryError as exc:
+                self.streamer.stop(f"stop request {request.id}: no braking within the limits ({exc}); halted")
+                return {
+                    **reply,
+                    "status": ReplyStatus.FAILED,
+                    "message": f"no braking stays inside the limits ({exc}); the stream was halted",
+                }
+            if self.streamer.install(request.id, traj, index):
+                reply["message"] = f"braking to rest in {traj.duration:.3f} s"
+                reply["trajectory"] = {"id": request.id, "duration": traj.duration, "samples": traj.n_samples}
+                if self._on_change is not None:
+                    self._on_change()
+                return reply
+        return {
+            **rejected(request.id, "could not splice the stop into the running stream; try again"),
             "status": ReplyStatus.FAILED,
         }
 

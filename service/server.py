@@ -76,8 +76,13 @@ class PlannerService:
         if motion is not None and motion.rate_hz != self.rate_hz:
             raise InvalidInputError(f"motion: plans at {motion.rate_hz} Hz, the stream runs at {rate_hz} Hz")
         self.motion = motion if motion is not None else MotionPlanner(self.robot, rate_hz=self.rate_hz)
+        self.session_id = str(session.info.zid())
         self.streamer = SetpointStreamer(
-            self.robot, self._put_setpoint, rate_hz=self.rate_hz, on_change=self._publish_status
+            self.robot,
+            self._put_setpoint,
+            rate_hz=self.rate_hz,
+            session=self.session_id,
+            on_change=self._publish_status,
         )
         self.intake = StateIntake(self.robot, state_timeout=state_timeout)
         self.worker = PlanWorker(self.motion, self.streamer, self.intake, on_change=self._publish_status)
@@ -147,6 +152,7 @@ class PlannerService:
         age = self.intake.age()
         return {
             "robot": self.robot.name,
+            "session": self.session_id,
             "state": "executing" if stream["executing"] else "idle",
             "trajectory": stream["trajectory"],
             "seq": stream["seq"],

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import planner
+import planner.modelfile
 from service.cli import main
 
 
@@ -200,6 +201,10 @@ BAD = [
         ["length <= 0"],
     ),
     (["fk", "--model", "no-such-robot", "--config", "0.3", "0", "0"], ["no-such-robot", "no such model"]),
+    (
+        ["fk", "--config", "0.36", "3.58", "178.8", "--config", "0.42", "6.96", "-2.13"],
+        ["178.8 rad is more than a full turn", "looks like degrees? give --deg"],
+    ),
     (["ik-lengths", "--lengths", "0.3", "0.3", "--lengths", "0.3", "0.3", "0.3"], ["lengths", "3 numbers"]),
     (["ik-lengths", "--lengths", "0.3", "-0.3", "0.3", "--lengths", "0.3", "0.3", "0.3"], ["lengths", "> 0"]),
     (["ik-lengths", "--lengths", "0.01", "2.0", "2.0", "--lengths", "0.3", "0.3", "0.3"], ["lengths", "too large"]),
@@ -247,3 +252,65 @@ def test_no_command_prints_help_and_exits_2(capsys):
     code, out, _ = run(capsys)
     assert code == 2
     assert "usage: continuum" in out and "fk" in out and "untangle" in out
+
+
+def test_degrees_with_deg_and_radians_without_give_the_same_shape(capsys):
+    deg = run_json(capsys, "fk", "--config", "0.36", "3.58", "178.8", "--config", "0.42", "6.96", "-122", "--deg")
+    rad = run_json(
+        capsys,
+        "fk",
+        "--config",
+        "0.36",
+        "3.58",
+        str(math.radians(178.8)),
+        "--config",
+        "0.42",
+        "6.96",
+        str(math.radians(-122)),
+    )
+    np.testing.assert_allclose(deg["tip_transform"], rad["tip_transform"], atol=1e-15)
+
+
+def test_lengths_outside_their_box_are_said_so(capsys):
+    code, out, err = run(capsys, "tangle", "--lengths", "0.3", "0.3", "0.6", "--lengths", "0.3", "0.3", "0.3")
+    assert code == 0 and "cable lengths at the actuators" in out
+    assert "warning" in err and "section 1 length 3" in err and "> limit 0.55 m" in err
+    code, out, err = run(capsys, "tangle", "--lengths", "0.3", "0.3", "0.3", "--lengths", "0.3", "0.3", "0.3")
+    assert code == 0 and err == ""
+    code, _, err = run(capsys, "untangle", "--lengths", ".358", ".309", ".409", "--lengths", "1.3", "1.2", "1.2")
+    assert code == 0 and "section 2 actuator 1" in err and "> limit 1.15 m" in err
+
+
+def test_version_and_every_printing_command_takes_json(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["--version"])
+    assert info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"continuum {planner.__version__}"
+    for argv in (["models"], ["limits"], ["check-model", "octarm"]):
+        data = run_json(capsys, *argv)
+        assert isinstance(data, dict), argv
+
+
+def test_check_model_prints_the_derived_limits_and_warns_on_slips(capsys, tmp_path):
+    code, out, err = run(capsys, "check-model", "air-octor")
+    assert code == 0, err
+    assert "kappa_max" in out and "tangled lengths at the actuators" in out and "rate limits" in out
+    assert "no warnings" in out
+    text = (planner.modelfile.models_dir() / "air-octor.toml").read_text().replace("radius = 0.045", "radius = 45")
+    mm = tmp_path / "mm.toml"
+    mm.write_text(text)
+    code, out, _ = run(capsys, "check-model", str(mm))
+    assert code == 1 and "[defaults].radius = 45" in out and "looks like mm (0.045 m)" in out
+    # everywhere else the file is refused unless --force
+    code, _, err = run(capsys, "fk", "--model", str(mm), "--config", "0.3", "0", "0", "--config", "0.3", "0", "0")
+    assert code == 2 and "looks like mm" in err and "--force" in err
+    code, _, _ = run(
+        capsys, "fk", "--model", str(mm), "--force", "--config", "0.3", "0", "0", "--config", "0.3", "0", "0"
+    )
+    assert code == 0
+    empty = tmp_path / "empty.toml"
+    empty.write_text(
+        text.replace("radius = 45", "radius = 0.045").replace("actuator_min = 0.45", "actuator_min = 1.11")
+    )
+    code, _, err = run(capsys, "check-model", str(empty))
+    assert code == 2 and "rest pose" in err

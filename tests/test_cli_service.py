@@ -46,23 +46,46 @@ def server():
 
 def test_serve_request_and_clean_shutdown(server):
     proc, endpoint = server
-    status = json.loads(_run(["request", "status", "--connect", endpoint]).stdout)
-    assert status["robot"] == "air-octor" and status["state"] == "idle"
+    status = json.loads(_run(["request", "status", "--connect", endpoint, "--json"]).stdout)
+    assert status["robot"] == "air-octor" and status["state"] == "idle" and status["session"]
+    text = _run(["request", "status", "--connect", endpoint])
+    assert text.returncode == 0 and "air-octor: idle" in text.stdout and "counters" in text.stdout
     out = _run(["request", "reach", "--connect", endpoint, "--x", "0.05", "--y", "0.02", "--z", "0.75", "--json"])
     reply = json.loads(out.stdout)
     assert out.returncode == 0, out.stderr
     assert reply["status"] == "solved" and reply["position_error"] < 1e-4
     far = _run(["request", "reach", "--connect", endpoint, "--x", "5", "--y", "0", "--z", "0"])
     assert far.returncode == 1 and "unreachable" in far.stdout
+    stop = _run(["request", "stop", "--connect", endpoint])
+    assert stop.returncode == 0 and "stopped" in stop.stdout and "already at rest" in stop.stdout
     proc.send_signal(signal.SIGINT)
     assert proc.wait(timeout=20) == 0
+    log = proc.stderr.read()
+    ready = [line for line in log.splitlines() if "ready" in line]
+    assert len(ready) == 1 and " INFO " in ready[0] and endpoint in ready[0], log
 
 
-def test_request_without_service_times_out_cleanly():
+def test_request_needs_every_coordinate_and_no_foreign_options():
+    """A missing coordinate would default to 0 and bend the trunk down to the base plane: refused."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
+    for argv, words in (
+        (["request", "reach", "--x", "0.2"], "the following arguments are required: --y, --z"),
+        (["request", "status", "--x", "5"], "unrecognized arguments: --x 5"),
+        (["request"], "ACTION"),
+    ):
+        out = _run([*argv, "--connect", endpoint])
+        assert out.returncode == 2, out
+        assert "usage: continuum request" in out.stderr and words in out.stderr, out.stderr
+
+
+def test_request_without_service_says_so_and_how_long_it_waited():
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    t0 = time.monotonic()
     out = _run(["request", "status", "--connect", endpoint, "--timeout", "0.5"])
-    assert out.returncode == 1
-    assert "no reply" in out.stdout
+    assert out.returncode == 1 and out.stdout == ""
+    assert "no planner service on continuum/air-octor" in out.stderr and "liveliness" in out.stderr
+    assert " s)" in out.stderr  # the real wait is reported
+    assert time.monotonic() - t0 < 30
 
 
 def test_serve_rejects_bad_options():
@@ -77,3 +100,59 @@ def test_serve_rejects_bad_options():
     )
     assert out.returncode == 2
     assert "/nonexistent.json5" in out.stderr
+
+
+def test_output_to_a_closed_pipe_ends_quietly():
+    """``continuum reach ... --json | head -5``: no BrokenPipeError traceback."""
+    shell = (
+        f"{sys.executable} -m service.cli reach --model octarm --x 0.1 --y 0 --z 0.9 --json | head -2; "
+        f"{sys.executable} -m service.cli models --json | head -1"
+    )
+    out = subprocess.run(["bash", "-c", shell], capture_output=True, text=True, timeout=120)
+    assert "Traceback" not in out.stderr and "BrokenPipe" not in out.stderr, out.stderr
+    assert out.stdout.count("\n") == 3
+
+
+def test_ctrl_c_says_what_was_stopped():
+    proc = subprocess.Popen([*CLI, "demo", "--plot", ""], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert err.strip().splitlines()[-1] == "continuum demo: interrupted; nothing was written"
+    assert "Traceback" not in err
+
+
+def test_the_example_controller_client_follows_a_plan(server):
+    """examples/controller_client.py, as a user would run it against `continuum serve`."""
+    from pathlib import Path
+
+    proc, endpoint = server
+    example = Path(__file__).resolve().parent.parent / "examples" / "controller_client.py"
+    controller = subprocess.Popen(
+        [sys.executable, str(example), "--connect", endpoint, "--seconds", "60"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        time.sleep(1.0)
+        out = _run(["request", "reach", "--connect", endpoint, "--x", "0.1", "--y", "0.05", "--z", "0.75", "--execute"])
+        assert out.returncode == 0, out.stdout + out.stderr
+        lines = []
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            line = controller.stdout.readline()
+            lines.append(line)
+            if line.startswith("done"):
+                break
+        assert any(line.startswith("following service session") for line in lines), lines
+        done = lines[-1]
+        assert done.startswith("done ") and "(0 lost)" in done, lines
+        status = json.loads(_run(["request", "status", "--connect", endpoint, "--json"]).stdout)
+        assert status["counters"]["state"] > 0 and status["measured_state_age"] < 0.5  # it reports its state
+        assert status["counters"]["bad_state"] == 0
+    finally:
+        controller.send_signal(signal.SIGINT)
+        controller.wait(timeout=20)
+    assert controller.returncode == 0, controller.stderr.read()

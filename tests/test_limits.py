@@ -555,7 +555,11 @@ def test_s_range_kappa_max_at_s_and_the_box_agree(name, phi, kfrac, t):
         assert kappa <= limits.kappa_max_at_s(sec, s, phi) or not in_box
     else:
         assert (kappa <= limits.kappa_max_at_s(sec, s, phi)) == in_box
-    assert (lo <= hi) == (kappa <= limits.kappa_max_at(sec, phi))
+    peak = limits.kappa_max_at(sec, phi)
+    if abs(kappa - peak) <= 1e-12 * peak:  # at the peak itself lo == hi up to round-off
+        assert lo - hi <= 1e-12 * hi
+    else:
+        assert (lo <= hi) == (kappa <= peak)
 
 
 def test_vectorised_shapes_and_scalars():
@@ -603,7 +607,7 @@ def test_bad_input_raises_invalid_input_error(call, match):
 
 
 def test_cli_limits_json(capsys):
-    assert cli.main(["limits", "--model", "paper-section", "--phi", "30", "--kappa", "10", "--json"]) == 0
+    assert cli.main(["limits", "--model", "paper-section", "--phi", "30", "--deg", "--kappa", "10", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     (row,) = out["sections"]
     assert row["kappa_max"] == pytest.approx(limits.kappa_max(PAPER))
@@ -611,10 +615,15 @@ def test_cli_limits_json(capsys):
     assert row["at_kappa"]["achievable"] is True
     assert row["at_kappa"]["s_lo"] == pytest.approx(0.25 / 0.95)
     assert row["at_kappa"]["s_hi"] == pytest.approx(0.35 / 1.1)
+    # the same direction in rad, as every angle option takes by default
+    assert cli.main(["limits", "--model", "paper-section", "--phi", str(np.radians(30)), "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)["sections"][0]
+    assert again["at_phi"]["kappa_max"] == pytest.approx(row["at_phi"]["kappa_max"], rel=1e-12)
 
 
 def test_cli_limits_text(capsys):
-    assert cli.main(["limits", "--model", "air-octor", "--section", "distal", "--phi", "90", "--kappa", "40"]) == 0
+    argv = ["limits", "--model", "air-octor", "--section", "distal", "--phi", "90", "--deg", "--kappa", "40"]
+    assert cli.main(argv) == 0
     text = capsys.readouterr().out
     assert "section distal" in text and "proximal" not in text
     assert "kappa_max" in text and "not achievable" in text
@@ -630,6 +639,7 @@ def test_cli_limits_text(capsys):
         (["limits", "--model", "paper-section", "--kappa", "1"], "--kappa needs --phi"),
         (["limits", "--model", "air-octor", "--section", "3"], "not a section of air-octor"),
         (["limits", "--model", "paper-section", "--phi", "nan"], "phi"),
+        (["limits", "--model", "paper-section", "--phi", "30"], "looks like degrees? give --deg"),
         (["limits", "--model", "no-such-model"], "no such model"),
     ],
 )

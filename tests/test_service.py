@@ -167,6 +167,40 @@ def test_preemption_keeps_the_stream_continuous(rig):
     np.testing.assert_allclose(cables[-1], second["cable_lengths"], atol=1e-9)
 
 
+@pytest.mark.slow
+def test_stop_brakes_smoothly_within_the_limits(rig):
+    model, client, setpoints, service = rig["model"], rig["client"], rig["setpoints"], rig["service"]
+    _wait_idle(client)
+    setpoints.clear()
+    move = client.reach(_goals(model)[2], execute=True, request_id="to-stop")
+    assert move["status"] == "solved"
+    time.sleep(0.4 * move["trajectory"]["duration"])
+    reply = client.stop(request_id="halt")
+    assert reply["status"] == "stopped", reply
+    assert reply["trajectory"]["duration"] < 0.5 * move["trajectory"]["duration"]
+    _wait_idle(client, timeout=10)
+    got = [m for _, m in setpoints.snapshot()]
+    ids = [m["trajectory"] for m in got]
+    assert set(ids) == {"to-stop", "halt"} and not any(m["final"] for m in got if m["trajectory"] == "to-stop")
+    assert got[-1]["trajectory"] == "halt" and got[-1]["final"]
+    seqs = [m["seq"] for m in got]
+    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+    cables = np.array([m["cable_lengths"] for m in got])
+    assert limit_violations(model, cables) == []
+    dt = 1.0 / service.rate_hz
+    vel = np.diff(cables, axis=0) / dt
+    acc = np.diff(vel, axis=0) / dt
+    jerk = np.diff(acc, axis=0) / dt
+    robot = planner.Robot(model)
+    assert np.all(np.abs(vel) <= robot.velocity_max * (1 + 1e-6))
+    assert np.all(np.abs(acc) <= robot.acceleration_max * (1 + 1e-6))
+    assert np.all(np.abs(jerk[:-1]) <= robot.jerk_max * (1 + 1e-6))  # the last sample ends off the grid
+    assert np.abs(vel[-3:]).max() < 1e-3  # at rest at the end
+    # it stops where braking takes it, short of the goal
+    assert np.abs(cables[-1] - np.array(move["cable_lengths"])).max() > 1e-3
+    assert client.stop()["message"].startswith("already at rest")
+
+
 def test_malformed_requests_are_rejected_and_service_survives(rig):
     model, client = rig["model"], rig["client"]
     bad = [
@@ -195,6 +229,8 @@ def test_malformed_requests_are_rejected_and_service_survives(rig):
         b'{"id": "x", "kind": "reach", "goal": {"position": [0, 0, 0.5]}, "extra": 1}',
         b'{"id": "x", "kind": "reach", "goal": {"position": [0, 0, 0.5], "speed": 1}}',
         b'{"id": "x", "kind": "reach", "goal": [0, 0, 0.5]}',
+        b'{"id": "x", "kind": "stop", "goal": {"position": [0, 0, 0.5]}}',
+        b'{"id": "x", "kind": "reach", "goal": {"position": [0, 0, 840.0]}}',
         json.dumps({"id": "x", "kind": "reach", "goal": {"position": list(range(100000))}}).encode(),
         b"[" * 5000 + b"]" * 5000,
         b"{" + b" " * (messages.MAX_PAYLOAD + 10) + b"}",

@@ -16,6 +16,7 @@ between consecutive holes (rigid connectors are straight chords too).
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 
@@ -587,10 +588,24 @@ def test_csv_round_trip(tmp_path, model):
     assert header == csv_columns(model)
     assert header[0] == "t [s]" and header[-1] == "tip.z [m]"
     assert all(col.endswith("]") for col in header)
-    assert len(header) == 1 + 3 * model.n_sections + 2 * model.n_sections * model.n_cables + 3
+    assert len(header) == 2 + 3 * model.n_sections + 2 * model.n_sections * model.n_cables + 3
+    assert header[1] == "goal [number]"
     table = read_csv(path, model)
     for name in ("t", "config", "section_lengths", "cable_lengths", "tip_position"):
         np.testing.assert_array_equal(getattr(table, name), getattr(traj, name))
+    # shortest round-trip numbers: no field has more digits than it needs
+    for line in path.read_text().splitlines()[1:50]:
+        fields = line.split(",")
+        assert fields[1] == str(int(fields[1]))  # the goal number is an integer
+        for field in fields[:1] + fields[2:]:
+            assert repr(float(field)) == field, field
+    # the goal column: 1 up to and at the first waypoint's arrival, then the waypoint being approached
+    for w, arrival in enumerate(traj.waypoint_times):
+        k = int(np.searchsorted(traj.t, arrival, side="right")) - 1  # the last sample not after the arrival
+        assert table.goal[k] == w + 1, (w, k)
+        if k + 1 < traj.n_samples and w + 1 < len(waypoints):
+            assert table.goal[k + 1] == w + 2  # no dwell: right after it, on the way to the next
+    assert table.goal[0] == 1 and table.goal[-1] == len(waypoints) and np.all(np.diff(table.goal) >= 0)
     other = next(planner.load_model(m) for m in ALL_MODELS if m != model.name)
     if csv_columns(other) != csv_columns(model):
         with pytest.raises(InvalidInputError, match="header"):
@@ -763,3 +778,38 @@ def test_ruckig_is_the_pinned_minor_version():
     for name in ("t", "p", "v", "a", "j"):
         assert len(getattr(prof, name)) in (7, 8), name
     assert hasattr(prof.brake, "duration") and len(prof.brake.t) == 2
+
+
+def test_cli_trajectory_checks_its_output_paths_before_planning(tmp_path, capsys):
+    from service.cli import main
+
+    goals = tmp_path / "goals.toml"
+    goals.write_text(GOALS)
+    for bad in (["-o", str(tmp_path / "missing" / "r.csv")], ["-o", str(tmp_path / "r.csv"), "--plot", str(tmp_path)]):
+        rc = main(["trajectory", "--goals", str(goals), *bad])
+        err = capsys.readouterr().err
+        assert rc == 2 and len(err.strip().splitlines()) == 1, err
+        assert "output:" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["goals.toml"]  # nothing written
+
+
+def test_cli_trajectory_uses_the_goals_files_model_and_refuses_another(tmp_path, capsys):
+    from service.cli import main
+
+    goals = tmp_path / "goals.toml"
+    goals.write_text(GOALS)  # model = "tendon-3s"
+    rc = main(["trajectory", "--goals", str(goals), "-o", str(tmp_path / "a.csv"), "--json"])
+    assert rc == 0
+    assert json.loads(capsys.readouterr().out)["model"] == "tendon-3s"
+    rc = main(["trajectory", "--model", "air-octor", "--goals", str(goals), "-o", str(tmp_path / "b.csv")])
+    assert rc == 2 and "the goals are for model 'tendon-3s', not 'air-octor'" in capsys.readouterr().err
+
+
+def test_cli_pass_through_on_dwelling_goals_says_it_does_nothing(tmp_path, capsys):
+    from service.cli import main
+
+    goals = tmp_path / "goals.toml"
+    goals.write_text(GOALS)  # the first goal dwells, the second is the last
+    rc = main(["trajectory", "--goals", str(goals), "-o", str(tmp_path / "a.csv"), "--pass-through"])
+    assert rc == 0
+    assert "--pass-through does nothing here" in capsys.readouterr().err

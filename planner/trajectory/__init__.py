@@ -30,7 +30,7 @@ like Ruckig's result codes. Nothing is ever returned that is not finite or that
 """
 
 from planner.trajectory._limits import MotionLimits, limits_from_robot
-from planner.trajectory._plan import END_GAP, RATE_TOLERANCE, plan_trajectory, rate_violations, time_grid
+from planner.trajectory._plan import END_GAP, RATE_TOLERANCE, plan_stop, plan_trajectory, rate_violations, time_grid
 from planner.trajectory._profile import (
     PiecewiseCubic,
     TrajectoryError,
@@ -58,6 +58,7 @@ __all__ = [
     "limits_from_robot",
     "line_limits",
     "make_segment",
+    "plan_stop",
     "plan_trajectory",
     "profile_pieces",
     "rate_violations",

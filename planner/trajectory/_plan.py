@@ -11,7 +11,7 @@ import numpy as np
 from planner.errors import InvalidInputError, check_array, check_bool, check_number
 from planner.feasibility import limit_report
 from planner.kinematics import configs_from_section_lengths, tip_position
-from planner.robot import ActuatorMap, Robot, as_robot
+from planner.robot import Robot, as_robot
 from planner.safety import limit_violations
 from planner.tangle import tangle
 from planner.trajectory._limits import MotionLimits, checked_limits
@@ -132,7 +132,6 @@ def plan_trajectory(
 
     dwell_w = _check_dwell(dwell, W)
     limits = checked_limits(robot, limits)
-    amap = robot.actuators
     v0_s, a0_s, v0, a0 = _start_rates(robot, limits, start)
     moving_start = bool(np.any(v0) or np.any(a0))
 
@@ -177,7 +176,7 @@ def plan_trajectory(
             raise TrajectoryError(TrajectoryStatus.RATES, f"setpoints exceed a rate limit after re-timing: {rates[0]}")
         break
 
-    traj = _finish(robot, sampled, limits, rate_hz, factor, arrival, rest, wp_offset, amap)
+    traj = _finish(robot, sampled, limits, rate_hz, factor, arrival, rest, point_dwell, wp_offset)
     log.debug(
         "planned %d waypoints: %.3f s, %d samples in %.2f ms",
         W,
@@ -186,6 +185,68 @@ def plan_trajectory(
         1e3 * (time.perf_counter() - t_begin),
     )
     return traj
+
+
+def plan_stop(robot, start: MotionState, *, rate_hz: float = 500.0, limits: MotionLimits | None = None) -> Trajectory:
+    """Brake a moving state to rest as fast as the actuator limits allow, where it comes to rest.
+
+    The actuators decelerate together (a straight stop in actuator space when the velocity and
+    acceleration are collinear, as along any rest-to-rest leg); if that would leave a box, every
+    actuator stops on its own as fast as it can (the shortest excursion). A state at rest gives a
+    one-sample trajectory.
+
+    Parameters
+    ----------
+    robot : Robot or RobotModel
+    start : MotionState
+        The commanded state to stop from (for example ``Trajectory.state_at(t)``).
+    rate_hz : float
+        Sample rate (Hz).
+    limits : MotionLimits, optional
+        Actuator limits (may only tighten the robot's).
+
+    Returns
+    -------
+    Trajectory
+        Checked like every trajectory; its one waypoint is where it comes to rest.
+
+    Raises
+    ------
+    InvalidInputError
+        Bad input (see :func:`plan_trajectory`).
+    TrajectoryError
+        ``"limits"`` when no stop stays inside every limit.
+    """
+    robot = as_robot(robot)
+    if not isinstance(start, MotionState):
+        raise InvalidInputError(f"start: expected a planner.MotionState, got {type(start).__name__}")
+    rate_hz = check_number(rate_hz, "rate_hz", low=0.0, high=1e6, unit="Hz")
+    limits = checked_limits(robot, limits)
+    start_lengths = np.array(start.section_lengths)
+    p0 = check_shapes_inside(robot, start_lengths, "start").ravel()
+    v0_s, a0_s, v0, a0 = _start_rates(robot, limits, start)
+    vmax, amax, jmax = limits.flat(robot)
+    last = None
+    for motion in (Motion.BRAKE, Motion.STOP):
+        segments = (
+            []
+            if not (np.any(v0) or np.any(a0))
+            else [make_segment(0, motion, p0, v0, a0, None, None, vmax, amax, jmax)]
+        )
+        end = segments[0].end[0] if segments else p0
+        points = np.stack([p0, end])
+        goal = robot.actuators.sections(end.reshape(robot.n_sections, robot.n_cables))
+        sampled = _sample(segments, points, v0, a0, rate_hz, robot, start_lengths, goal, v0_s, a0_s)
+        report = limit_report(robot, sampled["section_lengths"], sampled["cable_lengths"])
+        if np.all(report.ok):
+            break
+        last = _limits_message(robot, sampled, int(np.argmin(report.ok)), True)
+    else:
+        raise TrajectoryError(TrajectoryStatus.LIMITS, last)
+    duration = sampled["duration"]
+    return _finish(
+        robot, sampled, limits, rate_hz, 1.0, np.array([0.0, duration]), np.ones(2, dtype=bool), np.zeros(2), 1
+    )
 
 
 def rate_violations(t, cable_lengths, limits: MotionLimits, robot) -> list[str]:
@@ -377,7 +438,7 @@ def _sample(segments, points, v0, a0, rate_hz, robot: Robot, start_lengths, goal
     }
 
 
-def _finish(robot: Robot, sampled, limits, rate_hz, factor, arrival, rest, wp_offset, amap: ActuatorMap) -> Trajectory:
+def _finish(robot: Robot, sampled, limits, rate_hz, factor, arrival, rest, point_dwell, wp_offset) -> Trajectory:
     lengths = sampled["section_lengths"]
     config = configs_from_section_lengths(robot, lengths)
     tip = tip_position(robot, config)
@@ -403,7 +464,8 @@ def _finish(robot: Robot, sampled, limits, rate_hz, factor, arrival, rest, wp_of
         )
     arrival = arrival[wp_offset:].copy()
     rest_w = rest[wp_offset:].copy()
-    for extra in (arrival, rest_w):
+    dwell_w = np.asarray(point_dwell, dtype=float)[wp_offset:].copy()
+    for extra in (arrival, rest_w, dwell_w):
         extra.setflags(write=False)
     return Trajectory(
         **arrays,
@@ -412,8 +474,9 @@ def _finish(robot: Robot, sampled, limits, rate_hz, factor, arrival, rest, wp_of
         rate_hz=rate_hz,
         retime_factor=factor,
         waypoint_times=arrival,
+        waypoint_dwell=dwell_w,
         rest_at=rest_w,
         model_name=robot.name,
         profile=sampled["profile"],
-        actuators=amap,
+        actuators=robot.actuators,
     )

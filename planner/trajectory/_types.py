@@ -180,6 +180,8 @@ class Trajectory:
         check failed (velocity * f, acceleration * f^2, jerk * f^3).
     waypoint_times : ndarray, shape (W,)
         Time (s) at which each waypoint is reached (the arrival, before a dwell).
+    waypoint_dwell : ndarray, shape (W,)
+        How long the trajectory holds still at each waypoint (s).
     rest_at : ndarray of bool, shape (W,)
         Whether the trajectory is at rest at each waypoint.
     model_name : str
@@ -200,6 +202,7 @@ class Trajectory:
     rate_hz: float
     retime_factor: float = 1.0
     waypoint_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    waypoint_dwell: np.ndarray = field(default_factory=lambda: np.zeros(0))
     rest_at: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     model_name: str = ""
     profile: PiecewiseCubic | None = field(default=None, repr=False)
@@ -215,6 +218,18 @@ class Trajectory:
     def n_samples(self) -> int:
         """Number of samples K."""
         return int(self.t.size)
+
+    def waypoint_index(self, t) -> np.ndarray:
+        """0-based index of the waypoint each time ``t`` (s) moves towards or holds at, shape of ``t``.
+
+        A time belongs to waypoint w from the departure from waypoint w - 1 (its arrival plus its
+        dwell) to the departure from w; times after the end belong to the last waypoint.
+        """
+        departure = np.asarray(self.waypoint_times) + np.asarray(self.waypoint_dwell)
+        if departure.size == 0:
+            return np.zeros(np.shape(t), dtype=int)
+        index = np.searchsorted(departure, np.asarray(t, dtype=float), side="left")
+        return np.minimum(index, departure.size - 1)
 
     @property
     def final_state(self) -> TrajectoryState:

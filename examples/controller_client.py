@@ -1,0 +1,70 @@
+"""A minimal controller for `continuum serve`: follow the setpoints, publish the measured cable lengths.
+
+    python examples/controller_client.py [--prefix continuum/air-octor] [--connect tcp/127.0.0.1:7447]
+
+Replace move_actuators() and read_actuators() with your drives. What it does with the stream:
+- session: every setpoint names the service session that sent it. Follow one session; a new one (the
+  service was restarted) is followed from its first setpoint on, and its seq starts again at 0.
+- seq: consecutive within a session. A gap means lost messages: take the newest setpoint (the stream is
+  jerk-limited, so a few lost ticks are a small step) and count the gap.
+- stale: no setpoint for STALE seconds before the trajectory's "final" one: hold the last setpoint.
+"""
+
+import argparse, json, threading, time  # noqa: E401 (kept short on purpose)
+
+import zenoh
+
+STALE = 0.05  # s
+
+
+def move_actuators(cable_lengths):  # your drives: command the tangled cable lengths (m)
+    state["position"] = cable_lengths
+
+
+def read_actuators():  # your encoders: the measured tangled cable lengths (m)
+    return state["position"]
+
+
+def on_setpoint(sample):
+    msg = json.loads(sample.payload.to_bytes())
+    with lock:
+        if msg["session"] != state["session"]:
+            state.update(session=msg["session"], seq=msg["seq"] - 1)
+            print(f"following service session {msg['session']}", flush=True)
+        if msg["seq"] <= state["seq"]:
+            return  # a replay or reordered message: never go back
+        state["gaps"] += msg["seq"] - state["seq"] - 1
+        state.update(seq=msg["seq"], last=time.monotonic(), final=msg["final"])
+        move_actuators(msg["cable_lengths"])
+        if msg["final"]:
+            print(f"done {msg['trajectory']} at seq {msg['seq']} ({state['gaps']} lost)", flush=True)
+
+
+parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+parser.add_argument("--prefix", default="continuum/air-octor")
+parser.add_argument("--connect", default="tcp/127.0.0.1:7447")
+parser.add_argument("--seconds", type=float, default=float("inf"), help="stop after this long")
+args = parser.parse_args()
+conf = zenoh.Config()
+conf.insert_json5("scouting/multicast/enabled", "false")
+conf.insert_json5("connect/endpoints", json.dumps([args.connect]))
+session = zenoh.open(conf)
+lock = threading.Lock()
+state = {"session": None, "seq": -1, "gaps": 0, "last": 0.0, "final": True, "position": None}
+token = session.liveliness().declare_token(f"{args.prefix}/controller/alive")
+subscriber = session.declare_subscriber(f"{args.prefix}/setpoints", on_setpoint)
+publisher = session.declare_publisher(f"{args.prefix}/state", encoding=zenoh.Encoding.APPLICATION_JSON)
+start = time.monotonic()
+try:
+    while time.monotonic() - start < args.seconds:
+        with lock:
+            if not state["final"] and time.monotonic() - state["last"] > STALE:
+                print("stream stale: holding the last setpoint", flush=True)
+                state["final"] = True  # hold until the next setpoint arrives
+            measured = read_actuators()
+        if measured is not None:
+            publisher.put(json.dumps({"t": time.monotonic() - start, "cable_lengths": measured}))
+        time.sleep(0.01)  # state at 100 Hz
+except KeyboardInterrupt:
+    pass
+session.close()

@@ -1,0 +1,172 @@
+"""Pictures of trajectories and of recorded runs (matplotlib, non-interactive Agg backend).
+
+Every figure uses the same conventions: one colour per cable (the same colour for
+its setpoint, its measured length and its velocity), dashed lines for limits with
+the limit named in the legend, goals numbered as in the tables and marked on the
+time axes, backbones coloured by time with a colour bar, and an equal 3-D aspect
+so that a circle looks like a circle. Files are written to a temporary name and
+renamed, so an interrupted plot never leaves a partial file.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from planner.kinematics import backbone
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def cable_colors(n_sections: int, n_cables: int) -> list[list]:
+    """A distinct colour per cable: ``colors[j][i]`` for cable i of section j (RGBA)."""
+    plt = _pyplot()
+    cmap = plt.get_cmap("tab10" if n_sections * n_cables <= 10 else "tab20")
+    count = cmap.N
+    return [[cmap((j * n_cables + i) % count) for i in range(n_cables)] for j in range(n_sections)]
+
+
+def set_equal_3d(ax, points: np.ndarray) -> None:
+    """Equal scale on the three axes of ``ax`` around ``points`` (..., 3), so circles look round."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    centre = 0.5 * (lo + hi)
+    half = 0.55 * float(np.max(hi - lo)) or 0.1
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+    ax.set_box_aspect((1.0, 1.0, 1.0))
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+
+
+def mark_goals(axes, times, labels) -> None:
+    """A dotted vertical line and a number at each goal's time on every time axis."""
+    for ax in axes:
+        for t, label in zip(times, labels):
+            ax.axvline(t, color="0.4", lw=0.7, ls=":")
+            ax.annotate(
+                str(label),
+                (t, 1.0),
+                xycoords=("data", "axes fraction"),
+                xytext=(2, -10),
+                textcoords="offset points",
+                fontsize="small",
+                color="0.3",
+            )
+
+
+def draw_backbones(fig, ax, robot, configs, times, goals=None, goal_labels=None) -> None:
+    """Backbones of ``configs`` (K, n, 3) coloured by ``times`` (K,) with a colour bar, goals numbered."""
+    plt = _pyplot()
+    shapes = backbone(robot, configs)
+    norm = plt.Normalize(float(np.min(times)), float(max(np.max(times), np.min(times) + 1e-9)))
+    cmap = plt.get_cmap("viridis")
+    for pts, t in zip(shapes, times):
+        ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], color=cmap(norm(t)), lw=1.2)
+    everything = [shapes.reshape(-1, 3)]
+    if goals is not None and len(goals):
+        g = np.asarray(goals, dtype=float).reshape(-1, 3)
+        ax.scatter(g[:, 0], g[:, 1], g[:, 2], color="red", marker="x", s=50, label="goals")
+        for label, p in zip(goal_labels or range(1, len(g) + 1), g):
+            ax.text(p[0], p[1], p[2], f" {label}", color="red", fontsize="small")
+        everything.append(g)
+    ax.scatter([0.0], [0.0], [0.0], color="k", marker="s", s=20, label="base")
+    set_equal_3d(ax, np.concatenate(everything))
+    bar = fig.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, shrink=0.6, pad=0.1)
+    bar.set_label("t [s]")
+    ax.legend(loc="upper left", fontsize="small")
+
+
+def save_figure(fig, path) -> Path:
+    """Write ``fig`` as PNG to ``path`` through a temporary file, then close it."""
+    plt = _pyplot()
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        fig.savefig(tmp, dpi=100, format="png")
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def plot_trajectory(path, robot, traj, *, goals=None, snapshots: int = 10) -> Path:
+    """A PNG overview of a trajectory: setpoints, section lengths and velocities with their limits, backbones.
+
+    Parameters
+    ----------
+    path : str or Path
+    robot : Robot
+    traj : Trajectory
+    goals : sequence of Goal, optional
+        The goals of the plan, numbered 1.. as in the command's table and marked at their arrival.
+    snapshots : int
+        Backbones drawn in 3-D.
+    """
+    plt = _pyplot()
+    n, N = robot.n_sections, robot.n_cables
+    colors = cable_colors(n, N)
+    fig = plt.figure(figsize=(15, 10), layout="constrained")
+    grid = fig.add_gridspec(3, 2, width_ratios=(1.3, 1.0))
+    ax_c = fig.add_subplot(grid[0, 0])
+    ax_l = fig.add_subplot(grid[1, 0], sharex=ax_c)
+    ax_v = fig.add_subplot(grid[2, 0], sharex=ax_c)
+    ax_3d = fig.add_subplot(grid[:, 1], projection="3d")
+    t = traj.t
+    for j, section in enumerate(robot.sections):
+        for i in range(N):
+            label = f"{section.name} cable {i + 1}"
+            ax_c.plot(t, traj.cable_lengths[:, j, i], color=colors[j][i], lw=1, label=label)
+            ax_l.plot(t, traj.section_lengths[:, j, i], color=colors[j][i], lw=1, label=label)
+            ax_v.plot(t, traj.cable_velocity[:, j, i], color=colors[j][i], lw=1, label=label)
+        first = colors[j][0]
+        for k, bound in enumerate((section.actuator_min, section.actuator_max)):
+            if bound is not None:
+                ax_c.axhline(
+                    bound,
+                    color=first,
+                    ls="--",
+                    lw=0.8,
+                    label=f"{section.name} actuator travel limits" if k == 0 else None,
+                )
+        for k, bound in enumerate((section.length_min, section.length_max)):
+            ax_l.axhline(
+                bound, color=first, ls="--", lw=0.8, label=f"{section.name} section length limits" if k == 0 else None
+            )
+        vmax = float(np.max(traj.limits.velocity[j]))
+        for k, bound in enumerate((-vmax, vmax)):
+            ax_v.axhline(
+                bound, color=first, ls="--", lw=0.8, label=f"{section.name} velocity limits" if k == 0 else None
+            )
+    ax_c.set_ylabel("cable setpoint at the actuator [m]")
+    ax_c.set_title(f"{robot.name}: tangled cable setpoints")
+    ax_l.set_ylabel("section length [m]")
+    ax_l.set_title("untangled per-section lengths")
+    ax_v.set_ylabel("setpoint velocity [m/s]")
+    ax_v.set_xlabel("t [s]")
+    ax_v.set_title("setpoint velocities")
+    for ax in (ax_c, ax_l, ax_v):
+        ax.grid(True, lw=0.3)
+        ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize="x-small")
+    labels = list(range(1, len(traj.waypoint_times) + 1))
+    mark_goals((ax_c, ax_l, ax_v), traj.waypoint_times, labels)
+    count = max(2, min(int(snapshots), traj.n_samples))
+    index = np.unique(np.linspace(0, traj.n_samples - 1, count).round().astype(int))
+    goal_points = None if goals is None else [g.target.position for g in goals]
+    draw_backbones(fig, ax_3d, robot, traj.config[index], t[index], goal_points, labels[: len(goal_points or [])])
+    ax_3d.plot(*traj.tip_position.T, color="k", lw=0.6, ls=":")
+    ax_3d.set_title("backbones (colour: time) and tip path (dotted)")
+    return save_figure(fig, path)
