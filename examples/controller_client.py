@@ -10,7 +10,10 @@ Replace move_actuators() and read_actuators() with your drives. What it does wit
 - stale: no setpoint for STALE seconds before the trajectory's "final" one: hold the last setpoint.
 """
 
-import argparse, json, threading, time  # noqa: E401 (kept short on purpose)
+import argparse
+import json
+import threading
+import time
 
 import zenoh
 

@@ -168,7 +168,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for module in (cli_shapes, cli_plan, commands):
         module.register(sub)
-    for name, command in sub.choices.items():
+    for command in sub.choices.values():
         command.set_defaults(command_parser=command)  # the nested request actions set their own
     return parser
 

@@ -127,7 +127,7 @@ def test_the_example_controller_client_follows_a_plan(server):
     """examples/controller_client.py, as a user would run it against `continuum serve`."""
     from pathlib import Path
 
-    proc, endpoint = server
+    _, endpoint = server
     example = Path(__file__).resolve().parent.parent / "examples" / "controller_client.py"
     controller = subprocess.Popen(
         [sys.executable, str(example), "--connect", endpoint, "--seconds", "60"],
