@@ -211,7 +211,8 @@ class Trajectory:
     def __repr__(self) -> str:
         return (
             f"Trajectory({self.model_name!r}: {self.duration:.3f} s, {self.n_samples} samples at {self.rate_hz:g} Hz, "
-            f"{len(self.waypoint_times)} waypoints, retime factor {self.retime_factor:g})"
+            f"{len(self.waypoint_times)} waypoint{'' if len(self.waypoint_times) == 1 else 's'}, "
+            f"retime factor {self.retime_factor:g})"
         )
 
     @property
