@@ -3,8 +3,9 @@
     python examples/controller_client.py [--prefix continuum/air-octor] [--connect tcp/127.0.0.1:7447]
 
 Replace move_actuators() and read_actuators() with your drives. What it does with the stream:
-- session: every setpoint names the service session that sent it. Follow one session; a new one (the
-  service was restarted) is followed from its first setpoint on, and its seq starts again at 0.
+- session: every setpoint names the service session that sent it. Follow one session; follow another
+  (the service was restarted) only once the old session's token <prefix>/alive/<session> is gone, from
+  its first setpoint on: its seq starts again at 0.
 - seq: consecutive within a session. A gap means lost messages: take the newest setpoint (the stream is
   jerk-limited, so a few lost ticks are a small step) and count the gap.
 - stale: no setpoint for STALE seconds before the trajectory's "final" one: hold the last setpoint.
@@ -28,10 +29,17 @@ def read_actuators():  # your encoders: the measured tangled cable lengths (m)
     return state["position"]
 
 
+def on_service_token(sample):  # which service sessions are alive
+    with lock:
+        (alive.discard if sample.kind == zenoh.SampleKind.DELETE else alive.add)(str(sample.key_expr).split("/")[-1])
+
+
 def on_setpoint(sample):
     msg = json.loads(sample.payload.to_bytes())
     with lock:
         if msg["session"] != state["session"]:
+            if state["session"] in alive:
+                return  # another service while ours is alive: never follow it
             state.update(session=msg["session"], seq=msg["seq"] - 1)
             print(f"following service session {msg['session']}", flush=True)
         if msg["seq"] <= state["seq"]:
@@ -54,6 +62,8 @@ conf.insert_json5("connect/endpoints", json.dumps([args.connect]))
 session = zenoh.open(conf)
 lock = threading.Lock()
 state = {"session": None, "seq": -1, "gaps": 0, "last": 0.0, "final": True, "position": None}
+alive = set()
+tokens = session.liveliness().declare_subscriber(f"{args.prefix}/alive/*", on_service_token, history=True)
 token = session.liveliness().declare_token(f"{args.prefix}/controller/alive")
 subscriber = session.declare_subscriber(f"{args.prefix}/setpoints", on_setpoint)
 publisher = session.declare_publisher(f"{args.prefix}/state", encoding=zenoh.Encoding.APPLICATION_JSON)

@@ -11,6 +11,7 @@ import zenoh
 
 from planner.errors import InvalidInputError
 from service import messages
+from service.transport import live_tokens
 
 log = logging.getLogger(__name__)
 
@@ -44,11 +45,8 @@ class PlannerClient:
         self.timeout = float(timeout)
 
     def alive(self, timeout: float = 1.0) -> bool:
-        """Whether a service's liveliness token ``<prefix>/alive`` is visible (waits up to ``timeout`` s)."""
-        for reply in self.session.liveliness().get(f"{self.prefix}/alive", timeout=timeout):
-            if reply.ok is not None:
-                return True
-        return False
+        """Whether a service's liveliness token ``<prefix>/alive/<session>`` is visible (waits up to ``timeout`` s)."""
+        return bool(live_tokens(self.session, f"{self.prefix}/alive/*", timeout=timeout))
 
     def _query(self, key: str, payload: bytes | None) -> dict:
         t0 = time.monotonic()
@@ -60,7 +58,7 @@ class PlannerClient:
         waited = time.monotonic() - t0
         if not self.alive(timeout=min(1.0, self.timeout)):
             raise NoServiceError(
-                f"no planner service on {self.prefix} (no liveliness token at {self.prefix}/alive after "
+                f"no planner service on {self.prefix} (no liveliness token at {self.prefix}/alive/* after "
                 f"{waited:.1f} s): is `continuum serve` running, with this prefix, and connected to this endpoint?"
             )
         raise NoServiceError(f"no reply from {key} within {waited:.1f} s although the service is alive (busy?)")
@@ -74,12 +72,19 @@ class PlannerClient:
         goal = {"position": [float(v) for v in position]}
         if direction is not None:
             goal["direction"] = [float(v) for v in direction]
-        request = {"id": request_id or new_request_id(), "kind": "reach", "goal": goal, "execute": execute}
+        request = {
+            "id": request_id or new_request_id(),
+            "kind": "reach",
+            "goal": goal,
+            "execute": execute,
+            "timeout": self.timeout,
+        }
         return self.request_raw(messages.encode(request))
 
     def stop(self, *, request_id: str | None = None) -> dict:
         """Ask the service to brake the running motion to rest, within the limits."""
-        return self.request_raw(messages.encode({"id": request_id or new_request_id(), "kind": "stop"}))
+        request = {"id": request_id or new_request_id(), "kind": "stop", "timeout": self.timeout}
+        return self.request_raw(messages.encode(request))
 
     def status(self) -> dict:
         """Query ``<prefix>/status``."""

@@ -13,13 +13,19 @@ import numpy as np
 
 from planner.modelfile import load_model
 from service.cli import DEFAULT_MODEL, add_json_option, add_model_option, load_robot_arg
-from service.transport import DEFAULT_ENDPOINT, default_prefix, make_config, open_session
+from service.transport import DEFAULT_ENDPOINT, MODES, default_prefix, make_config, open_session
 
 log = logging.getLogger("continuum")
 
 
 def _add_zenoh_options(p: argparse.ArgumentParser, *, listen_default: list[str], connect_default: list[str]) -> None:
     p.add_argument("--prefix", help="key prefix (default: continuum/<robot name>)")
+    p.add_argument(
+        "--mode",
+        choices=MODES,
+        default="peer",
+        help="zenoh session mode (default: peer; client: through the peer or router given with --connect)",
+    )
     p.add_argument(
         "--listen",
         action="append",
@@ -41,14 +47,16 @@ def _add_zenoh_options(p: argparse.ArgumentParser, *, listen_default: list[str],
 
 
 def _endpoints(args) -> tuple[list[str], list[str]]:
-    listen = args.listen if args.listen is not None else args.listen_default
-    connect = args.connect if args.connect is not None else args.connect_default
-    return listen, connect
+    """The endpoints asked for; the default ones only when neither --listen nor --connect is given."""
+    if args.listen is None and args.connect is None:
+        listen = [] if args.mode == "client" else args.listen_default
+        return listen, args.connect_default
+    return args.listen or [], args.connect or []
 
 
 def _session_from(args):
     listen, connect = _endpoints(args)
-    return open_session(make_config(listen=listen, connect=connect, config_file=args.zenoh_config))
+    return open_session(make_config(listen=listen, connect=connect, config_file=args.zenoh_config, mode=args.mode))
 
 
 def _wait_for_interrupt() -> None:
@@ -74,17 +82,25 @@ def _where(args) -> str:
 
 
 def cmd_serve(args) -> int:
-    from service.server import PlannerService
+    from service.server import PlannerService, PrefixTakenError
 
     robot = load_robot_arg(args)
     session = _session_from(args)
     try:
-        with PlannerService(robot, session, prefix=args.prefix, rate_hz=args.rate) as service:
+        service = PlannerService(robot, session, prefix=args.prefix, rate_hz=args.rate)
+        try:
+            service.start()
+        except PrefixTakenError as exc:
+            print(f"continuum serve: error: {exc}", file=sys.stderr)
+            return 1
+        try:
             log.info(
                 "ready: planner service for %s on %s/* (%s; Ctrl-C to stop)", robot.name, service.prefix, _where(args)
             )
             _wait_for_interrupt()
             log.info("stopped the planner service for %s", robot.name)
+        finally:
+            service.close()
     finally:
         session.close()
     return 0
@@ -113,6 +129,19 @@ def _request_prefix(args) -> str:
         return args.prefix
     name = args.robot or load_model(args.model, allow_implausible=args.force).name
     return default_prefix(name)
+
+
+def cmd_router(args) -> int:
+    listen = args.listen or [DEFAULT_ENDPOINT]
+    session = open_session(
+        make_config(listen=listen, connect=args.connect or [], mode="router", config_file=args.zenoh_config)
+    )
+    try:
+        log.info("ready: zenoh router %s listening on %s (Ctrl-C to stop)", session.info.zid(), ", ".join(listen))
+        _wait_for_interrupt()
+    finally:
+        session.close()
+    return 0
 
 
 def cmd_request(args) -> int:
@@ -187,6 +216,17 @@ def register(sub) -> None:
     p.add_argument("--kd", type=float, default=120.0, help="PD damping in 1/s (default: 120)")
     _add_zenoh_options(p, listen_default=[], connect_default=[DEFAULT_ENDPOINT])
     p.set_defaults(func=cmd_controller_sim, long_running=True)
+
+    p = sub.add_parser("router", help="run a zenoh router where services, controllers and operators meet")
+    p.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        help=f"endpoint to listen on, repeatable (default: {DEFAULT_ENDPOINT})",
+    )
+    p.add_argument("--connect", action="append", metavar="ENDPOINT", help="another router to connect to, repeatable")
+    p.add_argument("--zenoh-config", metavar="FILE", help="use this zenoh configuration file as it is")
+    p.set_defaults(func=cmd_router, long_running=True)
 
     p = sub.add_parser("request", help="send a request to a running service and print the reply")
     actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)

@@ -4,7 +4,15 @@ Subscribes to ``<prefix>/setpoints``, drives one simulated actuator per cable
 with a PD loop (a unit-mass double integrator per actuator,
 ``a = kp (target - x) - kd v``, integrated at the control rate) and publishes
 the measured tangled cable lengths on ``<prefix>/state``. It stands in for a
-robot's real controller in the demo and the tests.
+robot's real controller in the demo and the tests, and does with the stream
+what a real controller must (see the README, "Connect your controller"):
+
+* it locks onto one service session and ignores (and counts) setpoints from any
+  other; it accepts a new session only once the old one's liveliness token
+  (``<prefix>/alive/<session>``) is gone;
+* within a session it never goes back (a lower ``seq`` is a replay) and counts the
+  setpoints lost in gaps of ``seq``;
+* it declares ``<prefix>/controller/alive`` while it runs.
 """
 
 from __future__ import annotations
@@ -19,7 +27,7 @@ import zenoh
 from planner import InvalidInputError
 from planner.robot import as_robot
 from service import messages
-from service.transport import default_prefix
+from service.transport import JSON, controller_token, default_prefix
 
 log = logging.getLogger(__name__)
 
@@ -32,7 +40,7 @@ class ControllerSim:
     robot : Robot or RobotModel
     session : zenoh.Session
     prefix : str, optional
-        Key prefix; default ``continuum/<model.name>``.
+        Key prefix; default ``continuum/<robot name>``.
     rate_hz : float
         Servo loop rate (Hz).
     state_rate_hz : float
@@ -70,8 +78,14 @@ class ControllerSim:
         self._session = session
         self._stop = threading.Event()
         self._entities = []
+        self._alive: set[str] = set()  # service sessions whose liveliness token is alive
+        self.session: str | None = None  # the service session followed
+        self.sessions_seen: list[str] = []
         self.setpoints_received = 0
         self.bad_setpoints = 0
+        self.foreign_setpoints = 0  # from a session other than the one followed
+        self.lost_setpoints = 0  # gaps in seq
+        self.replayed_setpoints = 0  # seq not above the last one
         self.last_seq: int | None = None
 
     @property
@@ -81,11 +95,14 @@ class ControllerSim:
             return self._x.copy()
 
     def start(self) -> ControllerSim:
-        """Subscribe, start the servo loop and the state publisher."""
-        self._state_pub = self._session.declare_publisher(f"{self.prefix}/state")
+        """Subscribe, declare the controller token, start the servo loop and the state publisher."""
+        s = self._session
+        self._state_pub = s.declare_publisher(f"{self.prefix}/state", encoding=JSON)
         self._entities = [
             self._state_pub,
-            self._session.declare_subscriber(f"{self.prefix}/setpoints", self._on_setpoint),
+            s.liveliness().declare_subscriber(f"{self.prefix}/alive/*", self._on_service_token, history=True),
+            s.declare_subscriber(f"{self.prefix}/setpoints", self._on_setpoint),
+            s.liveliness().declare_token(controller_token(self.prefix)),
         ]
         self._thread = threading.Thread(target=self._loop, name="controller-sim", daemon=True)
         self._thread.start()
@@ -109,10 +126,20 @@ class ControllerSim:
     def __exit__(self, *exc) -> None:
         self.close()
 
+    def _on_service_token(self, sample: zenoh.Sample) -> None:
+        session = str(sample.key_expr).rsplit("/", 1)[-1]
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.DELETE:
+                self._alive.discard(session)
+            else:
+                self._alive.add(session)
+        log.info("service session %s %s", session, "gone" if sample.kind == zenoh.SampleKind.DELETE else "alive")
+
     def _on_setpoint(self, sample: zenoh.Sample) -> None:
         try:
             msg = messages.decode(sample.payload.to_bytes())
             target = np.array(msg["cable_lengths"], dtype=float)
+            session, seq = str(msg["session"]), int(msg["seq"])
             if target.shape != self._x.shape or not np.all(np.isfinite(target)):
                 raise ValueError(f"setpoint shape {target.shape}")
         except (ValueError, KeyError, TypeError) as exc:
@@ -120,9 +147,21 @@ class ControllerSim:
             log.warning("ignored bad setpoint: %s", exc)
             return
         with self._lock:
+            if session != self.session:
+                if self.session is not None and self.session in self._alive:
+                    self.foreign_setpoints += 1  # another service while ours is alive: never follow it
+                    return
+                log.info("following service session %s", session)
+                self.session, self.last_seq = session, None
+                self.sessions_seen.append(session)
+            if self.last_seq is not None:
+                if seq <= self.last_seq:
+                    self.replayed_setpoints += 1
+                    return
+                self.lost_setpoints += seq - self.last_seq - 1
             self._target = target
             self.setpoints_received += 1
-            self.last_seq = msg.get("seq")
+            self.last_seq = seq
 
     def _loop(self) -> None:
         dt = 1.0 / self.rate_hz

@@ -35,10 +35,14 @@ class ReplyStatus(enum.StrEnum):
     UNREACHABLE = "unreachable"
     FAILED = "failed"
     REJECTED = "rejected"
+    UNAVAILABLE = "unavailable"
     STOPPED = "stopped"
 
 
-_PLAN_KEYS = {"id", "kind", "goal", "execute"}
+#: Longest deadline a request may ask for (s).
+MAX_TIMEOUT = 600.0
+
+_PLAN_KEYS = {"id", "kind", "goal", "execute", "timeout"}
 _GOAL_KEYS = {"position", "direction"}
 _STATE_KEYS = {"t", "cable_lengths"}
 
@@ -57,12 +61,16 @@ class PlanRequest:
         Tip position (m, base frame) and optional tangent (``None`` for a stop).
     execute : bool
         Stream the trajectory to the controller when the plan succeeds (a stop always executes).
+    timeout : float or None
+        How long (s) the caller waits for the reply; a request still queued after that is
+        dropped unsolved. None: the service's default (zenoh's query timeout).
     """
 
     id: str
     kind: str
     goal: TipGoal | None
     execute: bool
+    timeout: float | None = None
 
 
 @dataclass(frozen=True)
@@ -88,8 +96,19 @@ def _load_json(payload: bytes, what: str):
         raise InvalidInputError(f"{what}: not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})") from None
     except RecursionError:
         raise InvalidInputError(f"{what}: JSON nested too deeply") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise InvalidInputError(f"{what}: a number in the JSON cannot be read ({exc})") from None
     if not isinstance(value, dict):
         raise InvalidInputError(f"{what}: expected a JSON object, got {type(value).__name__}")
+    return value
+
+
+def check_id(value) -> str:
+    """A request id: 1 to MAX_ID_LENGTH printable characters (no control characters, no lone surrogates)."""
+    if not isinstance(value, str) or not value or len(value) > MAX_ID_LENGTH:
+        raise InvalidInputError(f"id: expected a non-empty string of at most {MAX_ID_LENGTH} characters")
+    if not value.isprintable() or any("\ud800" <= c <= "\udfff" for c in value):
+        raise InvalidInputError("id: only printable characters are allowed (no control characters or lone surrogates)")
     return value
 
 
@@ -138,19 +157,25 @@ def parse_plan_request(payload: bytes) -> PlanRequest:
     unknown = sorted(set(data) - _PLAN_KEYS)
     if unknown:
         raise InvalidInputError(f"request: unknown field {unknown[0]!r}; allowed: {', '.join(sorted(_PLAN_KEYS))}")
-    rid = data.get("id")
-    if not isinstance(rid, str) or not rid or len(rid) > MAX_ID_LENGTH:
-        raise InvalidInputError(f"id: expected a non-empty string of at most {MAX_ID_LENGTH} characters")
+    rid = check_id(data.get("id"))
+    timeout = data.get("timeout")
+    if timeout is not None and (
+        isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or not 0 < timeout <= MAX_TIMEOUT
+    ):
+        raise InvalidInputError(
+            f"timeout: expected a number of seconds in (0, {MAX_TIMEOUT:g}], got {_describe(timeout)}"
+        )
+    timeout = None if timeout is None else float(timeout)
     kind = data.get("kind", "reach")
     if kind in RESERVED_KINDS:
         raise InvalidInputError(f"kind: {kind!r} is not available in this version; allowed: {', '.join(KNOWN_KINDS)}")
     if kind not in KNOWN_KINDS:
         raise InvalidInputError(f"kind: unknown kind {_describe(kind)}; allowed: {', '.join(KNOWN_KINDS)}")
     if kind == "stop":
-        extra = sorted(set(data) - {"id", "kind"})
+        extra = sorted(set(data) - {"id", "kind", "timeout"})
         if extra:
-            raise InvalidInputError(f"request: a stop takes only 'id' and 'kind', got {extra[0]!r}")
-        return PlanRequest(id=rid, kind=kind, goal=None, execute=True)
+            raise InvalidInputError(f"request: a stop takes only 'id', 'kind' and 'timeout', got {extra[0]!r}")
+        return PlanRequest(id=rid, kind=kind, goal=None, execute=True, timeout=timeout)
     execute = data.get("execute", False)
     if not isinstance(execute, bool):
         raise InvalidInputError(f"execute: expected true or false, got {_describe(execute)}")
@@ -170,7 +195,7 @@ def parse_plan_request(payload: bytes) -> PlanRequest:
         target = TipGoal(position, direction=direction)
     except InvalidInputError as exc:
         raise InvalidInputError(f"goal.{exc}") from None
-    return PlanRequest(id=rid, kind=kind, goal=target, execute=execute)
+    return PlanRequest(id=rid, kind=kind, goal=target, execute=execute, timeout=timeout)
 
 
 def request_id_of(payload: bytes) -> str | None:
@@ -179,11 +204,9 @@ def request_id_of(payload: bytes) -> str | None:
         return None
     try:
         data = json.loads(payload.decode("utf-8"))
-    except (UnicodeDecodeError, ValueError, RecursionError):
+        return check_id(data.get("id")) if isinstance(data, dict) else None
+    except (UnicodeDecodeError, ValueError, RecursionError):  # InvalidInputError is a ValueError
         return None
-    if isinstance(data, dict) and isinstance(data.get("id"), str) and len(data["id"]) <= MAX_ID_LENGTH:
-        return data["id"]
-    return None
 
 
 def parse_state(payload: bytes, model: Robot) -> StateMessage:

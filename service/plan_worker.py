@@ -42,6 +42,14 @@ class PlanWorker:
     intake : StateIntake
     on_change : callable, optional
         Called after a trajectory was handed to the streamer (status update).
+    controller_present : callable, optional
+        Whether a controller is there to execute (default: always); an execute request
+        without one is answered "unavailable" and nothing is streamed.
+    deadline : float
+        Requests that waited longer than this (s), or than their own ``timeout``, before the
+        planner took them are dropped unsolved: their caller has given up.
+    clock : callable
+        ``time.monotonic`` by default.
     """
 
     def __init__(
@@ -51,19 +59,25 @@ class PlanWorker:
         intake: StateIntake,
         *,
         on_change: Callable[[], None] | None = None,
+        controller_present: Callable[[], bool] | None = None,
+        deadline: float = 10.0,
+        clock: Callable[[], float] = time.monotonic,
     ):
         self.motion = motion
         self.streamer = streamer
         self.intake = intake
+        self.deadline = float(deadline)
         self._on_change = on_change
+        self._controller_present = controller_present or (lambda: True)
+        self._clock = clock
         self.queue: queue.Queue = queue.Queue(maxsize=QUEUE_LENGTH)
         self.busy = threading.Lock()  # held while a request is being planned
         self._lock = threading.Lock()
-        self._counters = {"requests": 0, "rejected": 0, "busy": 0, "failed": 0}
+        self._counters = {"requests": 0, "rejected": 0, "busy": 0, "dropped": 0, "unavailable": 0, "failed": 0}
         self._last_plan_seconds = 0.01
 
     def counters(self) -> dict:
-        """``requests``, ``rejected``, ``busy`` and ``failed`` so far."""
+        """``requests``, ``rejected``, ``busy``, ``dropped``, ``unavailable`` and ``failed`` so far."""
         with self._lock:
             return dict(self._counters)
 
@@ -76,8 +90,9 @@ class PlanWorker:
     def submit(self, query, reply: Callable[[object, dict], None]) -> None:
         """Queue a zenoh query (called on zenoh's thread); a full queue is answered busy at once."""
         try:
-            self.queue.put_nowait(query)
+            self.queue.put_nowait((query, self._clock()))
         except queue.Full:
+            self._count("requests")
             self._count("busy")
             with query:
                 reply(query, rejected(_request_id(query), f"busy: {QUEUE_LENGTH} requests are waiting"))
@@ -86,24 +101,24 @@ class PlanWorker:
         """Answer queued queries until ``stop`` is set, then refuse what is still waiting."""
         while not stop.is_set():
             try:
-                query = self.queue.get(timeout=0.1)
+                query, queued = self.queue.get(timeout=0.1)
             except queue.Empty:
                 continue
             with query:
-                reply(query, self.answer(query))
+                reply(query, self.answer(query, self._clock() - queued))
         while True:
             try:
-                query = self.queue.get_nowait()
+                query, _ = self.queue.get_nowait()
             except queue.Empty:
                 return
             with query:
                 reply(query, rejected(_request_id(query), "the service is shutting down"))
 
-    def answer(self, query) -> dict:
-        """The reply to one query; a bug never takes the service down."""
+    def answer(self, query, waited: float = 0.0) -> dict:
+        """The reply to one query that waited ``waited`` s in the queue; a bug never takes the service down."""
         payload = b"" if query.payload is None else query.payload.to_bytes()
         try:
-            return self.handle(payload)
+            return self.handle(payload, waited)
         except Exception as exc:
             log.exception("plan request failed")
             self._count("failed")
@@ -114,14 +129,28 @@ class PlanWorker:
 
     # ------------------------------------------------------------------ planning
 
-    def handle(self, payload: bytes) -> dict:
-        """Answer one plan request payload (bytes) with a reply message (dict)."""
+    def handle(self, payload: bytes, waited: float = 0.0) -> dict:
+        """Answer one plan request payload (bytes) that waited ``waited`` s with a reply message (dict)."""
         self._count("requests")
         try:
             request = messages.parse_plan_request(payload)
         except InvalidInputError as exc:
             self._count("rejected")
             return rejected(messages.request_id_of(payload), str(exc))
+        deadline = self.deadline if request.timeout is None else min(self.deadline, request.timeout)
+        if waited > deadline:
+            self._count("dropped")
+            return rejected(request.id, f"dropped: it waited {waited:.3f} s, longer than its deadline {deadline:g} s")
+        if request.execute and request.kind == "reach" and not self._controller_present():
+            self._count("unavailable")
+            return {
+                **rejected(
+                    request.id,
+                    "unavailable: no controller (no live token at <prefix>/controller/alive and "
+                    "no fresh measured state); nothing was executed; plan-only requests still work",
+                ),
+                "status": ReplyStatus.UNAVAILABLE,
+            }
         with self.busy:
             try:
                 if request.kind == "stop":

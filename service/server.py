@@ -2,23 +2,26 @@
 
 Keys under the prefix (``continuum/<robot>`` by default; see the README):
 
-``<prefix>/plan``       queryable: plan (and optionally execute) a goal
-``<prefix>/setpoints``  publisher: one tangled cable setpoint per control tick
-``<prefix>/state``      subscriber: measured tangled cable lengths
-``<prefix>/status``     publisher and queryable: what the service is doing
-``<prefix>/alive``      liveliness token while the service runs
+``<prefix>/plan``                 queryable: plan (and optionally execute) a goal, or stop
+``<prefix>/setpoints``            publisher: one tangled cable setpoint per control tick
+``<prefix>/state``                subscriber: measured tangled cable lengths
+``<prefix>/status``               publisher and queryable: what the service is doing
+``<prefix>/alive/<session>``      liveliness token of this service session
+``<prefix>/controller/alive``     liveliness token of the robot's controller (watched)
 
 :class:`PlannerService` only wires three roles to zenoh: the
 :class:`~service.plan_worker.PlanWorker` (requests -> :class:`planner.MotionPlanner`),
 the :class:`~service.streamer.SetpointStreamer` (trajectories -> setpoints, with
 the safety gate) and the :class:`~service.state_intake.StateIntake` (measured
-state). It holds no kinematics and no planning policy.
+state). It holds no kinematics and no planning policy. One service owns a prefix:
+a second one on the same prefix refuses to start.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
+import time
 
 import zenoh
 
@@ -28,9 +31,16 @@ from service import messages
 from service.plan_worker import PlanWorker
 from service.state_intake import StateIntake
 from service.streamer import SetpointStreamer
-from service.transport import default_prefix
+from service.transport import JSON, controller_token, default_prefix, live_tokens, service_token
 
 log = logging.getLogger(__name__)
+
+#: How long (s) a starting service looks for another live owner of its prefix.
+OWNER_SEARCH = 1.0
+
+
+class PrefixTakenError(RuntimeError):
+    """Another planner service already owns the prefix (its liveliness token is alive)."""
 
 
 class PlannerService:
@@ -48,9 +58,13 @@ class PlannerService:
         Control rate of the setpoint stream (Hz), 1 to 10000.
     state_timeout : float
         A measured state older than this (s) is stale: plans then start from the
-        last commanded setpoint.
+        last commanded setpoint, and an execute request needs a live controller token.
     status_period : float
         Period of the periodic status message (s).
+    deadline : float
+        A request that waited longer than this (s) before the planner could take it,
+        or longer than its own ``timeout``, is dropped unsolved (its caller has gone;
+        zenoh's default query timeout is 10 s).
     motion : MotionPlanner, optional
         The motion planner to use (default: a new one for ``robot`` at ``rate_hz``).
     """
@@ -64,6 +78,7 @@ class PlannerService:
         rate_hz: float = 500.0,
         state_timeout: float = 0.5,
         status_period: float = 1.0,
+        deadline: float = 10.0,
         motion: MotionPlanner | None = None,
     ):
         if not (isinstance(rate_hz, (int, float)) and 1.0 <= rate_hz <= 10_000.0):
@@ -85,7 +100,16 @@ class PlannerService:
             on_change=self._publish_status,
         )
         self.intake = StateIntake(self.robot, state_timeout=state_timeout)
-        self.worker = PlanWorker(self.motion, self.streamer, self.intake, on_change=self._publish_status)
+        self.worker = PlanWorker(
+            self.motion,
+            self.streamer,
+            self.intake,
+            on_change=self._publish_status,
+            controller_present=self._controller_present,
+            deadline=deadline,
+        )
+        self._controllers: set[str] = set()
+        self._controllers_lock = threading.Lock()
         self._stop = threading.Event()
         self._entities = []
         self._threads: list[threading.Thread] = []
@@ -95,34 +119,58 @@ class PlannerService:
     # ------------------------------------------------------------------ life cycle
 
     def start(self) -> PlannerService:
-        """Declare the zenoh entities and start the streaming, planning and status threads."""
+        """Declare the zenoh entities and start the streaming, planning and status threads.
+
+        Raises
+        ------
+        PrefixTakenError
+            Another service's liveliness token is alive on the prefix (when two start at once,
+            both see each other and the one with the larger session id gives way).
+        """
         s = self._session
+        others = live_tokens(s, f"{self.prefix}/alive/*", timeout=OWNER_SEARCH)
+        if others:
+            raise PrefixTakenError(_taken(self.prefix, others))
         self._pub = s.declare_publisher(
             f"{self.prefix}/setpoints",
-            congestion_control=zenoh.CongestionControl.BLOCK,
+            encoding=JSON,
+            # A congested or stalled subscriber loses setpoints (the gap in seq tells it) rather than
+            # holding up the stream for every other one.
+            congestion_control=zenoh.CongestionControl.DROP,
             priority=zenoh.Priority.REAL_TIME,
             express=True,
         )
-        self._status_pub = s.declare_publisher(f"{self.prefix}/status")
+        self._status_pub = s.declare_publisher(f"{self.prefix}/status", encoding=JSON)
         self._entities = [
             self._pub,
             self._status_pub,
-            s.declare_queryable(f"{self.prefix}/plan", lambda q: self.worker.submit(q, _reply)),
+            s.declare_queryable(f"{self.prefix}/plan", lambda q: self.worker.submit(q, self._reply_plan)),
             s.declare_queryable(f"{self.prefix}/status", self._on_status_query),
             s.declare_subscriber(
                 f"{self.prefix}/state", lambda sample: self.intake.on_payload(sample.payload.to_bytes())
             ),
-            s.liveliness().declare_token(f"{self.prefix}/alive"),
+            s.liveliness().declare_subscriber(controller_token(self.prefix), self._on_controller, history=True),
         ]
+        # The token last: once a client sees it, the service answers. Two services starting at once both
+        # see each other's tokens now, and the one with the larger session id gives way.
+        self._entities.append(s.liveliness().declare_token(service_token(self.prefix, self.session_id)))
+        time.sleep(0.1)
+        mine = service_token(self.prefix, self.session_id)
+        rivals = [k for k in live_tokens(s, f"{self.prefix}/alive/*", timeout=OWNER_SEARCH) if k != mine]
+        if any(k.rsplit("/", 1)[-1] < self.session_id for k in rivals):
+            self.close()
+            raise PrefixTakenError(_taken(self.prefix, rivals))
         for name, target in (
             ("setpoint-stream", lambda: self.streamer.run(self._stop)),
-            ("planner", lambda: self.worker.run(self._stop, _reply)),
+            ("planner", lambda: self.worker.run(self._stop, self._reply_plan)),
             ("status", self._status_loop),
         ):
             thread = threading.Thread(target=target, name=name, daemon=True)
             thread.start()
             self._threads.append(thread)
-        log.info("serving %s on %s/* at %.0f Hz", self.robot.name, self.prefix, self.rate_hz)
+        log.info(
+            "serving %s on %s/* at %.0f Hz (session %s)", self.robot.name, self.prefix, self.rate_hz, self.session_id
+        )
         return self
 
     def close(self) -> None:
@@ -144,12 +192,31 @@ class PlannerService:
     def __exit__(self, *exc) -> None:
         self.close()
 
+    # ------------------------------------------------------------------ controller presence
+
+    def _on_controller(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        with self._controllers_lock:
+            if sample.kind == zenoh.SampleKind.DELETE:
+                self._controllers.discard(key)
+            else:
+                self._controllers.add(key)
+        log.info("controller %s: %s", "gone" if sample.kind == zenoh.SampleKind.DELETE else "present", key)
+
+    def _controller_present(self) -> bool:
+        with self._controllers_lock:
+            if self._controllers:
+                return True
+        return self.intake.fresh() is not None
+
     # ------------------------------------------------------------------ status
 
     def status(self) -> dict:
         """The service's current status message (see the README)."""
         stream = self.streamer.snapshot()
         age = self.intake.age()
+        with self._controllers_lock:
+            controllers = len(self._controllers)
         return {
             "robot": self.robot.name,
             "session": self.session_id,
@@ -157,6 +224,7 @@ class PlannerService:
             "trajectory": stream["trajectory"],
             "seq": stream["seq"],
             "last_error": stream["last_error"],
+            "controller": controllers > 0,
             "counters": {**self.worker.counters(), **self.intake.counters(), "published": stream["published"]},
             "measured_state_age": None if age is None else round(age, 4),
         }
@@ -174,14 +242,24 @@ class PlannerService:
             self._publish_status()
 
     def _on_status_query(self, query: zenoh.Query) -> None:
-        query.reply(query.key_expr, messages.encode(self.status()))
+        try:
+            query.reply(f"{self.prefix}/status", messages.encode(self.status()), encoding=JSON)
+        except zenoh.ZError as exc:
+            log.info("could not reply to a status query: %s", exc)
+
+    def _reply_plan(self, query: zenoh.Query, reply: dict) -> None:
+        try:
+            query.reply(f"{self.prefix}/plan", messages.encode(reply), encoding=JSON)
+        except zenoh.ZError as exc:  # the caller has gone (timed out)
+            log.info("could not reply to a plan request: %s", exc)
 
     def _put_setpoint(self, payload: bytes) -> None:
         self._pub.put(payload)
 
 
-def _reply(query: zenoh.Query, reply: dict) -> None:
-    try:
-        query.reply(query.key_expr, messages.encode(reply))
-    except zenoh.ZError as exc:  # the caller has gone (timed out)
-        log.info("could not reply to a plan request: %s", exc)
+def _taken(prefix: str, tokens: list[str]) -> str:
+    sessions = ", ".join(sorted(t.rsplit("/", 1)[-1] for t in tokens))
+    return (
+        f"another planner service owns {prefix} (live session {sessions}); stop it first, or give this one "
+        "another --prefix"
+    )

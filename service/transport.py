@@ -1,4 +1,4 @@
-"""Zenoh session set-up shared by the service, the controller simulator and the client."""
+"""Zenoh session set-up shared by the service, the controller simulator, the client and the router."""
 
 from __future__ import annotations
 
@@ -13,11 +13,25 @@ log = logging.getLogger(__name__)
 
 #: Where ``continuum serve`` listens by default: loopback, no router needed.
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+#: Zenoh session modes.
+MODES = ("peer", "client", "router")
+#: The encoding of every message the product puts or replies.
+JSON = zenoh.Encoding.APPLICATION_JSON
 
 
 def default_prefix(robot_name: str) -> str:
     """Key prefix of a robot: ``continuum/<robot>``."""
     return f"continuum/{robot_name}"
+
+
+def service_token(prefix: str, session_id: str) -> str:
+    """The liveliness token of one service session: ``<prefix>/alive/<session id>``."""
+    return f"{prefix}/alive/{session_id}"
+
+
+def controller_token(prefix: str) -> str:
+    """The liveliness token a controller declares: ``<prefix>/controller/alive``."""
+    return f"{prefix}/controller/alive"
 
 
 def make_config(
@@ -30,7 +44,8 @@ def make_config(
     """Zenoh configuration.
 
     With ``config_file`` the user's own configuration (router, TLS, access
-    control) is used as it is. Otherwise: ``mode`` (peer by default), multicast
+    control) is used as it is. Otherwise: ``mode`` (peer by default; client
+    sessions talk through the peer or router they connect to), multicast
     scouting off, and the explicit ``listen``/``connect`` endpoints.
     """
     if config_file:
@@ -38,8 +53,10 @@ def make_config(
             return zenoh.Config.from_file(config_file)
         except (zenoh.ZError, OSError, ValueError) as exc:
             raise InvalidInputError(f"{config_file}: cannot read zenoh configuration: {exc}") from None
-    if mode not in ("peer", "client"):
-        raise InvalidInputError(f"mode: expected 'peer' or 'client', got {mode!r}")
+    if mode not in MODES:
+        raise InvalidInputError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+    if mode == "client" and listen:
+        raise InvalidInputError("listen: a client session does not listen; connect it to a peer or a router")
     conf = zenoh.Config()
     try:
         conf.insert_json5("mode", json.dumps(mode))
@@ -57,3 +74,12 @@ def open_session(conf: zenoh.Config) -> zenoh.Session:
         return zenoh.open(conf)
     except zenoh.ZError as exc:
         raise InvalidInputError(f"cannot open zenoh session: {exc}") from None
+
+
+def live_tokens(session: zenoh.Session, key: str, timeout: float = 1.0) -> list[str]:
+    """The keys of the liveliness tokens alive on ``key`` (a key expression), waiting up to ``timeout`` s."""
+    found = []
+    for reply in session.liveliness().get(key, timeout=timeout):
+        if reply.ok is not None:
+            found.append(str(reply.ok.key_expr))
+    return found

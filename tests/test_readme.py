@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import itertools
 import re
 from pathlib import Path
 
@@ -18,7 +19,7 @@ def _examples():
     """(python code, expected output) for every python block that a text block follows."""
     blocks = re.findall(r"```(\w+)\n(.*?)```", README, flags=re.S)
     out = []
-    for (lang, code), (next_lang, text) in zip(blocks, blocks[1:]):
+    for (lang, code), (next_lang, text) in itertools.pairwise(blocks):
         if lang == "python" and next_lang == "text":
             out.append((code, text))
     return out

@@ -1,0 +1,491 @@
+"""Service hardening over real zenoh sessions on 127.0.0.1: one owner per prefix, controller presence,
+every bad input rejected (fuzzed), deadlines, encodings and reply keys, router and fleet topologies, and
+faults survived (kill -9 of the controller or the service, a stalled subscriber)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import planner
+from service import messages
+from service.client import PlannerClient
+from service.controller_sim import ControllerSim
+from service.demo import demo_configs, free_port
+from service.plan_worker import PlanWorker
+from service.server import PlannerService, PrefixTakenError
+from service.state_intake import StateIntake
+from service.streamer import SetpointStreamer
+from service.transport import make_config, open_session
+
+pytestmark = pytest.mark.integration
+
+CLI = [sys.executable, "-m", "service.cli"]
+ROBOT = planner.load_robot("air-octor")
+GOALS = [planner.tip_position(ROBOT, c) for c in demo_configs(ROBOT)]
+
+
+def _wait(predicate, timeout=20.0, step=0.02, what="condition"):
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(step)
+
+
+def _idle(client, timeout=30.0):
+    _wait(lambda: client.status()["state"] == "idle", timeout, what="the service to be idle")
+
+
+@pytest.fixture(scope="module")
+def motion():
+    return planner.MotionPlanner(ROBOT)
+
+
+@pytest.fixture
+def peers(motion):
+    """A service listening on a free port, and a factory of sessions connected to it."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    server = open_session(make_config(listen=[endpoint]))
+    opened = []
+
+    def connect(**kw):
+        session = open_session(make_config(connect=[endpoint], **kw))
+        opened.append(session)
+        return session
+
+    service = PlannerService(ROBOT, server, motion=motion, status_period=0.2).start()
+    yield service, endpoint, connect
+    service.close()
+    for session in (*opened, server):
+        session.close()
+
+
+# ---------------------------------------------------------------------------
+# one owner per prefix
+# ---------------------------------------------------------------------------
+
+
+def test_a_second_service_on_the_same_prefix_is_refused(peers, motion):
+    service, endpoint, connect = peers
+    second = PlannerService(ROBOT, connect(), motion=motion)
+    with pytest.raises(PrefixTakenError, match=f"another planner service owns {service.prefix}"):
+        second.start()
+    other = PlannerService(ROBOT, connect(), motion=motion, prefix="continuum/air-octor-2").start()
+    other.close()  # another prefix is fine
+    client = PlannerClient(connect(), service.prefix)
+    assert client.reach(GOALS[0])["status"] == "solved"  # the owner keeps serving
+    out = subprocess.run(
+        [*CLI, "serve", "--connect", endpoint, "--listen", f"tcp/127.0.0.1:{free_port()}"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 1
+    lines = [line for line in out.stderr.splitlines() if "error" in line]
+    assert lines == [
+        f"continuum serve: error: another planner service owns {service.prefix} "
+        f"(live session {service.session_id}); stop it first, or give this one another --prefix"
+    ]
+
+
+def test_two_services_starting_at_once_leave_exactly_one_owner(motion):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    sessions = [open_session(make_config(listen=[endpoint])), None]
+    sessions[1] = open_session(make_config(connect=[endpoint]))
+    services = [PlannerService(ROBOT, s, motion=motion, prefix="continuum/race") for s in sessions]
+    outcomes = [None, None]
+
+    def start(i):
+        try:
+            services[i].start()
+            outcomes[i] = "started"
+        except PrefixTakenError:
+            outcomes[i] = "refused"
+
+    threads = [threading.Thread(target=start, args=(i,)) for i in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(30)
+    try:
+        assert sorted(outcomes) == ["refused", "started"], outcomes
+    finally:
+        for s in services:
+            s.close()
+        for s in sessions:
+            s.close()
+
+
+# ---------------------------------------------------------------------------
+# controller presence
+# ---------------------------------------------------------------------------
+
+
+def test_execute_needs_a_controller_plan_only_does_not(peers):
+    service, _, connect = peers
+    client = PlannerClient(connect(), service.prefix)
+    assert client.reach(GOALS[0])["status"] == "solved"
+    reply = client.reach(GOALS[0], execute=True, request_id="nobody")
+    assert reply["status"] == "unavailable" and "no controller" in reply["message"]
+    assert reply["trajectory"] is None
+    time.sleep(0.2)
+    status = client.status()
+    assert status["counters"]["published"] == 0 and status["counters"]["unavailable"] == 1
+    assert status["controller"] is False
+    with ControllerSim(ROBOT, connect(), prefix=service.prefix):
+        _wait(lambda: client.status()["controller"], what="the controller token")
+        reply = client.reach(GOALS[0], execute=True, request_id="somebody")
+        assert reply["status"] == "solved" and reply["trajectory"]
+        _idle(client)
+
+
+# ---------------------------------------------------------------------------
+# every bad input is "rejected", never "failed"
+# ---------------------------------------------------------------------------
+
+
+def _worker():
+    streamer = SetpointStreamer(ROBOT, lambda payload: None, rate_hz=500.0)
+    return PlanWorker(planner.MotionPlanner(ROBOT, jit=False), streamer, StateIntake(ROBOT, state_timeout=0.5))
+
+
+NUMBERS = st.one_of(
+    st.floats(allow_nan=False, allow_infinity=False),
+    st.integers(),
+    st.just(1e300),
+    st.just(-1e300),
+    st.just(0),
+    st.booleans(),
+)
+JSONISH = st.recursive(
+    st.none() | NUMBERS | st.text(max_size=8),
+    lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=6), children, max_size=4),
+    max_leaves=12,
+)
+REQUESTS = st.fixed_dictionaries(
+    {},
+    optional={
+        "id": st.one_of(st.text(max_size=10), NUMBERS, st.just("\ud800"), st.just("a\nb"), st.just("x" * 200)),
+        "kind": st.sampled_from(["reach", "stop", "grasp", "teleport", 3, None]),
+        "goal": st.one_of(
+            JSONISH,
+            st.fixed_dictionaries(
+                {"position": st.lists(NUMBERS, min_size=0, max_size=4)},
+                optional={"direction": st.lists(NUMBERS, min_size=0, max_size=4)},
+            ),
+        ),
+        "execute": st.one_of(st.booleans(), NUMBERS, st.text(max_size=3)),
+        "timeout": st.one_of(NUMBERS, st.text(max_size=3)),
+        "extra": JSONISH,
+    },
+)
+
+
+@settings(max_examples=1500, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+@given(request=REQUESTS)
+def test_fuzzed_requests_are_never_failed(request):
+    payload = json.dumps(request, allow_nan=False).encode("utf-8", "surrogatepass")
+    reply = _WORKER.handle(payload)
+    assert reply["status"] in ("solved", "unreachable", "rejected", "stopped"), (request, reply)
+    assert reply["message"]
+    messages.encode(reply)  # every reply can be sent
+
+
+@settings(max_examples=1500, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+@given(payload=st.binary(max_size=300) | st.text(max_size=200).map(lambda t: t.encode("utf-8", "surrogatepass")))
+def test_fuzzed_bytes_are_rejected(payload):
+    reply = _WORKER.handle(payload)
+    assert reply["status"] == "rejected", (payload, reply)
+
+
+_WORKER = _worker()
+
+
+def test_the_reported_bad_inputs_are_rejected_over_zenoh(peers):
+    service, _, connect = peers
+    session = connect()
+    client = PlannerClient(session, service.prefix)
+    huge = "9" * 5000
+    cases = [
+        b'{"id": "far", "kind": "reach", "goal": {"position": [1e300, 0, 0]}}',
+        ('{"id": "big", "kind": "reach", "goal": {"position": [' + huge + ", 0, 0]}}").encode(),
+        b'{"id": "\\ud800", "kind": "reach", "goal": {"position": [0.1, 0, 0.7]}}',
+        b'{"id": "a\\u0007b", "kind": "reach", "goal": {"position": [0.1, 0, 0.7]}}',
+        b'{"id": "t", "kind": "reach", "goal": {"position": [0.1, 0, 0.7]}, "timeout": -1}',
+        b'{"id": "t", "kind": "stop", "timeout": "soon"}',
+    ]
+    for payload in cases:
+        reply = client.request_raw(payload)
+        assert reply["status"] == "rejected", (payload[:60], reply)
+    pub = session.declare_publisher(f"{service.prefix}/state")
+    before = service.status()["counters"]["bad_state"]
+    pub.put('{"t": 0, "cable_lengths": [[' + huge + ", 1, 1], [1, 1, 1]]}")
+    _wait(lambda: service.status()["counters"]["bad_state"] == before + 1, what="the bad state to be counted")
+    assert service.status()["counters"]["failed"] == 0
+
+
+# ---------------------------------------------------------------------------
+# deadlines and load
+# ---------------------------------------------------------------------------
+
+
+def test_requests_that_outlived_their_deadline_are_dropped_and_counted(peers):
+    service, _, connect = peers
+    session = connect()
+    goal = [float(v) for v in GOALS[0]]
+
+    def ask(rid, timeout):
+        payload = messages.encode({"id": rid, "kind": "reach", "goal": {"position": goal}, "timeout": timeout})
+        return session.get(f"{service.prefix}/plan", payload=payload, timeout=10.0)
+
+    with service.worker.busy:  # the planner is stuck on the first request; the others wait in the queue
+        first = ask("first", 10.0)
+        _wait(lambda: service.status()["counters"]["requests"] >= 1, what="the first request to be taken")
+        late = [ask(f"late-{i}", 0.2) for i in range(5)]
+        patient = ask("patient", 10.0)
+        time.sleep(0.6)
+    replies = {}
+    for handler in (first, *late, patient):
+        for reply in handler:
+            msg = messages.decode(reply.ok.payload.to_bytes())
+            replies[msg["id"]] = msg
+    assert replies["first"]["status"] == "solved" and replies["patient"]["status"] == "solved"
+    for i in range(5):
+        assert replies[f"late-{i}"]["status"] == "rejected" and "dropped" in replies[f"late-{i}"]["message"]
+    assert service.status()["counters"]["dropped"] == 5
+
+
+# ---------------------------------------------------------------------------
+# zenoh conventions
+# ---------------------------------------------------------------------------
+
+
+def test_json_encoding_and_replies_on_the_concrete_key(peers):
+    service, _, connect = peers
+    session = connect()
+    keys = {}
+    for reply in session.get(f"{service.prefix}/**", timeout=5.0):
+        keys[str(reply.ok.key_expr)] = reply.ok
+    assert set(keys) == {f"{service.prefix}/plan", f"{service.prefix}/status"}
+    assert all(str(sample.encoding) == "application/json" for sample in keys.values())
+    assert messages.decode(keys[f"{service.prefix}/status"].payload.to_bytes())["robot"] == "air-octor"
+    got = []
+    sub = session.declare_subscriber(f"{service.prefix}/status", lambda sample: got.append(str(sample.encoding)))
+    _wait(lambda: got, what="a status message")
+    sub.undeclare()
+    assert got[0] == "application/json"
+
+
+def test_connect_without_listen_does_not_take_the_default_port():
+    from service.cli import build_parser
+    from service.commands import _endpoints
+
+    parser = build_parser()
+    args = parser.parse_args(["serve", "--connect", "tcp/127.0.0.1:7448"])
+    assert _endpoints(args) == ([], ["tcp/127.0.0.1:7448"])
+    args = parser.parse_args(["serve"])
+    assert _endpoints(args) == (["tcp/127.0.0.1:7447"], [])
+    args = parser.parse_args(["serve", "--mode", "client", "--connect", "tcp/127.0.0.1:7448"])
+    assert args.mode == "client" and _endpoints(args) == ([], ["tcp/127.0.0.1:7448"])
+
+
+# ---------------------------------------------------------------------------
+# topologies
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_a_fleet_meets_at_a_router_in_client_mode_and_stays_isolated(motion):
+    router_ep = f"tcp/127.0.0.1:{free_port()}"
+    router = subprocess.Popen([*CLI, "router", "--listen", router_ep], stderr=subprocess.PIPE, text=True)
+    sessions = []
+
+    def client_session():
+        session = open_session(make_config(connect=[router_ep], mode="client"))
+        sessions.append(session)
+        return session
+
+    services, sims = [], []
+    try:
+        _wait(lambda: "ready" in router.stderr.readline(), what="the router")
+        for name in ("robot-a", "robot-b"):
+            prefix = f"continuum/{name}"
+            services.append(PlannerService(ROBOT, client_session(), motion=motion, prefix=prefix).start())
+            sims.append(ControllerSim(ROBOT, client_session(), prefix=prefix).start())
+        clients = [PlannerClient(client_session(), s.prefix) for s in services]
+        for client in clients:
+            _wait(lambda c=client: c.alive() and c.status()["controller"], what="the fleet")
+        reply = clients[0].reach(GOALS[1], execute=True, request_id="a-only")
+        assert reply["status"] == "solved", reply
+        _idle(clients[0])
+        assert sims[0].setpoints_received == reply["trajectory"]["samples"] and sims[0].lost_setpoints == 0
+        assert sims[1].setpoints_received == 0 and sims[1].foreign_setpoints == 0  # nothing of robot-a reached b
+        assert clients[1].status()["counters"]["published"] == 0
+        reply = clients[1].reach(GOALS[2], execute=True, request_id="b-only")
+        _idle(clients[1])
+        assert sims[1].setpoints_received == reply["trajectory"]["samples"]
+        assert sims[0].setpoints_received == clients[0].status()["counters"]["published"]
+    finally:
+        for sim in sims:
+            sim.close()
+        for service in services:
+            service.close()
+        for session in sessions:
+            session.close()
+        router.send_signal(signal.SIGINT)
+        router.wait(timeout=20)
+
+
+# ---------------------------------------------------------------------------
+# faults
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_controller_killed_and_restarted_mid_stream(peers):
+    service, endpoint, connect = peers
+    client = PlannerClient(connect(), service.prefix)
+    start = [*CLI, "controller-sim", "--connect", endpoint]
+    controller = subprocess.Popen(start, stderr=subprocess.DEVNULL)
+    try:
+        _wait(
+            lambda: client.status()["controller"] and client.status()["measured_state_age"] is not None,
+            what="the controller",
+        )
+        reply = client.reach(GOALS[1], execute=True, request_id="long")
+        assert reply["status"] == "solved"
+        time.sleep(0.3 * reply["trajectory"]["duration"])
+        controller.send_signal(signal.SIGKILL)
+        controller.wait(10)
+        published = client.status()["counters"]["published"]
+        time.sleep(1.0)
+        status = client.status()
+        assert status["state"] == "executing" and status["counters"]["published"] > published + 400
+        assert status["measured_state_age"] > 0.8  # the state is stale, and the status says so
+        _idle(client)
+        controller = subprocess.Popen(start, stderr=subprocess.DEVNULL)  # restarts in the straight pose
+        _wait(lambda: (client.status()["measured_state_age"] or 9) < 0.1, what="the restarted controller's state")
+        got = []
+        sub = connect().declare_subscriber(
+            f"{service.prefix}/setpoints", lambda s: got.append(messages.decode(s.payload.to_bytes()))
+        )
+        time.sleep(0.3)
+        assert client.reach(GOALS[0], execute=True, request_id="after")["status"] == "solved"
+        _idle(client)
+        sub.undeclare()
+        first = next(m for m in got if m["trajectory"] == "after")
+        # the new plan starts from where the restarted controller really is, not from the last command
+        np.testing.assert_allclose(first["cable_lengths"], ROBOT.straight_cables, atol=1e-6)
+    finally:
+        controller.kill()
+        controller.wait(10)
+
+
+@pytest.mark.slow
+def test_service_killed_and_restarted_mid_stream():
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    serve = [*CLI, "serve", "--listen", endpoint]
+    service = subprocess.Popen(serve, stderr=subprocess.DEVNULL)
+    sim_session = open_session(make_config(connect=[endpoint]))
+    client_session = open_session(make_config(connect=[endpoint]))
+    sim = ControllerSim(ROBOT, sim_session).start()
+    client = PlannerClient(client_session, "continuum/air-octor", timeout=10.0)
+    try:
+        _wait(lambda: client.alive(0.2), timeout=60, what="the service")
+        reply = client.reach(GOALS[1], execute=True, request_id="cut")
+        assert reply["status"] == "solved"
+        time.sleep(0.3 * reply["trajectory"]["duration"])
+        first_session = sim.session
+        service.send_signal(signal.SIGKILL)
+        service.wait(10)
+        time.sleep(0.5)
+        held = sim.position
+        time.sleep(0.5)
+        np.testing.assert_allclose(sim.position, held, atol=1e-5)  # the controller holds its last setpoint
+        _wait(lambda: first_session not in sim._alive, what="the old session's token to go")
+        service = subprocess.Popen(serve, stderr=subprocess.DEVNULL)
+        _wait(lambda: client.alive(0.2), timeout=60, what="the restarted service")
+        reply = client.reach(GOALS[2], execute=True, request_id="again")
+        assert reply["status"] == "solved", reply
+        _idle(client)
+        assert len(sim.sessions_seen) == 2 and sim.sessions_seen[1] != first_session
+        assert sim.foreign_setpoints == 0 and sim.replayed_setpoints == 0
+        assert sim.last_seq == reply["trajectory"]["samples"] - 1  # a new session counts from 0 again
+    finally:
+        sim.close()
+        service.kill()
+        service.wait(10)
+        for session in (client_session, sim_session):
+            session.close()
+
+
+def test_the_controller_ignores_another_session_while_its_own_is_alive(peers):
+    service, _, connect = peers
+    sim_endpoint = f"tcp/127.0.0.1:{free_port()}"  # peers do not forward: the impostor talks to the controller
+    with ControllerSim(ROBOT, connect(listen=[sim_endpoint]), prefix=service.prefix) as sim:
+        client = PlannerClient(connect(), service.prefix)
+        _wait(lambda: client.status()["controller"], what="the controller")
+        client.reach(GOALS[0], execute=True)
+        _idle(client)
+        impostor_session = open_session(make_config(connect=[sim_endpoint]))
+        impostor = impostor_session.declare_publisher(f"{service.prefix}/setpoints")
+        held = sim.position
+        for seq in range(200):  # the first few may go out before the new session's route is known
+            impostor.put(messages.setpoint_message("x", seq, 0.0, ROBOT.straight_cables * 1.01, False, session="fake"))
+            time.sleep(0.005)
+            if sim.foreign_setpoints >= 5:
+                break
+        assert sim.foreign_setpoints >= 5
+        assert sim.session == service.session_id and sim.sessions_seen == [service.session_id]
+        time.sleep(0.2)
+        # it never moved towards the impostor's setpoints (the PD loop only settles the last real one, by microns)
+        np.testing.assert_allclose(sim.position, held, atol=1e-4)
+        assert np.abs(sim.position - ROBOT.straight_cables * 1.01).min() > 1e-3
+        impostor_session.close()
+
+
+@pytest.mark.slow
+def test_a_stalled_subscriber_does_not_slow_the_stream_for_the_others(peers):
+    service, endpoint, connect = peers
+    stalled = subprocess.Popen(
+        [sys.executable, "-c", _STALLED, endpoint, f"{service.prefix}/setpoints"], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert stalled.stdout.readline().strip() == "ready"
+        stalled.send_signal(signal.SIGSTOP)  # it stops reading its socket
+        with ControllerSim(ROBOT, connect(), prefix=service.prefix) as sim:
+            client = PlannerClient(connect(), service.prefix)
+            _wait(lambda: client.status()["controller"], what="the controller")
+            t0, before = time.perf_counter(), sim.setpoints_received
+            for k in range(3):
+                reply = client.reach(GOALS[(k + 1) % 4], execute=True)
+                assert reply["status"] == "solved"
+                time.sleep(0.8 * reply["trajectory"]["duration"])
+            rate = (sim.setpoints_received - before) / (time.perf_counter() - t0)
+            assert rate > 0.97 * service.rate_hz, rate
+            assert sim.lost_setpoints == 0
+    finally:
+        stalled.kill()
+        stalled.wait(10)
+
+
+_STALLED = """
+import json, sys, time, zenoh
+conf = zenoh.Config()
+conf.insert_json5("scouting/multicast/enabled", "false")
+conf.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
+session = zenoh.open(conf)
+subscriber = session.declare_subscriber(sys.argv[2], lambda sample: None)
+print("ready", flush=True)
+while True:
+    time.sleep(1)
+"""
