@@ -15,6 +15,12 @@ peers on 127.0.0.1.
    a subscriber in another process, and lost messages (gaps in ``seq``), side
    by side with a bare zenoh publisher in a Python sleep loop (same rate,
    same message size): the floor this machine and transport give.
+3. Load: plan-only requests at ``--load-rate`` per second for ``--load-duration`` s, each with a
+   ``--load-timeout`` s deadline (the client's own timeout, sent as the request's ``timeout``):
+   how many are solved, answered busy, dropped unsolved because they outlived their deadline, or
+   never answered; the service's resident memory before and after.
+4. Faults: the controller is killed (SIGKILL) in the middle of a trajectory and restarted: what the
+   stream and the status do meanwhile, and where the next plan starts.
 Prints markdown tables.
 """
 
@@ -86,6 +92,113 @@ def bare_publisher(endpoint: str, key: str, rate: float, duration: float, size: 
     return 0
 
 
+def rss_mib(pid: int) -> float:
+    """Resident memory of a process (MiB), from /proc."""
+    with open(f"/proc/{pid}/status") as fh:
+        for line in fh:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def load_run(session, prefix, goals, rate, duration, timeout, pid) -> dict:
+    """Open-loop plan-only requests at ``rate`` per second; counts every outcome."""
+    outcomes, lock = {}, threading.Lock()
+
+    def make_handler(rid):
+        def handler(reply):
+            if reply.ok is None:
+                return
+            msg = messages.decode(reply.ok.payload.to_bytes())
+            text = msg.get("message") or ""
+            kind = msg["status"]
+            if kind == "rejected":
+                kind = "busy" if text.startswith("busy") else "dropped" if text.startswith("dropped") else "rejected"
+            with lock:
+                outcomes[rid] = kind
+
+        return handler
+
+    before = rss_mib(pid)
+    period = 1.0 / rate
+    count = int(rate * duration)
+    t0 = next_tick = time.perf_counter()
+    for k in range(count):
+        goal = [float(v) for v in goals[k % len(goals)]]
+        rid = f"load-{k}"
+        payload = messages.encode({"id": rid, "kind": "reach", "goal": {"position": goal}, "timeout": timeout})
+        session.get(f"{prefix}/plan", make_handler(rid), payload=payload, timeout=timeout)
+        next_tick += period
+        delay = next_tick - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+    sent_for = time.perf_counter() - t0
+    time.sleep(timeout + 12.0)  # everything queued is answered or dropped by now
+    after = rss_mib(pid)
+    with lock:
+        kinds = list(outcomes.values())
+    answered_in_time = {k: kinds.count(k) for k in ("solved", "unreachable", "busy", "dropped", "rejected")}
+    return {
+        "sent": count,
+        "rate": count / sent_for,
+        **answered_in_time,
+        "no reply in time": count - len(kinds),
+        "rss": (before, after),
+    }
+
+
+def fault_run(client, session, prefix, procs, controller_cmd, targets, straight) -> dict:
+    """Kill the controller (SIGKILL) mid-trajectory and restart it; returns what the stream and status did."""
+    seqs, firsts, lock = [], {}, threading.Lock()
+
+    def on_setpoint(sample):
+        msg = messages.decode(sample.payload.to_bytes())
+        with lock:
+            seqs.append(msg["seq"])
+            firsts.setdefault(msg["trajectory"], msg["cable_lengths"])
+
+    def wait_idle():
+        while client.status()["state"] != "idle":
+            time.sleep(0.05)
+
+    client.reach(targets[0], execute=True, request_id="fault-setup")  # from a known place to a far one
+    wait_idle()
+    sub = session.declare_subscriber(f"{prefix}/setpoints", on_setpoint)
+    time.sleep(0.3)
+    reply = client.reach(targets[2], execute=True, request_id="fault-long")
+    time.sleep(0.3 * reply["trajectory"]["duration"])
+    procs[1].kill()
+    procs[1].wait(10)
+    ages, states = [], set()
+    while True:
+        status = client.status()
+        ages.append(status["measured_state_age"] or 0.0)
+        states.add(status["state"])
+        if status["state"] == "idle" and ages[-1] > 1.0:
+            break
+        time.sleep(0.1)
+    t_restart = time.perf_counter()
+    procs[1] = subprocess.Popen(controller_cmd)
+    while (client.status()["measured_state_age"] or 9.0) > 0.1:
+        time.sleep(0.02)
+    fresh_after = time.perf_counter() - t_restart
+    after = client.reach(targets[3], execute=True, request_id="fault-after")
+    wait_idle()
+    sub.undeclare()
+    with lock:
+        gaps = np.diff(seqs)
+        start_error = float(np.abs(np.array(firsts["fault-after"]) - straight).max())
+    return {
+        "stream while the controller was dead": "kept streaming" if "executing" in states else "stopped",
+        "setpoints lost at the subscriber": int(np.sum(gaps[gaps > 1] - 1)),
+        "largest measured-state age reported": f"{max(ages):.2f} s",
+        "restarted controller's state fresh after": f"{fresh_after:.2f} s",
+        "next plan starts from the restarted controller's state": f"yes (within {start_error:.1e} m)"
+        if after["status"] == "solved" and start_error < 1e-6
+        else f"no ({start_error:.3g} m off)",
+    }
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["--bare-publisher"]:
@@ -97,6 +210,11 @@ def main(argv=None) -> int:
     parser.add_argument("--rate", type=float, default=1000.0)
     parser.add_argument("--duration", type=float, default=60.0)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--load-rate", type=float, nargs="+", default=[200.0, 500.0], help="plan requests per second, one load run each"
+    )
+    parser.add_argument("--load-duration", type=float, default=20.0, help="length of the load run (s)")
+    parser.add_argument("--load-timeout", type=float, default=0.3, help="each load request's deadline (s)")
     args = parser.parse_args(argv)
 
     model = planner.load_robot(args.model)
@@ -104,9 +222,10 @@ def main(argv=None) -> int:
     goals = random_goals(model, args.requests, rng)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     cli = [sys.executable, "-m", "service.cli"]
+    controller_cmd = [*cli, "-q", "controller-sim", "--model", args.model, "--connect", endpoint]
     procs = [
-        subprocess.Popen([*cli, "serve", "--model", args.model, "--rate", str(args.rate), "--listen", endpoint]),
-        subprocess.Popen([*cli, "controller-sim", "--model", args.model, "--connect", endpoint]),
+        subprocess.Popen([*cli, "-q", "serve", "--model", args.model, "--rate", str(args.rate), "--listen", endpoint]),
+        subprocess.Popen(controller_cmd),
     ]
     client_session = open_session(make_config(connect=[endpoint]))
     prefix = default_prefix(model.name)
@@ -216,6 +335,32 @@ def main(argv=None) -> int:
         ):
             print(f"| {label} | {ours[key]} | {base[key]} |")
         print(f"| service status after the run | {status} | |")
+
+        # 3. load ---------------------------------------------------------------
+        for rate in args.load_rate:
+            before = client.status()["counters"]
+            load = load_run(client_session, prefix, goals, rate, args.load_duration, args.load_timeout, procs[0].pid)
+            counters = client.status()["counters"]
+            print()
+            deadline = f"{args.load_timeout:g} s deadline"
+            print(f"| plan-only requests at {rate:.0f}/s for {args.load_duration:.0f} s, {deadline} | count |")
+            print("|---|---:|")
+            print(f"| sent (achieved {load['rate']:.0f}/s) | {load['sent']} |")
+            for key in ("solved", "unreachable", "busy", "dropped", "rejected", "no reply in time"):
+                print(f"| {key} | {load[key]} |")
+            print(
+                f"| service counters: busy / dropped | {counters['busy'] - before['busy']} / "
+                f"{counters['dropped'] - before['dropped']} |"
+            )
+            print(f"| service resident memory before / after | {load['rss'][0]:.0f} / {load['rss'][1]:.0f} MiB |")
+
+        # 4. faults -------------------------------------------------------------
+        fault = fault_run(client, client_session, prefix, procs, controller_cmd, targets, model.straight_cables)
+        print()
+        print("| controller killed (SIGKILL) mid-trajectory, then restarted | |")
+        print("|---|---|")
+        for key, value in fault.items():
+            print(f"| {key} | {value} |")
     finally:
         client_session.close()
         for proc in procs:
