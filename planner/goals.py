@@ -18,11 +18,11 @@ Plan them with :class:`planner.MotionPlanner` (``continuum trajectory`` does).
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 from planner.errors import InvalidInputError, check_number, is_real
+from planner.modelfile import read_toml
 from planner.reach import TipGoal
 
 #: Goal kinds that can be planned. ``"grasp"`` is reserved for whole-arm grasps.
@@ -109,13 +109,7 @@ def load_goals(path) -> GoalsFile:
     path = Path(path)
     if not path.is_file():
         raise InvalidInputError(f"{path}: no such goals file")
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise InvalidInputError(f"{path}: not valid TOML: {exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise InvalidInputError(f"{path}: not valid TOML: the file is not UTF-8 text ({exc.reason})") from exc
+    data = read_toml(path, "goals file")
     try:
         return goals_from_dict(data, source=str(path))
     except InvalidInputError as exc:

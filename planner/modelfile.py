@@ -119,15 +119,7 @@ def load_model(path, *, allow_implausible: bool = False) -> RobotModel:
         the field.
     """
     path = resolve_model_path(path)
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise InvalidInputError(f"{path}: not valid TOML: {exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise InvalidInputError(f"{path}: not valid TOML: the file is not UTF-8 text ({exc.reason})") from exc
-    except OSError as exc:
-        raise InvalidInputError(f"{path}: cannot read the model file: {exc.strerror or exc}") from exc
+    data = read_toml(path, "model file")
     try:
         model = model_from_dict(data, source=str(path))
     except InvalidInputError as exc:
@@ -137,6 +129,19 @@ def load_model(path, *, allow_implausible: bool = False) -> RobotModel:
         if slips:
             raise InvalidInputError(f"{path}: {slips[0]} (pass --force / allow_implausible=True to load it anyway)")
     return model
+
+
+def read_toml(path, what: str) -> dict:
+    """The parsed TOML file ``path``; InvalidInputError naming the file when it cannot be read or parsed."""
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise InvalidInputError(f"{path}: not valid TOML: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise InvalidInputError(f"{path}: not valid TOML: the file is not UTF-8 text ({exc.reason})") from exc
+    except OSError as exc:
+        raise InvalidInputError(f"{path}: cannot read the {what}: {exc.strerror or exc}") from exc
 
 
 def model_from_dict(data: dict, source: str = "") -> RobotModel:

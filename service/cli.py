@@ -205,4 +205,7 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run the module as the commands import it, not this __main__ copy (one InterruptedWorkError class).
+    from service import cli
+
+    sys.exit(cli.main())

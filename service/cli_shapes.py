@@ -9,6 +9,7 @@ import numpy as np
 import planner
 from planner import limits
 from planner.errors import InvalidInputError
+from planner.modelfile import read_toml
 from service.cli import (
     add_deg_option,
     add_json_option,
@@ -55,7 +56,7 @@ def cmd_models(args) -> int:
 
 def cmd_check_model(args) -> int:
     model = planner.load_model(args.file, allow_implausible=True)
-    warnings = planner.plausibility_warnings(model, _raw(model))
+    warnings = planner.plausibility_warnings(model, read_toml(model.source, "model file"))
     robot = planner.Robot(model)  # refuses an empty feasible set, saying why
     lo, hi = robot.tangled_range()
     sections = []
@@ -98,16 +99,6 @@ def cmd_check_model(args) -> int:
         "\n".join(lines),
     )
     return 1 if warnings else 0
-
-
-def _raw(model) -> dict | None:
-    import tomllib
-
-    try:
-        with open(model.source, "rb") as fh:
-            return tomllib.load(fh)
-    except (OSError, tomllib.TOMLDecodeError):
-        return None
 
 
 def cmd_fk(args) -> int:

@@ -156,3 +156,32 @@ def test_the_example_controller_client_follows_a_plan(server):
         controller.send_signal(signal.SIGINT)
         controller.wait(timeout=20)
     assert controller.returncode == 0, controller.stderr.read()
+
+
+def test_ctrl_c_during_offline_planning_says_nothing_was_written(tmp_path):
+    import numpy as np
+
+    import planner
+    from oracles import sample_configs
+
+    robot = planner.load_robot("air-octor")
+    tips = planner.tip_position(robot, sample_configs(robot, np.random.default_rng(60), 2000))
+    goals = tmp_path / "many.toml"
+    goals.write_text("".join(f"[[goals]]\nposition = {[float(v) for v in tip]}\n" for tip in tips))
+    csv, png = tmp_path / "out.csv", tmp_path / "out.png"
+    proc = subprocess.Popen(
+        [*CLI, "trajectory", "--model", "air-octor", "--goals", str(goals), "-o", str(csv), "--plot", str(png)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(5.0)
+    assert proc.poll() is None, "planning finished before the interrupt; give it more goals"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert err.strip().splitlines()[-1] == (
+        f"continuum trajectory: interrupted while reach-planning the goals; nothing was written; "
+        f"not written: {csv}, {png}"
+    )
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["many.toml"]

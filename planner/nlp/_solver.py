@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
 import threading
@@ -182,7 +183,7 @@ class ShapeSolver:
             args.update(lam_x0=warm[0], lam_g0=warm[1])
         with self._lock:
             try:
-                out = solver(**args)
+                out = _interruptible(lambda: solver(**args))
                 stats = solver.stats()
             except RuntimeError as exc:  # evaluation errors surface as RuntimeError
                 log.warning("IPOPT raised %s", exc)
@@ -194,6 +195,34 @@ class ShapeSolver:
         status = str(stats.get("return_status"))
         multipliers = (np.asarray(out["lam_x"]).ravel(), np.asarray(out["lam_g"]).ravel())
         return SolveOutcome(z, status, status in CONVERGED, iterations, multipliers)
+
+
+def _interruptible(call):
+    """Run ``call()`` so that Ctrl-C stops the program.
+
+    CasADi turns a KeyboardInterrupt raised during a solve into a failed solve
+    (``NonIpopt_Exception_Thrown``) and swallows it; on the main thread, with Python's
+    default Ctrl-C handler in place, this notes the interrupt and raises it again once
+    the solver has returned.
+    """
+    if threading.current_thread() is not threading.main_thread() or (
+        signal.getsignal(signal.SIGINT) is not signal.default_int_handler
+    ):
+        return call()
+    interrupted = []
+
+    def handler(signum, frame):
+        interrupted.append(signum)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        result = call()
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if interrupted:
+        raise KeyboardInterrupt
+    return result
 
 
 def find_compiler() -> str | None:
