@@ -13,6 +13,7 @@ from planner.feasibility import (
     section_lengths_feasible,
 )
 from planner.goals import Goal, GoalsFile, load_goals
+from planner.grasp import GraspGoal, GraspPlanner, GraspResult, GraspStatus, grasp_mode, plan_grasp
 from planner.kinematics import (
     backbone,
     config_from_lengths,
@@ -70,6 +71,10 @@ __all__ = [
     "ActuatorMap",
     "Goal",
     "GoalsFile",
+    "GraspGoal",
+    "GraspPlanner",
+    "GraspResult",
+    "GraspStatus",
     "InvalidInputError",
     "MotionLimits",
     "MotionPlan",
@@ -96,6 +101,7 @@ __all__ = [
     "configs_feasible",
     "configs_from_section_lengths",
     "f_extremes",
+    "grasp_mode",
     "kappa_2max",
     "kappa_max",
     "kappa_max_at",
@@ -108,6 +114,7 @@ __all__ = [
     "load_model",
     "load_robot",
     "model_from_dict",
+    "plan_grasp",
     "plan_motion",
     "plan_reach",
     "plan_stop",

@@ -25,9 +25,10 @@ from planner.errors import InvalidInputError, check_number, is_real
 from planner.modelfile import read_toml
 from planner.reach import TipGoal
 
-#: Goal kinds that can be planned. ``"grasp"`` is reserved for whole-arm grasps.
+#: Goal kinds a goals file can hold. Whole-arm grasps are planned on their own (``continuum grasp``,
+#: :class:`planner.GraspPlanner`, the ``"grasp"`` request kind), not as a waypoint of a trajectory.
 GOAL_KINDS = ("reach",)
-RESERVED_KINDS = ("grasp",)
+NOT_IN_GOALS_FILES = ("grasp",)
 
 _GOAL_KEYS = ("position", "direction", "dwell", "kind", "name")
 _TOP_KEYS = ("goals", "description", "model")
@@ -153,8 +154,11 @@ def goal_from_dict(entry) -> Goal:
     kind = entry.get("kind", "reach")
     if not isinstance(kind, str):
         raise InvalidInputError(f"kind: must be a string, got {type(kind).__name__}")
-    if kind in RESERVED_KINDS:
-        raise InvalidInputError(f"kind: {kind!r} is reserved and not supported yet; use one of {GOAL_KINDS}")
+    if kind in NOT_IN_GOALS_FILES:
+        raise InvalidInputError(
+            f"kind: {kind!r} goals are not waypoints: plan a grasp with `continuum grasp` (or planner.GraspPlanner, "
+            f"or a 'grasp' request to the service); a goals file holds {GOAL_KINDS}"
+        )
     if kind not in GOAL_KINDS:
         raise InvalidInputError(f"kind: must be one of {GOAL_KINDS}, got {kind!r}")
     if "position" not in entry:

@@ -54,6 +54,9 @@ class Section:
         tendon sections only; ``None`` for no extra limit.
     name : str
         Label used in output.
+    trunk_radius : float or None
+        Radius of the trunk's outer surface (m), > 0: what touches objects and obstacles.
+        ``None`` (default): the cable radius ``radius``.
 
     Attributes
     ----------
@@ -74,6 +77,7 @@ class Section:
     actuator_min: float | None = None
     actuator_max: float | None = None
     name: str = ""
+    trunk_radius: float | None = None
     cos_psi: np.ndarray = field(init=False, repr=False, compare=False)
     sin_psi: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -100,7 +104,7 @@ class Section:
                 "actuator_min/actuator_max: only tendon sections have tangled actuator travel limits; "
                 "intrinsic actuators are limited by length_min/length_max"
             )
-        for key in ("actuator_min", "actuator_max"):
+        for key in ("actuator_min", "actuator_max", "trunk_radius"):
             value = getattr(self, key)
             if value is not None and (not is_real(value) or not math.isfinite(value) or value <= 0):
                 raise InvalidInputError(f"{key}: must be a finite number > 0, got {value!r}")
@@ -128,6 +132,11 @@ class Section:
     def psi(self) -> np.ndarray:
         """Cable angles as an array, shape (N,), rad."""
         return np.asarray(self.cable_angles, dtype=float)
+
+    @property
+    def outer_radius(self) -> float:
+        """Radius of the trunk's outer surface (m): ``trunk_radius``, else the cable radius."""
+        return self.radius if self.trunk_radius is None else self.trunk_radius
 
     @property
     def length_mid(self) -> float:

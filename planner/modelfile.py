@@ -37,14 +37,16 @@ _OPTIONAL_SECTION_KEYS = (
     "connector",
     "actuator_min",
     "actuator_max",
+    "trunk_radius",
     "name",
 )
-_NUMBER_KEYS = (*_REQUIRED_SECTION_KEYS[1:], "connector", "actuator_min", "actuator_max")
+_NUMBER_KEYS = (*_REQUIRED_SECTION_KEYS[1:], "connector", "actuator_min", "actuator_max", "trunk_radius")
 _TOP_KEYS = ("name", "description", "defaults", "sections")
 
 #: Plausible ranges of each value for a continuum robot, in SI units (m, m/s, m/s^2, m/s^3).
 PLAUSIBLE = {
     "radius": (1e-3, 0.5),
+    "trunk_radius": (1e-3, 0.5),
     "length_min": (5e-3, 5.0),
     "length_max": (5e-3, 5.0),
     "connector": (0.0, 2.0),

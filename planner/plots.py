@@ -18,7 +18,8 @@ import numpy as np
 from planner.kinematics import backbone
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the non-interactive Agg backend."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -29,7 +30,7 @@ def _pyplot():
 
 def cable_colors(n_sections: int, n_cables: int) -> list[list]:
     """A distinct colour per cable: ``colors[j][i]`` for cable i of section j (RGBA)."""
-    plt = _pyplot()
+    plt = pyplot()
     cmap = plt.get_cmap("tab10" if n_sections * n_cables <= 10 else "tab20")
     count = cmap.N
     return [[cmap((j * n_cables + i) % count) for i in range(n_cables)] for j in range(n_sections)]
@@ -68,7 +69,7 @@ def mark_goals(axes, times, labels) -> None:
 
 def draw_backbones(fig, ax, robot, configs, times, goals=None, goal_labels=None) -> None:
     """Backbones of ``configs`` (K, n, 3) coloured by ``times`` (K,) with a colour bar, goals numbered."""
-    plt = _pyplot()
+    plt = pyplot()
     shapes = backbone(robot, configs)
     norm = plt.Normalize(float(np.min(times)), float(max(np.max(times), np.min(times) + 1e-9)))
     cmap = plt.get_cmap("viridis")
@@ -90,7 +91,7 @@ def draw_backbones(fig, ax, robot, configs, times, goals=None, goal_labels=None)
 
 def save_figure(fig, path) -> Path:
     """Write ``fig`` as PNG to ``path`` through a temporary file, then close it."""
-    plt = _pyplot()
+    plt = pyplot()
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
@@ -116,7 +117,7 @@ def plot_trajectory(path, robot, traj, *, goals=None, snapshots: int = 10) -> Pa
     snapshots : int
         Backbones drawn in 3-D.
     """
-    plt = _pyplot()
+    plt = pyplot()
     n, N = robot.n_sections, robot.n_cables
     colors = cable_colors(n, N)
     fig = plt.figure(figsize=(15, 10), layout="constrained")

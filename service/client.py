@@ -81,6 +81,22 @@ class PlannerClient:
         }
         return self.request_raw(messages.encode(request))
 
+    def grasp(
+        self, center, axis, radius: float, *, execute: bool = False, request_id: str | None = None, **options
+    ) -> dict:
+        """Request a whole-arm grasp of a cylinder: a point on its axis (m), the axis direction, its radius (m);
+        ``options``: ``height``, ``clearance`` (m), ``max_wrap``, ``min_wrap`` (rad)."""
+        obj = {"center": [float(v) for v in center], "axis": [float(v) for v in axis], "radius": float(radius)}
+        obj.update({key: float(value) for key, value in options.items()})
+        request = {
+            "id": request_id or new_request_id(),
+            "kind": "grasp",
+            "object": obj,
+            "execute": execute,
+            "timeout": self.timeout,
+        }
+        return self.request_raw(messages.encode(request))
+
     def stop(self, *, request_id: str | None = None) -> dict:
         """Ask the service to brake the running motion to rest, within the limits."""
         request = {"id": request_id or new_request_id(), "kind": "stop", "timeout": self.timeout}

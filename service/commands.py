@@ -155,6 +155,9 @@ def cmd_request(args) -> int:
             reply = client.status()
         elif args.action == "stop":
             reply = client.stop()
+        elif args.action == "grasp":
+            options = {key: getattr(args, key) for key in ("height", "clearance") if getattr(args, key) is not None}
+            reply = client.grasp(args.center, args.axis, args.radius, execute=args.execute, **options)
         else:
             reply = client.reach([args.x, args.y, args.z], args.direction, execute=args.execute)
     except NoServiceError as exc:
@@ -171,7 +174,15 @@ def cmd_request(args) -> int:
         if reply.get("config") is not None:
             for j, (s, k, phi) in enumerate(reply["config"]):
                 print(f"  section {j + 1}: s = {s:.5f} m, kappa = {k:.4f} 1/m, phi = {np.degrees(phi):8.3f} deg")
-            print(f"  position error {reply['position_error'] * 1e3:.4f} mm, solve {reply['solve_time'] * 1e3:.2f} ms")
+            if reply.get("wrap_angle") is not None:
+                print(
+                    f"  wrap {np.degrees(reply['wrap_angle']):.1f} deg, clearance {reply['clearance'] * 1e3:.2f} mm, "
+                    f"solve {reply['solve_time']:.2f} s"
+                )
+            else:
+                print(
+                    f"  position error {reply['position_error'] * 1e3:.4f} mm, solve {reply['solve_time'] * 1e3:.2f} ms"
+                )
         if reply.get("trajectory"):
             t = reply["trajectory"]
             print(f"  executing trajectory {t['id']}: {t['duration']:.3f} s, {t['samples']} samples")
@@ -232,6 +243,7 @@ def register(sub) -> None:
     actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)
     for name, text in (
         ("reach", "plan a tip goal (and with --execute stream it to the controller)"),
+        ("grasp", "plan a whole-arm wrap around a cylinder (and with --execute stream the approach)"),
         ("status", "query what the service is doing"),
         ("stop", "brake the running motion to rest within the limits"),
     ):
@@ -245,6 +257,17 @@ def register(sub) -> None:
             q.add_argument("--z", type=float, required=True, help="goal tip position z (m)")
             q.add_argument("--direction", type=float, nargs=3, metavar=("DX", "DY", "DZ"), help="tip tangent goal")
             q.add_argument("--execute", action="store_true", help="stream the trajectory to the controller")
+        if name == "grasp":
+            q.add_argument(
+                "--center", type=float, nargs=3, required=True, metavar=("X", "Y", "Z"), help="axis point (m)"
+            )
+            q.add_argument(
+                "--axis", type=float, nargs=3, required=True, metavar=("AX", "AY", "AZ"), help="axis direction"
+            )
+            q.add_argument("--radius", type=float, required=True, help="cylinder radius (m)")
+            q.add_argument("--height", type=float, help="cylinder length along the axis (m; default: unbounded)")
+            q.add_argument("--clearance", type=float, help="gap kept between trunk and object (m; default 0.002)")
+            q.add_argument("--execute", action="store_true", help="stream the approach to the controller when grasped")
         q.add_argument("--timeout", type=float, default=10.0, help="reply timeout in s (default: 10)")
         add_json_option(q)
         _add_zenoh_options(q, listen_default=[], connect_default=[DEFAULT_ENDPOINT])

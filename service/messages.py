@@ -16,23 +16,27 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner import InvalidInputError, Robot, TipGoal
+from planner import GraspGoal, InvalidInputError, Robot, TipGoal
 
 #: Largest payload accepted on any key (bytes).
 MAX_PAYLOAD = 64 * 1024
 #: Longest request id accepted (characters).
 MAX_ID_LENGTH = 128
-#: Request kinds the service knows: ``"reach"`` plans (and executes) a tip goal, ``"stop"`` brakes
-#: the running motion to rest. ``"grasp"`` is reserved for whole-arm grasps.
-KNOWN_KINDS = ("reach", "stop")
-RESERVED_KINDS = ("grasp",)
+#: Request kinds the service knows: ``"reach"`` plans (and executes) a tip goal, ``"grasp"`` a whole-arm
+#: wrap around a cylinder, ``"stop"`` brakes the running motion to rest.
+KNOWN_KINDS = ("reach", "grasp", "stop")
 
 
 class ReplyStatus(enum.StrEnum):
-    """``status`` of a plan reply: the planner's outcome, or why the request was not planned."""
+    """``status`` of a plan reply: the planner's outcome, or why the request was not planned.
+
+    For a grasp: ``solved`` (grasped), ``partial`` (wraps less than a grasp) or ``unreachable``
+    (infeasible: the reply's message says why).
+    """
 
     SOLVED = "solved"
     UNREACHABLE = "unreachable"
+    PARTIAL = "partial"
     FAILED = "failed"
     REJECTED = "rejected"
     UNAVAILABLE = "unavailable"
@@ -42,8 +46,9 @@ class ReplyStatus(enum.StrEnum):
 #: Longest deadline a request may ask for (s).
 MAX_TIMEOUT = 600.0
 
-_PLAN_KEYS = {"id", "kind", "goal", "execute", "timeout"}
+_PLAN_KEYS = {"id", "kind", "goal", "object", "execute", "timeout"}
 _GOAL_KEYS = {"position", "direction"}
+_OBJECT_KEYS = {"center", "axis", "radius", "height", "clearance", "max_wrap", "min_wrap"}
 _STATE_KEYS = {"t", "cable_lengths"}
 
 
@@ -56,9 +61,11 @@ class PlanRequest:
     id : str
         Caller's request id, echoed in the reply and used as the trajectory id.
     kind : str
-        ``"reach"`` or ``"stop"``.
+        ``"reach"``, ``"grasp"`` or ``"stop"``.
     goal : TipGoal or None
-        Tip position (m, base frame) and optional tangent (``None`` for a stop).
+        Tip position (m, base frame) and optional tangent (reach only).
+    grasp : GraspGoal or None
+        The cylinder to wrap (grasp only).
     execute : bool
         Stream the trajectory to the controller when the plan succeeds (a stop always executes).
     timeout : float or None
@@ -71,6 +78,7 @@ class PlanRequest:
     goal: TipGoal | None
     execute: bool
     timeout: float | None = None
+    grasp: GraspGoal | None = None
 
 
 @dataclass(frozen=True)
@@ -141,7 +149,9 @@ def parse_plan_request(payload: bytes) -> PlanRequest:
     ----------
     payload : bytes
         UTF-8 JSON: ``{"id": str, "kind": "reach", "goal": {"position": [x, y, z],
-        "direction": [dx, dy, dz] (optional)}, "execute": bool (optional, false)}``, or
+        "direction": [dx, dy, dz] (optional)}, "execute": bool (optional, false)}``,
+        ``{"id": str, "kind": "grasp", "object": {"center": [x, y, z], "axis": [ax, ay, az],
+        "radius": r, "height", "clearance", "max_wrap", "min_wrap" (optional)}, "execute": bool}``, or
         ``{"id": str, "kind": "stop"}``.
 
     Returns
@@ -167,9 +177,7 @@ def parse_plan_request(payload: bytes) -> PlanRequest:
         )
     timeout = None if timeout is None else float(timeout)
     kind = data.get("kind", "reach")
-    if kind in RESERVED_KINDS:
-        raise InvalidInputError(f"kind: {kind!r} is not available in this version; allowed: {', '.join(KNOWN_KINDS)}")
-    if kind not in KNOWN_KINDS:
+    if not isinstance(kind, str) or kind not in KNOWN_KINDS:
         raise InvalidInputError(f"kind: unknown kind {_describe(kind)}; allowed: {', '.join(KNOWN_KINDS)}")
     if kind == "stop":
         extra = sorted(set(data) - {"id", "kind", "timeout"})
@@ -179,6 +187,14 @@ def parse_plan_request(payload: bytes) -> PlanRequest:
     execute = data.get("execute", False)
     if not isinstance(execute, bool):
         raise InvalidInputError(f"execute: expected true or false, got {_describe(execute)}")
+    if kind == "grasp":
+        if "goal" in data:
+            raise InvalidInputError("goal: a grasp takes an 'object' (the cylinder to wrap), not a tip 'goal'")
+        return PlanRequest(
+            id=rid, kind=kind, goal=None, execute=execute, timeout=timeout, grasp=_grasp_object(data.get("object"))
+        )
+    if "object" in data:
+        raise InvalidInputError("object: only a grasp takes an 'object'; a reach takes a tip 'goal'")
     goal = data.get("goal")
     if not isinstance(goal, dict):
         raise InvalidInputError(
@@ -196,6 +212,41 @@ def parse_plan_request(payload: bytes) -> PlanRequest:
     except InvalidInputError as exc:
         raise InvalidInputError(f"goal.{exc}") from None
     return PlanRequest(id=rid, kind=kind, goal=target, execute=execute, timeout=timeout)
+
+
+def _number(value, field: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise InvalidInputError(f"{field}: expected a finite number, got {_describe(value)}")
+    return float(value)
+
+
+def _grasp_object(obj) -> GraspGoal:
+    """The cylinder of a grasp request: center, axis, radius (m) and the optional height, clearance (m),
+    max_wrap and min_wrap (rad)."""
+    if not isinstance(obj, dict):
+        raise InvalidInputError(
+            f"object: expected an object with 'center', 'axis' and 'radius' (m), got {_describe(obj)}"
+        )
+    unknown = sorted(set(obj) - _OBJECT_KEYS)
+    if unknown:
+        raise InvalidInputError(f"object: unknown field {unknown[0]!r}; allowed: {', '.join(sorted(_OBJECT_KEYS))}")
+    for key, what in (("center", "[x, y, z] in m"), ("axis", "[ax, ay, az]"), ("radius", "a number in m")):
+        if key not in obj:
+            raise InvalidInputError(f"object.{key}: missing; expected {what}")
+    options = {
+        key: _number(obj[key], f"object.{key}")
+        for key in ("height", "clearance", "max_wrap", "min_wrap")
+        if obj.get(key) is not None
+    }
+    try:
+        return GraspGoal(
+            _vector3(obj["center"], "object.center"),
+            _vector3(obj["axis"], "object.axis"),
+            _number(obj["radius"], "object.radius"),
+            **options,
+        )
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"object.{exc}") from None
 
 
 def request_id_of(payload: bytes) -> str | None:

@@ -16,7 +16,15 @@ import threading
 import time
 from collections.abc import Callable
 
-from planner import InvalidInputError, MotionPlanner, ReachStatus, TrajectoryError, plan_stop
+from planner import (
+    GraspPlanner,
+    GraspStatus,
+    InvalidInputError,
+    MotionPlanner,
+    ReachStatus,
+    TrajectoryError,
+    plan_stop,
+)
 from service import messages
 from service.messages import ReplyStatus
 from service.state_intake import StateIntake
@@ -28,6 +36,13 @@ log = logging.getLogger(__name__)
 QUEUE_LENGTH = 64
 #: Attempts to splice a new trajectory into a running stream before giving up.
 SPLICE_ATTEMPTS = 3
+#: Reply status of each grasp outcome.
+_GRASP_REPLY = {
+    GraspStatus.GRASPED: ReplyStatus.SOLVED,
+    GraspStatus.PARTIAL: ReplyStatus.PARTIAL,
+    GraspStatus.INFEASIBLE: ReplyStatus.UNREACHABLE,
+    GraspStatus.FAILED: ReplyStatus.FAILED,
+}
 #: How far ahead of the stream (s) a stop is spliced in: a braking profile takes about a millisecond to plan.
 STOP_LEAD = 0.01
 
@@ -75,6 +90,8 @@ class PlanWorker:
         self._lock = threading.Lock()
         self._counters = {"requests": 0, "rejected": 0, "busy": 0, "dropped": 0, "unavailable": 0, "failed": 0}
         self._last_plan_seconds = 0.01
+        self._last_grasp_seconds = 1.0
+        self._grasp_planner: GraspPlanner | None = None  # built at the first grasp request
 
     def counters(self) -> dict:
         """``requests``, ``rejected``, ``busy``, ``dropped``, ``unavailable`` and ``failed`` so far."""
@@ -141,7 +158,7 @@ class PlanWorker:
         if waited > deadline:
             self._count("dropped")
             return rejected(request.id, f"dropped: it waited {waited:.3f} s, longer than its deadline {deadline:g} s")
-        if request.execute and request.kind == "reach" and not self._controller_present():
+        if request.execute and request.kind != "stop" and not self._controller_present():
             self._count("unavailable")
             return {
                 **rejected(
@@ -155,6 +172,8 @@ class PlanWorker:
             try:
                 if request.kind == "stop":
                     return self._stop(request)
+                if request.kind == "grasp":
+                    return self._grasp(request)
                 return self._plan(request)
             except InvalidInputError as exc:
                 self._count("rejected")
@@ -181,6 +200,8 @@ class PlanWorker:
                 "position_error": reach.position_error,
                 "direction_error": reach.direction_error,
                 "solve_time": reach.solve_time,
+                "wrap_angle": None,
+                "clearance": None,
                 "trajectory": None,
             }
             if not request.execute:
@@ -200,6 +221,48 @@ class PlanWorker:
             log.info("stream moved past the splice point while planning; replanning")
         return {
             **rejected(request.id, "could not splice the new trajectory into the running stream; try again"),
+            "status": ReplyStatus.FAILED,
+        }
+
+    def _grasp(self, request: messages.PlanRequest) -> dict:
+        """Plan a whole-arm grasp from where the robot will be, and stream its approach when grasped."""
+        if self._grasp_planner is None:
+            self._grasp_planner = GraspPlanner(
+                self.motion.robot, rate_hz=self.motion.rate_hz, limits=self.motion.limits
+            )
+        for _attempt in range(SPLICE_ATTEMPTS):
+            t0 = time.perf_counter()
+            splice = self.streamer.splice_point(max(0.05, 3.0 * self._last_grasp_seconds))
+            if splice is not None:
+                index, start = splice
+            else:
+                index, start = None, self.intake.fresh() or self.streamer.commanded()
+            result = self._grasp_planner.solve(request.grasp, start)
+            self._last_grasp_seconds = time.perf_counter() - t0
+            reply = {
+                **rejected(request.id, result.reason),
+                "status": _GRASP_REPLY[result.status],
+                "config": result.config,
+                "section_lengths": result.section_lengths,
+                "cable_lengths": result.cable_lengths,
+                "wrap_angle": result.wrap_angle,
+                "clearance": result.clearance,
+                "solve_time": result.solve_time,
+            }
+            if not request.execute:
+                return reply
+            if result.status != GraspStatus.GRASPED or result.approach is None:
+                reply["message"] = f"{result.reason}; not executed (only grasps with an approach are executed)"
+                return reply
+            traj = result.approach
+            if self.streamer.install(request.id, traj, index):
+                reply["trajectory"] = {"id": request.id, "duration": traj.duration, "samples": traj.n_samples}
+                if self._on_change is not None:
+                    self._on_change()
+                return reply
+            log.info("stream moved past the splice point while planning the grasp; replanning")
+        return {
+            **rejected(request.id, "could not splice the grasp's approach into the running stream; try again"),
             "status": ReplyStatus.FAILED,
         }
 
@@ -249,5 +312,7 @@ def rejected(request_id: str | None, message: str) -> dict:
         "position_error": None,
         "direction_error": None,
         "solve_time": None,
+        "wrap_angle": None,
+        "clearance": None,
         "trajectory": None,
     }

@@ -125,3 +125,24 @@ def arc_lengths(model, lengths):
 def random_inside(model, rng, count):
     """``count`` random per-section length arrays (count, n, N) of arcs inside every limit."""
     return section_lengths(model, sample_configs(model, rng, count))
+
+
+def backbone_oracle(model, config, points_per_section: int = 100):
+    """Backbone points (P, 3) and the trunk radius at each (P,), built with :func:`disc_poses`: every section's
+    points are its base disc turned about the centre of curvature, chained through the straight connectors
+    (sampled as finely as the sections)."""
+    base_R, base_p = np.eye(3), np.zeros(3)
+    points, radii = [], []
+    for j, sec in enumerate(model.sections):
+        s, kappa, phi = config[j]
+        R, p = disc_poses(s, kappa, phi, points_per_section - 1)
+        points.append(base_p + p @ base_R.T)
+        radii += [sec.outer_radius] * points_per_section
+        base_R = base_R @ R[-1]
+        end = points[-1][-1]
+        base_p = end + sec.connector * base_R[:, 2]
+        if sec.connector:  # the straight connector, as finely as the arcs
+            t = np.linspace(0.0, sec.connector, points_per_section)[1:, None]
+            points.append(end + t * base_R[:, 2])
+            radii += [sec.outer_radius] * (points_per_section - 1)
+    return np.concatenate(points), np.array(radii)

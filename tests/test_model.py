@@ -132,6 +132,19 @@ def test_good_temp_file_loads_and_merges_defaults(tmp_path):
     # the default section name
     m3 = load_model(write(tmp_path, GOOD.replace('name = "distal"\n', ""), "r3.toml"))
     assert m3.sections[1].name == "section 2"
+    # the trunk radius: the cable radius unless given
+    assert m.sections[0].trunk_radius is None and m.sections[0].outer_radius == 0.02
+    m4 = load_model(
+        write(tmp_path, GOOD.replace('name = "distal"\n', 'name = "distal"\ntrunk_radius = 0.05\n'), "r4.toml")
+    )
+    assert m4.sections[1].outer_radius == 0.05 and m4.sections[0].outer_radius == 0.02
+    for bad in ("0", "-0.01", '"thick"'):
+        with pytest.raises(InvalidInputError, match="trunk_radius"):
+            load_model(
+                write(
+                    tmp_path, GOOD.replace('name = "distal"\n', f'name = "distal"\ntrunk_radius = {bad}\n'), "r5.toml"
+                )
+            )
 
 
 def _drop_line(text, start):
@@ -423,6 +436,7 @@ def test_values_inherited_from_defaults_are_named_as_defaults(tmp_path):
         ("radius = 0.02", "radius = 2.0", "[defaults].radius", "mm (0.002 m) or cm (0.02 m)?"),
         ("connector = 0.01", "connector = 10.0", "sections[0].connector", "mm (0.01 m)"),
         ("velocity_max = 0.05", "velocity_max = 50.0", "[defaults].velocity_max", "mm/s (0.05 m/s)"),
+        ('name = "distal"', 'name = "distal"\ntrunk_radius = 60.0', "sections[1].trunk_radius", "mm (0.06 m)"),
     ],
 )
 def test_implausible_si_values_are_refused_with_the_unit_they_look_like(tmp_path, old, new, field, hint):

@@ -677,7 +677,7 @@ def test_load_goals(tmp_path):
         ("[[goals]]\nposition = [0, 0, inf]", r"goals\[0\]\.position: every component must be finite"),
         ("[[goals]]\nposition = [0, 0, 1]\ndirection = [0, 0, 0]", r"goals\[0\]\.direction: must be a non-zero"),
         ("[[goals]]\nposition = [0, 0, 1]\ndwell = -1", r"goals\[0\]\.dwell"),
-        ("[[goals]]\nposition = [0, 0, 1]\nkind = 'grasp'", r"goals\[0\]\.kind: 'grasp' is reserved"),
+        ("[[goals]]\nposition = [0, 0, 1]\nkind = 'grasp'", r"goals\[0\]\.kind: 'grasp' goals are not waypoints"),
         ("[[goals]]\nposition = [0, 0, 1]\nkind = 'wave'", r"goals\[0\]\.kind: must be one of"),
         ("[[goals]]\nposition = [0, 0, 1]\nspeed = 1", r"goals\[0\]\.speed: unknown key"),
         ("speed = 1\n[[goals]]\nposition = [0, 0, 1]", "speed: unknown key"),

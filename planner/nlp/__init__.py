@@ -16,6 +16,14 @@ the pose expressions and costs (:func:`tip_pose`, :func:`tip_error_cost`,
 The reach planner (:mod:`planner.reach`) is assembled this way.
 """
 
+from planner.nlp._points import (
+    SELF_ARC,
+    backbone_points,
+    section_bases,
+    self_clearance_rows,
+    shortest_trunk_length,
+    trunk_samples,
+)
 from planner.nlp._solver import (
     CONVERGED,
     POLISH_OPTIONS,
@@ -40,12 +48,14 @@ from planner.nlp._variables import ShapeVariables, canonical_config, shape_varia
 __all__ = [
     "CONVERGED",
     "POLISH_OPTIONS",
+    "SELF_ARC",
     "Constraints",
     "ShapeProblem",
     "ShapeSolver",
     "ShapeVariables",
     "SolveOutcome",
     "actuator_travel",
+    "backbone_points",
     "bend_limit",
     "canonical_config",
     "find_compiler",
@@ -53,7 +63,11 @@ __all__ = [
     "least_motion_cost",
     "length_box",
     "limits",
+    "section_bases",
+    "self_clearance_rows",
     "shape_variables",
+    "shortest_trunk_length",
     "tip_error_cost",
     "tip_pose",
+    "trunk_samples",
 ]

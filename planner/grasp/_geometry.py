@@ -1,0 +1,113 @@
+"""Numpy geometry of a grasp: distances to the cylinder, the wrap angle and the clearance (the independent check)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from planner.grasp._types import CONTACT_BAND, GraspGoal
+from planner.kinematics import backbone
+from planner.nlp import SELF_ARC
+from planner.robot import Robot
+
+#: Points per section for the numpy check: an arc of at most ~380 deg in 200 pieces deviates from its
+#: chords by R (1 - cos(1.9 deg / 2)) < 1.4e-4 R.
+CHECK_POINTS = 200
+#: Points per section for the self-clearance check (pairs grow with its square).
+SELF_POINTS = 100
+
+
+def _points_and_radii(robot: Robot, config: np.ndarray, per_section: int):
+    """Backbone points (..., P, 3), the trunk radius at each (P,) and their arc length from the base
+    (..., P), connectors sampled as densely as sections."""
+    config = np.asarray(config, dtype=float)
+    points = backbone(robot, config, points_per_section=per_section)
+    u = np.linspace(0.0, 1.0, per_section)
+    pieces, radii, arcs, at = [], [], [], 0
+    arc = np.zeros(config.shape[:-2])
+    for j, section in enumerate(robot.sections):
+        pieces.append(points[..., at : at + per_section, :])
+        radii += [section.outer_radius] * per_section
+        arcs.append(arc[..., None] + config[..., j, 0, None] * u)
+        arc = arc + config[..., j, 0]
+        at += per_section
+        if section.connector:
+            end, nxt = points[..., at - 1, None, :], points[..., at, None, :]
+            pieces.append(end + u[1:, None] * (nxt - end))
+            radii += [section.outer_radius] * (per_section - 1)
+            arcs.append(arc[..., None] + section.connector * u[1:])
+            arc = arc + section.connector
+            at += 1
+    return np.concatenate(pieces, axis=-2), np.array(radii), np.concatenate(arcs, axis=-1)
+
+
+def axial_and_radial(points: np.ndarray, goal: GraspGoal) -> tuple[np.ndarray, np.ndarray]:
+    """Axial coordinate (m, from ``center``) and distance to the axis (m) of points (..., 3)."""
+    w = np.asarray(points, dtype=float) - np.asarray(goal.center)
+    axial = w @ np.asarray(goal.axis)
+    radial = np.sqrt(np.maximum(np.sum(w * w, axis=-1) - axial * axial, 0.0))
+    return axial, radial
+
+
+def clearance_of(robot: Robot, config: np.ndarray, goal: GraspGoal, per_section: int = CHECK_POINTS) -> np.ndarray:
+    """Smallest distance (m) between the trunk's surface and the cylinder's (negative: penetration).
+
+    ``config`` (..., n_sections, 3) gives one clearance per shape (a float for one shape). With a finite
+    height only points beside the cylinder (within the height, widened by the trunk radius) count; ``inf``
+    when none is.
+    """
+    points, radii, _ = _points_and_radii(robot, config, per_section)
+    axial, radial = axial_and_radial(points, goal)
+    gap = radial - goal.radius - radii
+    if goal.height is not None:
+        gap = np.where(np.abs(axial) <= 0.5 * goal.height + radii, gap, np.inf)
+    out = gap.min(axis=-1)
+    return float(out) if out.ndim == 0 else out
+
+
+def wrap_angle_of(robot: Robot, config: np.ndarray, goal: GraspGoal, per_section: int = CHECK_POINTS) -> float:
+    """Angle (rad) the backbone sweeps around the axis while in contact, the largest over contact runs.
+
+    A point is in contact when its centreline is within the trunk radius plus :data:`CONTACT_BAND` of the
+    surface (and within the height). Along each contiguous run of contact points the signed angle steps
+    about the axis are summed, so going back and forth does not count twice.
+    """
+    points, radii, _ = _points_and_radii(robot, config, per_section)
+    axial, radial = axial_and_radial(points, goal)
+    contact = radial - goal.radius - radii <= CONTACT_BAND
+    if goal.height is not None:
+        contact &= np.abs(axial) <= 0.5 * goal.height
+    a = np.asarray(goal.axis)
+    ref = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    e1 = ref - (ref @ a) * a
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(a, e1)
+    w = points - np.asarray(goal.center)
+    angle = np.arctan2(w @ e2, w @ e1)
+    step = np.angle(np.exp(1j * np.diff(angle)))  # wrapped to (-pi, pi]
+    both = contact[1:] & contact[:-1]
+    best = total = 0.0
+    for inside, d in zip(both, step):
+        total = total + d if inside else 0.0
+        best = max(best, abs(total))
+    return float(best)
+
+
+def self_clearance_of(robot: Robot, config: np.ndarray, per_section: int = SELF_POINTS) -> float:
+    """Smallest ``|p_a - p_b| - (r_a + r_b)`` (m) over pairs of trunk points at least
+    :data:`planner.nlp.SELF_ARC` ``(r_a + r_b)`` apart along the backbone (negative: the trunk passes through
+    itself); ``inf`` when no pair is that far apart. One shape, ``config`` (n_sections, 3)."""
+    points, radii, arcs = _points_and_radii(robot, np.asarray(config, dtype=float), per_section)
+    gap = radii[:, None] + radii[None, :]
+    far = np.abs(arcs[:, None] - arcs[None, :]) >= SELF_ARC * gap
+    if not far.any():
+        return float("inf")
+    dist = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=-1)
+    return float((dist - gap)[far].min())
+
+
+def gap_profile(robot: Robot, config: np.ndarray, goal: GraspGoal, per_section: int = CHECK_POINTS):
+    """Along the trunk of one shape: arc length from the base (P,), the gap (m) between the trunk's surface
+    and the object's at each point (P,; negative inside) and the points (P, 3). For plots and reports."""
+    points, radii, arcs = _points_and_radii(robot, np.asarray(config, dtype=float), per_section)
+    _, radial = axial_and_radial(points, goal)
+    return arcs, radial - goal.radius - radii, points

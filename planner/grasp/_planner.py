@@ -1,0 +1,324 @@
+"""The grasp planner: wrap the trunk around a cylinder, inside every limit, and plan the approach."""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+
+import numpy as np
+
+from planner.errors import InvalidInputError, check_int, check_number
+from planner.feasibility import limit_report
+from planner.grasp._geometry import axial_and_radial, clearance_of, self_clearance_of, wrap_angle_of
+from planner.grasp._problem import grasp_parameters, grasp_problem
+from planner.grasp._seeds import GraspSeeds
+from planner.grasp._types import NO_WRAP_ANGLE, GraspGoal, GraspResult, GraspStatus
+from planner.kinematics import configs_from_section_lengths, section_lengths_from_configs
+from planner.limits import kappa_max
+from planner.nlp import ShapeSolver, ipopt_options
+from planner.robot import as_robot
+from planner.tangle import tangle
+from planner.trajectory import MotionLimits, MotionState, TrajectoryError, Waypoints, plan_trajectory
+
+log = logging.getLogger("planner.grasp")
+
+#: Re-solves with a raised pad when an answer dips into the object between the NLP's sample points, and
+#: the extra pad (m) beyond the measured depth.
+PAD_ROUNDS = 3
+PAD_STEP = 2e-4
+#: Fractions of its curvature each wrapping section passes through (at rest) as the approach curls it.
+CURL = (0.5, 1.0)
+#: Points per section when checking the approach's samples against the object.
+APPROACH_POINTS = 60
+#: A seed's wrap must beat the best so far by this much (rad) to replace it (ties keep the earlier seed).
+AGREE = 1e-3
+
+
+def _readonly(a) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+class GraspPlanner:
+    """Whole-arm grasp planner for one robot; build once, call :meth:`solve` often.
+
+    Parameters
+    ----------
+    robot : Robot or RobotModel
+    rate_hz : float
+        Sample rate of the approach trajectory (Hz).
+    limits : MotionLimits, optional
+        Actuator limits of the approach (may only tighten the robot's).
+    max_seeds : int
+        Initial guesses tried per set of wrapping sections (twice as many when none wraps at all).
+    table_size : int
+        Feasible shapes in the seed table.
+    jit : bool or None
+        Compile the NLPs to C (see :class:`planner.nlp.ShapeSolver`). Default False: with hundreds of
+        constraint rows the compile takes over a minute per NLP and makes a solve about 1.5x faster.
+
+    Notes
+    -----
+    One NLP is built per set of wrapping sections (and per one-turn or helical wrap) the first time a goal
+    asks for it, and kept.
+    """
+
+    def __init__(
+        self,
+        robot,
+        *,
+        rate_hz: float = 500.0,
+        limits: MotionLimits | None = None,
+        max_seeds: int = 6,
+        table_size: int = 3000,
+        jit: bool | None = False,
+    ):
+        self.robot = as_robot(robot)
+        self.rate_hz = check_number(rate_hz, "rate_hz", low=0.0, high=1e6, unit="Hz")
+        if limits is not None and not isinstance(limits, MotionLimits):
+            raise InvalidInputError(f"limits: expected a MotionLimits, got {type(limits).__name__}")
+        self.limits = limits
+        self.max_seeds = check_int(max_seeds, "max_seeds", low=1)
+        self.jit = jit
+        self._seeds = GraspSeeds(self.robot, check_int(table_size, "table_size", low=1))
+        self._solvers: dict = {}
+
+    def _solver(self, wrapping: tuple[int, ...], max_wrap: float, self_clear: bool):
+        key = (wrapping, max_wrap, self_clear)
+        if key not in self._solvers:
+            problem = grasp_problem(self.robot, wrapping, max_wrap, self_clear=self_clear)
+            self._solvers[key] = ShapeSolver(
+                problem, ipopt_options(tol=1e-7, max_iter=300), jit=self.jit, name=f"grasp_{len(self._solvers)}"
+            )
+        return self._solvers[key]
+
+    def solve(self, goal: GraspGoal, start: MotionState | None = None) -> GraspResult:
+        """Wrap the robot around ``goal``'s cylinder, and plan the approach from ``start``.
+
+        Parameters
+        ----------
+        goal : GraspGoal
+        start : MotionState, optional
+            Where the approach starts; default at rest in the straight mid-length pose.
+
+        Returns
+        -------
+        GraspResult
+        """
+        t0 = time.perf_counter()
+        robot = self.robot
+        if not isinstance(goal, GraspGoal):
+            raise InvalidInputError(f"goal: expected a planner.GraspGoal, got {type(goal).__name__}")
+        start = MotionState.at_rest(robot.straight_lengths) if start is None else start
+        if not isinstance(start, MotionState):
+            raise InvalidInputError(f"start: expected a planner.MotionState, got {type(start).__name__}")
+        candidates = goal.wrapping_candidates(robot.n_sections)
+        start_config = configs_from_section_lengths(robot, start.section_lengths)
+        reason = self._impossible(goal, candidates[0])
+        if reason:
+            return self._result(GraspStatus.INFEASIBLE, start_config, 0.0, goal, None, t0, reason, ())
+        best = None  # (wrap, clearance, config, wrapping)
+        for wrapping in candidates:
+            if self._too_tight(goal, wrapping):
+                continue
+            found = self._best_wrap(goal, wrapping, start, start_config)
+            if found is not None and (best is None or found[0] > best[0] + AGREE):
+                best = (*found, wrapping)
+            if best is not None and best[0] >= min(goal.max_wrap, goal.min_wrap + math.radians(5)):
+                break
+        if best is None or best[0] < NO_WRAP_ANGLE:
+            reason = (
+                f"no wrap found: none of the seeds ended in a wrap of {math.degrees(NO_WRAP_ANGLE):.0f} deg or more "
+                "inside every limit and out of the object (one may still exist)"
+            )
+            return self._result(GraspStatus.FAILED, start_config, 0.0, goal, None, t0, reason, ())
+        wrap, _, config, wrapping = best
+        status = GraspStatus.GRASPED if wrap >= min(goal.min_wrap, goal.max_wrap - 1e-9) else GraspStatus.PARTIAL
+        if status == GraspStatus.GRASPED:
+            reason = f"wraps {math.degrees(wrap):.1f} deg"
+        else:
+            reason = (
+                f"wraps only {math.degrees(wrap):.1f} deg: the wrapping sections' limits allow no more at this bend "
+                "radius and placement"
+            )
+        approach, why = self._approach(start, config, goal, wrapping)
+        if approach is None:
+            reason += f"; no approach: {why}"
+        return self._result(status, config, wrap, goal, approach, t0, reason, wrapping)
+
+    def _best_wrap(self, goal: GraspGoal, wrapping, start: MotionState, start_config):
+        """(wrap, clearance, config) of the best of the seeds with these wrapping sections, or None.
+
+        Every seed is tried (seeds that end in the same wrap are common, and a better one often follows),
+        unless one already wraps ``min_wrap`` + 5 deg; when none wraps at all, as many again are tried.
+        """
+        straight = np.array(self.robot.straight_config)
+        first = [straight] if np.allclose(start_config, straight, atol=1e-6) else [straight, start_config]
+        table = self._seeds.seeds(goal, wrapping, 2 * self.max_seeds - len(first))
+        enough = min(goal.max_wrap, goal.min_wrap + math.radians(5))
+        best = None
+        for index, seed in enumerate([*first, *table]):
+            if index == self.max_seeds and best is not None:
+                break
+            checked = self._solve_from(wrapping, seed, goal, start)
+            if checked is not None and (best is None or checked[0] > best[0] + AGREE):
+                best = checked
+            if best is not None and best[0] >= enough:
+                break
+        return best
+
+    # -- internals ----------------------------------------------------------
+
+    def _impossible(self, goal: GraspGoal, wrapping) -> str:
+        """Why no wrap can exist (empty when one might): a bend radius tighter than every wrapping section can
+        bend (eq. 3; the trunk could touch the object but not lie on it), the object out of reach or over the
+        base."""
+        robot = self.robot
+        tight = self._too_tight(goal, wrapping)
+        if tight:
+            return tight
+        _, radial = axial_and_radial(np.zeros((1, 3)), goal)
+        surface = float(radial[0]) - goal.radius
+        if surface > robot.reach:
+            return (
+                f"the object is out of reach: its surface is {surface:.4g} m from the base, beyond the robot's "
+                f"reach of {robot.reach:.4g} m"
+            )
+        if surface < robot.sections[0].outer_radius:
+            return "the object overlaps the robot's base"
+        return ""
+
+    def _too_tight(self, goal: GraspGoal, wrapping) -> str:
+        """Why the trunk cannot lie on the object (empty when it can): the bend radius it needs vs eq. (3),
+        the tightest of the wrapping sections."""
+        tightest = max(kappa_max(self.robot.sections[j]) for j in wrapping)
+        trunk = min(self.robot.sections[j].outer_radius for j in wrapping)
+        needed = 1.0 / (goal.radius + trunk + goal.clearance)
+        if needed <= tightest:
+            return ""
+        return (
+            f"the object needs a bend radius of {1 / needed:.4g} m (curvature {needed:.4g} 1/m) for the trunk to lie "
+            f"on it; the tightest any wrapping section bends is {1 / tightest:.4g} m (kappa_max {tightest:.4g} 1/m)"
+        )
+
+    def _solve_from(self, wrapping, seed, goal: GraspGoal, start: MotionState):
+        """Solve from ``seed``; while the answer dips into the object between the NLP's sample points, raise
+        the pad by the depth and solve again from it; if it passes through itself, solve again from it with the
+        self-clearance rows. (wrap angle, clearance, config) or None."""
+        solver = self._solver(wrapping, goal.max_wrap, False)
+        z = solver.problem.variables.to_z(seed)
+        pad, self_clear = 0.0, False
+        for _ in range(PAD_ROUNDS + 1):
+            solver = self._solver(wrapping, goal.max_wrap, self_clear)
+            outcome = solver.solve(z, grasp_parameters(goal, start.section_lengths, pad))
+            config = solver.problem.variables.to_config(outcome.z)
+            if not self._inside_limits(config):
+                log.debug("grasp seed: %s after %d iterations, outside the limits", outcome.status, outcome.iterations)
+                return None
+            clearance = clearance_of(self.robot, config, goal)
+            itself = self_clearance_of(self.robot, config)
+            log.debug(
+                "grasp seed: %s after %d iterations (pad %.2g m, self rows %s): clearance %.3g m, self %.3g m",
+                outcome.status,
+                outcome.iterations,
+                pad,
+                self_clear,
+                clearance,
+                itself,
+            )
+            z = outcome.z
+            if clearance < -1e-6:
+                pad -= clearance - PAD_STEP
+            elif itself < -1e-6:
+                if self_clear:
+                    return None
+                self_clear = True
+            else:
+                wrap = wrap_angle_of(self.robot, config, goal)
+                log.debug("grasp seed: wraps %.1f deg", math.degrees(wrap))
+                return wrap, clearance, config
+        return None
+
+    def _inside_limits(self, config) -> bool:
+        robot = self.robot
+        try:
+            lengths = section_lengths_from_configs(robot, config)
+            cables = tangle(robot, lengths)
+        except InvalidInputError:
+            return False
+        return limit_report(robot, lengths, cables, tolerance=0.0).ok
+
+    def _checked(self, config, goal: GraspGoal):
+        """(wrap angle, clearance, config) of a shape inside every limit and out of the object, else None."""
+        if not self._inside_limits(config):
+            return None
+        clearance = clearance_of(self.robot, config, goal)
+        if clearance < -1e-6 or self_clearance_of(self.robot, config) < -1e-6:
+            return None
+        return wrap_angle_of(self.robot, config, goal), clearance, config
+
+    def _approach(self, start: MotionState, config: np.ndarray, goal: GraspGoal, wrapping):
+        """(trajectory, "") from start into the wrap by the first route whose every sample stays out of the
+        object, or (None, why). Routes: to the pre-grasp pose (the wrapping sections straight), then curl
+        the wrapping sections one after the other, base first, through :data:`CURL` fractions of their
+        curvature; pre-grasp then straight into the wrap; straight into the wrap."""
+        robot = self.robot
+        pre = np.array(config)
+        for j in wrapping:
+            section = robot.sections[j]
+            pre[j] = [np.clip(pre[j, 0], section.length_min, section.length_max), 0.0, 0.0]
+        curls = [pre]
+        for j in wrapping:  # base first: each curls from the tangent of the one before, outside the object
+            for fraction in CURL:
+                shape = np.array(curls[-1])
+                shape[j] = [config[j, 0], fraction * config[j, 1], config[j, 2]]
+                curls.append(shape)
+        routes = []
+        if all(self._checked(shape, goal) is not None for shape in curls):
+            routes.append(curls)
+        if self._checked(curls[0], goal) is not None:
+            routes.append([curls[0], config])
+        routes.append([config])
+        why, deepest = "", -np.inf
+        for waypoints in routes:
+            try:
+                traj = plan_trajectory(
+                    robot,
+                    Waypoints.from_configs(robot, np.stack(waypoints)),
+                    start=start,
+                    rate_hz=self.rate_hz,
+                    limits=self.limits,
+                )
+            except (TrajectoryError, InvalidInputError) as exc:
+                why = f"no trajectory: {exc}"
+                continue
+            gap = float(np.min(clearance_of(robot, traj.config, goal, APPROACH_POINTS)))
+            if gap >= -1e-6:
+                return traj, ""
+            deepest = max(deepest, gap)
+            why = f"every approach tried passes into the object (the least by {-deepest * 1e3:.1f} mm)"
+        log.warning("grasp: %s", why)
+        return None, why
+
+    def _result(self, status, config, wrap, goal, approach, t0, reason, wrapping) -> GraspResult:
+        robot = self.robot
+        lengths = section_lengths_from_configs(robot, config)
+        return GraspResult(
+            status=status,
+            config=_readonly(config),
+            section_lengths=_readonly(lengths),
+            cable_lengths=_readonly(tangle(robot, lengths)),
+            wrap_angle=float(wrap),
+            clearance=clearance_of(robot, config, goal),
+            approach=approach,
+            solve_time=time.perf_counter() - t0,
+            reason=reason,
+            wrapping=tuple(wrapping),
+        )
+
+
+def plan_grasp(robot, goal: GraspGoal, start: MotionState | None = None, **options) -> GraspResult:
+    """One-shot convenience: ``GraspPlanner(robot, **options).solve(goal, start)``."""
+    return GraspPlanner(robot, **options).solve(goal, start)
