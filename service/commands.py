@@ -12,6 +12,7 @@ import threading
 import numpy as np
 
 from planner.modelfile import load_model
+from service import cli_physics
 from service.cli import DEFAULT_MODEL, add_json_option, add_model_option, load_robot_arg
 from service.transport import DEFAULT_ENDPOINT, MODES, default_prefix, make_config, open_session
 
@@ -107,16 +108,19 @@ def cmd_serve(args) -> int:
 
 
 def cmd_controller_sim(args) -> int:
-    from service.controller_sim import ControllerSim
-
     robot = load_robot_arg(args)
+    controller = cli_physics.controller_factory(args.physics, args.gravity)  # bad input exits before zenoh opens
     session = _session_from(args)
     try:
-        with ControllerSim(
+        with controller(
             robot, session, prefix=args.prefix, rate_hz=args.rate, state_rate_hz=args.state_rate, kp=args.kp, kd=args.kd
         ) as sim:
             log.info(
-                "ready: simulated controller for %s on %s/* (%s; Ctrl-C to stop)", robot.name, sim.prefix, _where(args)
+                "ready: simulated %s controller for %s on %s/* (%s; Ctrl-C to stop)",
+                "MuJoCo" if args.physics == "mujoco" else "PD",
+                robot.name,
+                sim.prefix,
+                _where(args),
             )
             _wait_for_interrupt()
     finally:
@@ -208,7 +212,15 @@ def _status_text(status: dict) -> str:
 def cmd_demo(args) -> int:
     from service.demo import run_demo
 
-    return run_demo(model_name=args.model, plot=args.plot, rate_hz=args.rate, port=args.port, as_json=args.json)
+    return run_demo(
+        model_name=args.model,
+        plot=args.plot,
+        rate_hz=args.rate,
+        port=args.port,
+        as_json=args.json,
+        physics=args.physics,
+        gravity=args.gravity,
+    )
 
 
 def register(sub) -> None:
@@ -225,6 +237,7 @@ def register(sub) -> None:
     p.add_argument("--state-rate", type=float, default=100.0, help="state publish rate in Hz (default: 100)")
     p.add_argument("--kp", type=float, default=3600.0, help="PD stiffness in 1/s^2 (default: 3600)")
     p.add_argument("--kd", type=float, default=120.0, help="PD damping in 1/s (default: 120)")
+    cli_physics.add_physics_options(p)
     _add_zenoh_options(p, listen_default=[], connect_default=[DEFAULT_ENDPOINT])
     p.set_defaults(func=cmd_controller_sim, long_running=True)
 
@@ -277,5 +290,6 @@ def register(sub) -> None:
     p.add_argument("--rate", type=float, default=500.0, help="setpoint rate in Hz (default: 500)")
     p.add_argument("--port", type=int, default=0, help="loopback TCP port (default: a free one)")
     p.add_argument("--plot", default="demo.png", help="where to save the plot (default: demo.png; '' for none)")
+    cli_physics.add_physics_options(p)
     add_json_option(p)
     p.set_defaults(func=cmd_demo)

@@ -25,7 +25,6 @@ from planner.robot import as_robot
 from service import messages
 from service.cli import check_output_paths
 from service.client import PlannerClient
-from service.controller_sim import ControllerSim
 from service.server import PlannerService
 from service.transport import make_config, open_session
 
@@ -77,9 +76,20 @@ def run_demo(
     port: int = 0,
     settle: float = 0.4,
     as_json: bool = False,
+    physics: str = "pd",
+    gravity: float = 0.0,
 ) -> int:
-    """Run the demo; returns the process exit status (0 when every goal was reached within 1 mm)."""
+    """Run the demo; returns the process exit status (0 when every goal was reached within 1 mm).
+
+    ``physics`` ``"mujoco"`` drives the MuJoCo model of the trunk instead of the PD simulator (with
+    ``gravity`` in m/s^2); the table then also shows the simulated tip's distance from the goal.
+    """
+    from service.cli_physics import controller_factory
+
     model = planner.load_robot(model_name)
+    controller = controller_factory(physics, gravity)
+    if physics == "mujoco":
+        settle = max(settle, 1.5)  # the simulated trunk comes to rest within about 1.3 s
     if plot:
         check_output_paths(plot)
     port = port or free_port()
@@ -114,7 +124,7 @@ def run_demo(
     try:
         with (
             PlannerService(model, server_session, rate_hz=rate_hz) as service,
-            ControllerSim(model, sim_session) as sim,
+            controller(model, sim_session) as sim,
         ):
             subs = [
                 client_session.declare_subscriber(f"{service.prefix}/setpoints", on_setpoint),
@@ -139,6 +149,8 @@ def run_demo(
                         "duration": reply["trajectory"]["duration"] if reply.get("trajectory") else None,
                     }
                 )
+                if physics == "mujoco":
+                    rows[-1]["sim_tip_error"] = float(np.linalg.norm(sim.tip_position - goal))
             for sub in subs:
                 sub.undeclare()
     finally:
@@ -182,6 +194,7 @@ def _print_table(rows) -> None:
     print(
         f"{'goal':>4}  {'x [m]':>8} {'y [m]':>8} {'z [m]':>8}  {'status':<11} {'solve [ms]':>10} "
         f"{'motion [s]':>10} {'tip error [mm]':>14}"
+        + (f" {'sim tip error [mm]':>18}" if rows and "sim_tip_error" in rows[0] else "")
     )
     for r in rows:
         x, y, z = r["position"]
@@ -189,9 +202,11 @@ def _print_table(rows) -> None:
         dur_text = f"{r['duration']:10.2f}" if r["duration"] is not None else f"{'-':>10}"
         print(
             f"{r['goal']:>4}  {x:8.4f} {y:8.4f} {z:8.4f}  {r['status']:<11} {solve_text} {dur_text} "
-            f"{r['tip_error'] * 1e3:14.4f}"
+            f"{r['tip_error'] * 1e3:14.4f}" + (f" {r['sim_tip_error'] * 1e3:18.3f}" if "sim_tip_error" in r else "")
         )
     print("tip error: distance from the goal to the tip computed from the controller's measured, untangled state")
+    if rows and "sim_tip_error" in rows[0]:
+        print("sim tip error: distance from the goal to the simulated (MuJoCo) trunk's tip")
 
 
 def plot_demo(path, model, goals, recorded) -> None:
