@@ -119,6 +119,35 @@ def check_output_paths(*paths) -> list[Path]:
     return out
 
 
+def add_rerun_options(parser: argparse.ArgumentParser) -> None:
+    """``--rerun FILE.rrd`` and ``--rerun-spawn``."""
+    parser.add_argument(
+        "--rerun",
+        metavar="FILE.rrd",
+        help="also write a Rerun 3-D recording (pip install -e '.[view]'); open it with `rerun FILE.rrd`",
+    )
+    parser.add_argument(
+        "--rerun-spawn", action="store_true", help="also show it live in a Rerun viewer (started if none runs)"
+    )
+
+
+def check_rerun_args(args) -> bool:
+    """Refuse, before any work, a ``--rerun`` that cannot be written or a missing rerun-sdk; True when asked."""
+    if args.rerun is None and not args.rerun_spawn:
+        return False
+    if args.rerun is not None:
+        check_output_paths(args.rerun)
+        if not str(args.rerun).endswith(".rrd"):
+            raise InvalidInputError(f"--rerun: a Rerun recording is a .rrd file, got {args.rerun!r}")
+    from planner import view
+
+    try:
+        view.require_rerun()
+    except ImportError as exc:
+        raise InvalidInputError(f"--rerun: {exc}") from None
+    return True
+
+
 def emit(args, payload: dict, text: str) -> None:
     """Print ``payload`` as JSON with ``--json``, else ``text``."""
     if getattr(args, "json", False):

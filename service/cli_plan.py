@@ -13,7 +13,9 @@ from service.cli import (
     add_deg_option,
     add_json_option,
     add_model_option,
+    add_rerun_options,
     check_output_paths,
+    check_rerun_args,
     config_rows,
     emit,
     fmt_config,
@@ -25,6 +27,7 @@ from service.cli import (
 
 def cmd_reach(args) -> int:
     """Tip goal -> section configurations inside every limit."""
+    want_rerun = check_rerun_args(args)
     robot = load_robot_arg(args)
     goal = planner.TipGoal((args.x, args.y, args.z), direction=args.direction)
     start = None if args.start_config is None else config_rows(robot, args.start_config, "start-config", args.deg)
@@ -56,6 +59,12 @@ def cmd_reach(args) -> int:
         fmt_lengths(robot, result.cable_lengths, "cable lengths at the actuators (tangled):"),
         f"solve time:        {result.solve_time * 1e3:.2f} ms ({result.iterations} IPOPT iterations)",
     ]
+    if want_rerun:
+        from planner import view
+
+        rrd = view.record_reach(args.rerun, robot, result, goal, spawn=args.rerun_spawn)
+        if rrd is not None:
+            lines.append(f"wrote {rrd}")
     emit(args, payload, "\n".join(lines))
     return 0 if result.status == planner.ReachStatus.SOLVED else 1
 
@@ -67,6 +76,7 @@ def cmd_trajectory(args) -> int:
     from planner import plots, trajio
 
     check_output_paths(args.output, args.npz, args.plot)
+    want_rerun = check_rerun_args(args)
     goals = planner.load_goals(args.goals)
     if args.model is None:
         args.model = goals.model or DEFAULT_MODEL
@@ -121,8 +131,17 @@ def cmd_trajectory(args) -> int:
         if args.plot:
             stage = f"plotting {args.plot}"
             written.append(str(plots.plot_trajectory(args.plot, robot, traj, goals=goal_list[: plan.reached])))
+        if want_rerun:
+            from planner import view
+
+            stage = f"recording {args.rerun or 'to the Rerun viewer'}"
+            rrd = view.record_trajectory(
+                args.rerun, robot, traj, goals=goal_list[: plan.reached], spawn=args.rerun_spawn
+            )
+            if rrd is not None:
+                written.append(str(rrd))
     except KeyboardInterrupt:
-        wanted = [p for p in (args.output, args.npz, args.plot) if p]
+        wanted = [p for p in (args.output, args.npz, args.plot, args.rerun) if p]
         missing = [str(p) for p in wanted if str(p) not in written]
         done = f"written: {', '.join(written)}" if written else "nothing was written"
         raise InterruptedWorkError(f"interrupted while {stage}; {done}; not written: {', '.join(missing)}") from None
@@ -175,6 +194,7 @@ def register(sub) -> None:
         help="also reach this tip tangent direction (any length, normalised)",
     )
     _start_option(p)
+    add_rerun_options(p)
     add_json_option(p)
     p.set_defaults(func=cmd_reach)
 
@@ -192,5 +212,6 @@ def register(sub) -> None:
         action="store_true",
         help="when a goal is unreachable, still write the trajectory through the goals before it",
     )
+    add_rerun_options(p)
     add_json_option(p)
     p.set_defaults(func=cmd_trajectory)

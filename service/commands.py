@@ -13,7 +13,14 @@ import numpy as np
 
 from planner.modelfile import load_model
 from service import cli_physics
-from service.cli import DEFAULT_MODEL, add_json_option, add_model_option, load_robot_arg
+from service.cli import (
+    DEFAULT_MODEL,
+    add_json_option,
+    add_model_option,
+    add_rerun_options,
+    check_rerun_args,
+    load_robot_arg,
+)
 from service.transport import DEFAULT_ENDPOINT, MODES, default_prefix, make_config, open_session
 
 log = logging.getLogger("continuum")
@@ -86,9 +93,14 @@ def cmd_serve(args) -> int:
     from service.server import PlannerService, PrefixTakenError
 
     robot = load_robot_arg(args)
+    recorder = None
+    if check_rerun_args(args):
+        from planner import view
+
+        recorder = view.ServiceRecorder(args.rerun, robot, spawn=args.rerun_spawn)
     session = _session_from(args)
     try:
-        service = PlannerService(robot, session, prefix=args.prefix, rate_hz=args.rate)
+        service = PlannerService(robot, session, prefix=args.prefix, rate_hz=args.rate, recorder=recorder)
         try:
             service.start()
         except PrefixTakenError as exc:
@@ -104,6 +116,8 @@ def cmd_serve(args) -> int:
             service.close()
     finally:
         session.close()
+        if recorder is not None:
+            recorder.close()
     return 0
 
 
@@ -212,6 +226,7 @@ def _status_text(status: dict) -> str:
 def cmd_demo(args) -> int:
     from service.demo import run_demo
 
+    check_rerun_args(args)
     return run_demo(
         model_name=args.model,
         plot=args.plot,
@@ -220,6 +235,8 @@ def cmd_demo(args) -> int:
         as_json=args.json,
         physics=args.physics,
         gravity=args.gravity,
+        rerun=args.rerun,
+        rerun_spawn=args.rerun_spawn,
     )
 
 
@@ -228,6 +245,7 @@ def register(sub) -> None:
     p = sub.add_parser("serve", help="run the planner service over zenoh")
     add_model_option(p)
     p.add_argument("--rate", type=float, default=500.0, help="setpoint rate in Hz (default: 500)")
+    add_rerun_options(p)
     _add_zenoh_options(p, listen_default=[DEFAULT_ENDPOINT], connect_default=[])
     p.set_defaults(func=cmd_serve, long_running=True)
 
@@ -291,5 +309,6 @@ def register(sub) -> None:
     p.add_argument("--port", type=int, default=0, help="loopback TCP port (default: a free one)")
     p.add_argument("--plot", default="demo.png", help="where to save the plot (default: demo.png; '' for none)")
     cli_physics.add_physics_options(p)
+    add_rerun_options(p)
     add_json_option(p)
     p.set_defaults(func=cmd_demo)

@@ -78,11 +78,14 @@ def run_demo(
     as_json: bool = False,
     physics: str = "pd",
     gravity: float = 0.0,
+    rerun: str | None = None,
+    rerun_spawn: bool = False,
 ) -> int:
     """Run the demo; returns the process exit status (0 when every goal was reached within 1 mm).
 
     ``physics`` ``"mujoco"`` drives the MuJoCo model of the trunk instead of the PD simulator (with
     ``gravity`` in m/s^2); the table then also shows the simulated tip's distance from the goal.
+    ``rerun`` (a .rrd path) and ``rerun_spawn`` record the service in 3-D (:class:`planner.view.ServiceRecorder`).
     """
     from service.cli_physics import controller_factory
 
@@ -117,13 +120,18 @@ def run_demo(
 
     if not as_json:
         print(f"continuum demo: robot {model.name} ({model.n_sections} sections), zenoh peers on {endpoint}")
+    recorder = None
+    if rerun is not None or rerun_spawn:
+        from planner import view
+
+        recorder = view.ServiceRecorder(rerun, model, spawn=rerun_spawn)
     server_session = open_session(make_config(listen=[endpoint]))
     sim_session = open_session(make_config(listen=[sim_endpoint], connect=[endpoint]))
     client_session = open_session(make_config(connect=[endpoint, sim_endpoint]))
     rows = []
     try:
         with (
-            PlannerService(model, server_session, rate_hz=rate_hz) as service,
+            PlannerService(model, server_session, rate_hz=rate_hz, recorder=recorder) as service,
             controller(model, sim_session) as sim,
         ):
             subs = [
@@ -156,6 +164,8 @@ def run_demo(
     finally:
         for session in (client_session, sim_session, server_session):
             session.close()
+        if recorder is not None:
+            recorder.close()
     if plot:
         plot_demo(plot, model, goals, recorded)
     ok = all(r["status"] == "solved" and r["tip_error"] < 1e-3 for r in rows)

@@ -65,6 +65,9 @@ class PlanWorker:
         planner took them are dropped unsolved: their caller has given up.
     clock : callable
         ``time.monotonic`` by default.
+    recorder : optional
+        An observer with ``on_plan(request_id, trajectory, goal_position, goal_direction=None)`` (a
+        :class:`planner.view.ServiceRecorder`), told of every trajectory handed to the stream.
     """
 
     def __init__(
@@ -77,8 +80,10 @@ class PlanWorker:
         controller_present: Callable[[], bool] | None = None,
         deadline: float = 10.0,
         clock: Callable[[], float] = time.monotonic,
+        recorder=None,
     ):
         self.motion = motion
+        self._recorder = recorder
         self.streamer = streamer
         self.intake = intake
         self.deadline = float(deadline)
@@ -214,6 +219,8 @@ class PlanWorker:
             self._last_plan_seconds = time.perf_counter() - t0
             traj = plan.trajectory
             if self.streamer.install(request.id, traj, index):
+                if self._recorder is not None:
+                    self._recorder.on_plan(request.id, traj, request.goal.position, request.goal.direction)
                 reply["trajectory"] = {"id": request.id, "duration": traj.duration, "samples": traj.n_samples}
                 if self._on_change is not None:
                     self._on_change()
@@ -256,6 +263,8 @@ class PlanWorker:
                 return reply
             traj = result.approach
             if self.streamer.install(request.id, traj, index):
+                if self._recorder is not None:
+                    self._recorder.on_plan(request.id, traj, traj.tip_position[-1])
                 reply["trajectory"] = {"id": request.id, "duration": traj.duration, "samples": traj.n_samples}
                 if self._on_change is not None:
                     self._on_change()
@@ -285,6 +294,8 @@ class PlanWorker:
                     "message": f"no braking stays inside the limits ({exc}); the stream was halted",
                 }
             if self.streamer.install(request.id, traj, index):
+                if self._recorder is not None:
+                    self._recorder.on_plan(request.id, traj, traj.tip_position[-1])
                 reply["message"] = f"braking to rest in {traj.duration:.3f} s"
                 reply["trajectory"] = {"id": request.id, "duration": traj.duration, "samples": traj.n_samples}
                 if self._on_change is not None:

@@ -67,6 +67,9 @@ class PlannerService:
         zenoh's default query timeout is 10 s).
     motion : MotionPlanner, optional
         The motion planner to use (default: a new one for ``robot`` at ``rate_hz``).
+    recorder : planner.view.ServiceRecorder, optional
+        Sees every published setpoint, every measured state and every trajectory handed to the
+        stream (a 3-D recording); the caller closes it after the service.
     """
 
     def __init__(
@@ -80,6 +83,7 @@ class PlannerService:
         status_period: float = 1.0,
         deadline: float = 10.0,
         motion: MotionPlanner | None = None,
+        recorder=None,
     ):
         if not (isinstance(rate_hz, (int, float)) and 1.0 <= rate_hz <= 10_000.0):
             raise InvalidInputError(f"rate_hz: must be between 1 and 10000 Hz, got {rate_hz!r}")
@@ -98,8 +102,9 @@ class PlannerService:
             rate_hz=self.rate_hz,
             session=self.session_id,
             on_change=self._publish_status,
+            recorder=recorder,
         )
-        self.intake = StateIntake(self.robot, state_timeout=state_timeout)
+        self.intake = StateIntake(self.robot, state_timeout=state_timeout, recorder=recorder)
         self.worker = PlanWorker(
             self.motion,
             self.streamer,
@@ -107,6 +112,7 @@ class PlannerService:
             on_change=self._publish_status,
             controller_present=self._controller_present,
             deadline=deadline,
+            recorder=recorder,
         )
         self._controllers: set[str] = set()
         self._controllers_lock = threading.Lock()

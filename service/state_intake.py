@@ -28,10 +28,16 @@ class StateIntake:
         A state older than this (s) is stale and not used to start plans.
     clock : callable
         ``time.monotonic`` by default.
+    recorder : optional
+        An observer with ``clock()`` and ``on_state(time, cable_lengths)`` (a
+        :class:`planner.view.ServiceRecorder`), told of every usable state.
     """
 
-    def __init__(self, robot: Robot, *, state_timeout: float, clock: Callable[[], float] = time.monotonic):
+    def __init__(
+        self, robot: Robot, *, state_timeout: float, clock: Callable[[], float] = time.monotonic, recorder=None
+    ):
         self.robot = robot
+        self._recorder = recorder
         self.state_timeout = float(state_timeout)
         self._clock = clock
         self._lock = threading.Lock()
@@ -54,6 +60,8 @@ class StateIntake:
         with self._lock:
             self._received += 1
             self._latest = (self._clock(), projected)
+        if self._recorder is not None:
+            self._recorder.on_state(self._recorder.clock(), state.cable_lengths)
 
     def fresh(self) -> MotionState | None:
         """The latest state, if younger than ``state_timeout``; else None."""

@@ -49,6 +49,9 @@ class SetpointStreamer:
         ``time.perf_counter`` and ``time.sleep`` by default.
     on_change : callable, optional
         Called (outside the lock) when streaming starts, finishes or stops on an error.
+    recorder : optional
+        An observer with ``clock()`` and ``on_setpoint(time, seq, cable_lengths)`` (a
+        :class:`planner.view.ServiceRecorder`), told of every published setpoint.
     """
 
     def __init__(
@@ -61,10 +64,12 @@ class SetpointStreamer:
         clock: Callable[[], float] = time.perf_counter,
         sleep: Callable[[float], None] = time.sleep,
         on_change: Callable[[], None] | None = None,
+        recorder=None,
     ):
         self.robot = robot
         self.rate_hz = float(rate_hz)
         self.session = session
+        self._recorder = recorder
         self._publish = publish
         self._clock = clock
         self._sleep = sleep
@@ -168,6 +173,8 @@ class SetpointStreamer:
             active.trajectory_id, seq, float(traj.t[i]), cables, final, session=self.session
         )
         self._publish(payload)
+        if self._recorder is not None:  # outside the lock: it only copies onto a queue
+            self._recorder.on_setpoint(self._recorder.clock(), seq, cables)
         with self._lock:
             self._seq = seq + 1
             self._published += 1
