@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from planner.grasp._types import CONTACT_BAND, GraspGoal
-from planner.kinematics import backbone
 from planner.nlp import SELF_ARC
 from planner.robot import Robot
+from planner.trunk import trunk_points
 
 #: Points per section for the numpy check: an arc of at most ~380 deg in 200 pieces deviates from its
 #: chords by R (1 - cos(1.9 deg / 2)) < 1.4e-4 R.
@@ -17,27 +17,9 @@ SELF_POINTS = 100
 
 
 def _points_and_radii(robot: Robot, config: np.ndarray, per_section: int):
-    """Backbone points (..., P, 3), the trunk radius at each (P,) and their arc length from the base
-    (..., P), connectors sampled as densely as sections."""
-    config = np.asarray(config, dtype=float)
-    points = backbone(robot, config, points_per_section=per_section)
-    u = np.linspace(0.0, 1.0, per_section)
-    pieces, radii, arcs, at = [], [], [], 0
-    arc = np.zeros(config.shape[:-2])
-    for j, section in enumerate(robot.sections):
-        pieces.append(points[..., at : at + per_section, :])
-        radii += [section.outer_radius] * per_section
-        arcs.append(arc[..., None] + config[..., j, 0, None] * u)
-        arc = arc + config[..., j, 0]
-        at += per_section
-        if section.connector:
-            end, nxt = points[..., at - 1, None, :], points[..., at, None, :]
-            pieces.append(end + u[1:, None] * (nxt - end))
-            radii += [section.outer_radius] * (per_section - 1)
-            arcs.append(arc[..., None] + section.connector * u[1:])
-            arc = arc + section.connector
-            at += 1
-    return np.concatenate(pieces, axis=-2), np.array(radii), np.concatenate(arcs, axis=-1)
+    """Backbone points (..., P, 3), the trunk radius at each (P,) and their arc length from the base (..., P)."""
+    trunk = trunk_points(robot, config, per_section)
+    return trunk.points, trunk.radii, trunk.arcs
 
 
 def axial_and_radial(points: np.ndarray, goal: GraspGoal) -> tuple[np.ndarray, np.ndarray]:
