@@ -19,6 +19,7 @@ from planner.reach._types import ReachOptions, ReachResult, ReachStatus, TipGoal
 from planner.reach._verify import Candidate
 from planner.robot import as_robot
 from planner.tangle import tangle
+from planner.workspace import ReachabilityMap
 
 log = logging.getLogger("planner.reach")
 
@@ -73,6 +74,7 @@ class ReachPlanner:
         self._table = SeedTable.sample(self._v, self.options.table_size)
         self._straight_lengths = robot.straight_lengths
         self._straight_cables = robot.straight_cables
+        self._reach_map = ReachabilityMap.build(robot) if self.options.reachability else None
         log.info(
             "built the %s reach planner (%d variables, %d constraints%s) in %.2f s",
             robot.name,
@@ -122,6 +124,10 @@ class ReachPlanner:
         params = reach_parameters(goal, start_lengths_arr)
         start_z = v.to_z(start_config)
         start_candidate = Candidate.checked(robot, start_config, start_lengths_arr, start_cables, goal, False)
+        if self._reach_map is not None:
+            verdict = self._reach_map.check(goal.position, tolerance=goal.position_tolerance)
+            if verdict.outside:
+                return self._out_of_reach(goal, verdict, params, start_z, start_candidate, t_begin)
         best = start_candidate
         iterations = attempts = 0
         converged_any = polished = False
@@ -158,6 +164,17 @@ class ReachPlanner:
         return self._result(best, status, time.perf_counter() - t_begin, iterations, attempts)
 
     # -- internals ----------------------------------------------------------
+
+    def _out_of_reach(self, goal, verdict, params, start_z, start_candidate, t_begin) -> ReachResult:
+        """A goal proved out of reach: the closest shape from one solve started at the map's nearest sample."""
+        outcome = self._solver.solve(self._v.to_z(verdict.nearest_config), params)
+        candidate = self._candidate(outcome.z, start_z, start_candidate, goal, outcome.converged)
+        self._log_attempt(1, outcome, candidate)
+        best = candidate if candidate.better_than(start_candidate) else start_candidate
+        result = self._result(best, ReachStatus.UNREACHABLE, time.perf_counter() - t_begin, outcome.iterations, 1)
+        bound = verdict.lower_bound
+        proof = f"; proved: every feasible tip is at least {bound * 1e3:.1f} mm from the goal"
+        return dataclasses.replace(result, message=result.message + proof)
 
     def _check_start(self, start, start_lengths) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Validated start configuration (n, 3), its section lengths and its cable lengths (n, N)."""

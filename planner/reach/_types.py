@@ -129,6 +129,12 @@ class ReachOptions:
     time_budget : float or None
         Wall-clock budget per :meth:`ReachPlanner.solve` (s): no new seed is
         started once it is spent. ``None`` (default): no budget.
+    reachability : bool
+        Test every goal position first with a
+        :class:`planner.workspace.ReachabilityMap` (built with the planner, about
+        20 ms): a goal proved out of reach is answered ``"unreachable"`` after one
+        solve from the map's nearest sampled shape instead of every seed. The proof
+        never rejects a reachable goal. Default True.
     ipopt_options : mapping or None
         Extra IPOPT options (expert use), overriding the planner's own; stored
         as a sorted tuple of ``(name, value)`` pairs.
@@ -143,6 +149,7 @@ class ReachOptions:
     margin: float = 1e-9
     jit: bool | None = None
     time_budget: float | None = None
+    reachability: bool = True
     ipopt_options: tuple = ()
 
     def __post_init__(self):
@@ -154,6 +161,8 @@ class ReachOptions:
         check_int(self.table_size, "table_size", low=0)
         if self.jit is not None and not isinstance(self.jit, bool):
             raise InvalidInputError(f"jit: must be True, False or None, got {self.jit!r}")
+        if not isinstance(self.reachability, bool):
+            raise InvalidInputError(f"reachability: must be True or False, got {self.reachability!r}")
         if self.time_budget is not None:
             check_number(self.time_budget, "time_budget", low=0.0, unit="s")
         extra = self.ipopt_options
