@@ -5,6 +5,16 @@ pass it to every function; see the README for the conventions (SI units, the
 common phi frame) and the Python API.
 """
 
+from planner.environment import (
+    Box,
+    Capsule,
+    Environment,
+    Plane,
+    Sphere,
+    environment_clearance,
+    environment_violations,
+    load_environment,
+)
 from planner.errors import InvalidInputError
 from planner.feasibility import (
     config_violations,
@@ -81,6 +91,9 @@ __all__ = [
     "ARC_TOLERANCE",
     "LENGTH_TOLERANCE",
     "ActuatorMap",
+    "Box",
+    "Capsule",
+    "Environment",
     "Goal",
     "GoalsFile",
     "GraspGoal",
@@ -93,6 +106,7 @@ __all__ = [
     "MotionPlanner",
     "MotionState",
     "OccupancyGrid",
+    "Plane",
     "ReachOptions",
     "ReachPlanner",
     "ReachResult",
@@ -102,6 +116,7 @@ __all__ = [
     "Robot",
     "RobotModel",
     "Section",
+    "Sphere",
     "TipGoal",
     "Trajectory",
     "TrajectoryError",
@@ -118,6 +133,8 @@ __all__ = [
     "config_violations",
     "configs_feasible",
     "configs_from_section_lengths",
+    "environment_clearance",
+    "environment_violations",
     "f_extremes",
     "grasp_mode",
     "kappa_2max",
@@ -128,6 +145,7 @@ __all__ = [
     "limit_violations",
     "limits_from_robot",
     "limits_summary",
+    "load_environment",
     "load_goals",
     "load_model",
     "load_robot",

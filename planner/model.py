@@ -158,12 +158,16 @@ class RobotModel:
         Free text.
     source : str
         File the model was loaded from, or ``""``.
+    environment : planner.Environment or None
+        The robot's surroundings (a model file's ``[environment]``); ``None``: the default, the base plane
+        as mount and no obstacles (:class:`planner.Environment`).
     """
 
     name: str
     sections: tuple[Section, ...]
     description: str = ""
     source: str = field(default="", compare=False)
+    environment: object = field(default=None, compare=False)
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name or not all(c.isalnum() or c in "-_." for c in self.name):
@@ -181,6 +185,13 @@ class RobotModel:
             raise InvalidInputError(
                 f"sections: all sections must have one actuation (intrinsic or tendon), got {sorted(actuations)}"
             )
+        if self.environment is not None:
+            from planner.environment import Environment  # the environment package builds on the model
+
+            if not isinstance(self.environment, Environment):
+                raise InvalidInputError(
+                    f"environment: expected a planner.Environment or None, got {type(self.environment).__name__}"
+                )
         counts = {s.n_cables for s in self.sections}
         if len(counts) > 1:
             raise InvalidInputError(

@@ -41,7 +41,7 @@ _OPTIONAL_SECTION_KEYS = (
     "name",
 )
 _NUMBER_KEYS = (*_REQUIRED_SECTION_KEYS[1:], "connector", "actuator_min", "actuator_max", "trunk_radius")
-_TOP_KEYS = ("name", "description", "defaults", "sections")
+_TOP_KEYS = ("name", "description", "defaults", "sections", "environment")
 
 #: Plausible ranges of each value for a continuum robot, in SI units (m, m/s, m/s^2, m/s^3).
 PLAUSIBLE = {
@@ -177,7 +177,12 @@ def model_from_dict(data: dict, source: str = "") -> RobotModel:
             built.append(_section_from_dict(merged, index))
         except InvalidInputError as exc:
             raise InvalidInputError(f"{_origin(exc, raw, defaults, index)}{exc}") from None
-    return RobotModel(name=name, sections=tuple(built), description=description, source=source)
+    environment = None
+    if "environment" in data:
+        from planner.environment import Environment  # the environment package builds on the model
+
+        environment = Environment.from_dict(data["environment"], "environment")
+    return RobotModel(name=name, sections=tuple(built), description=description, source=source, environment=environment)
 
 
 def _origin(exc: InvalidInputError, raw: dict, defaults: dict, index: int) -> str:

@@ -23,10 +23,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.environment import Environment, clearances, least_clearances, near_environment
 from planner.errors import InvalidInputError, check_array, check_bool, check_number
 from planner.feasibility import limit_report
 from planner.goals import Goal
-from planner.reach import ReachPlanner, ReachResult, ReachStatus, TipGoal
+from planner.reach import ReachPlanner, ReachResult, ReachStatus, TipGoal, check_environment
+from planner.roadmap import clear_route
 from planner.robot import Robot, as_robot
 from planner.tangle import tangle, untangle
 from planner.trajectory import (
@@ -40,6 +42,9 @@ from planner.trajectory import (
 )
 
 log = logging.getLogger("planner.motion")
+
+#: Most legs routed around obstacles in one trajectory before giving up.
+MAX_ROUNDS = 4
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,6 +69,11 @@ class MotionPlan:
         Where the plan starts.
     trajectory_status : TrajectoryStatus or None
         Why the trajectory failed, when it did.
+    via : int
+        Collision-free intermediate shapes inserted where a straight leg would have passed through an
+        obstacle (they are rest points of the trajectory, not goals).
+    clearance : float
+        Least clearance (m) of any trajectory sample from the environment (``inf`` without one).
     """
 
     status: ReachStatus
@@ -73,6 +83,8 @@ class MotionPlan:
     message: str
     start: MotionState
     trajectory_status: TrajectoryStatus | None = None
+    via: int = 0
+    clearance: float = float("inf")
 
 
 class MotionPlanner:
@@ -120,6 +132,7 @@ class MotionPlanner:
         allow_partial: bool = False,
         reach_only: bool = False,
         on_goal: Callable[[int, ReachResult], None] | None = None,
+        environment: Environment | None = None,
     ) -> MotionPlan:
         """Reach-plan every goal in turn, then one trajectory from ``start`` through all of them.
 
@@ -139,6 +152,11 @@ class MotionPlanner:
             request that will not be executed.
         on_goal : callable, optional
             Called as ``on_goal(index, reach_result)`` after every reach solve (progress).
+        environment : Environment, optional
+            What the trunk keeps clear of (default: the reach planner's). Every goal's shape and every
+            trajectory sample are checked; a leg that would pass through an obstacle goes around it
+            through collision-free shapes of a roadmap (:func:`planner.roadmap.clear_route`; rest to rest),
+            or there is no trajectory.
 
         Returns
         -------
@@ -159,12 +177,13 @@ class MotionPlanner:
         pass_through = check_bool(pass_through, "pass_through")
         allow_partial = check_bool(allow_partial, "allow_partial")
         reach_only = check_bool(reach_only, "reach_only")
+        env = self.reach.environment if environment is None else check_environment(environment)
         reaches: list[ReachResult] = []
         solved_lengths = []
         failure = None
         previous = {"start_lengths": np.array(start.section_lengths)}
         for i, goal in enumerate(goals):
-            result = self.reach.solve(goal.target, **previous)
+            result = self.reach.solve(goal.target, **previous, environment=env)
             reaches.append(result)
             if on_goal is not None:
                 on_goal(i, result)
@@ -189,27 +208,96 @@ class MotionPlanner:
             message = f"all {len(goals)} goals reached" if len(goals) > 1 else reaches[0].message
         if reach_only:
             return MotionPlan(status, None, tuple(reaches), reached, message, start)
-        try:
-            traj = plan_trajectory(
-                robot,
-                Waypoints.from_section_lengths(robot, np.stack(solved_lengths)),
-                start=start,
-                dwell=np.array([g.dwell for g in goals[:reached]]),
-                rate_hz=self.rate_hz,
-                limits=self.limits,
-                pass_through=pass_through,
-            )
-        except TrajectoryError as exc:
-            return MotionPlan(
-                ReachStatus.FAILED,
-                None,
-                tuple(reaches),
-                0,
-                f"no trajectory to the solution ({exc.status}): {exc}",
-                start,
-                exc.status,
-            )
-        return MotionPlan(status, traj, tuple(reaches), reached, message, start)
+        shapes = [np.asarray(x) for x in solved_lengths]
+        dwell = [g.dwell for g in goals[:reached]]
+        env = near_environment(robot, env)
+        via = rounds = 0
+        while True:
+            try:
+                traj = plan_trajectory(
+                    robot,
+                    Waypoints.from_section_lengths(robot, np.stack(shapes)),
+                    start=start,
+                    dwell=np.array(dwell),
+                    rate_hz=self.rate_hz,
+                    limits=self.limits,
+                    pass_through=pass_through,
+                )
+            except TrajectoryError as exc:
+                return MotionPlan(
+                    ReachStatus.FAILED,
+                    None,
+                    tuple(reaches),
+                    0,
+                    f"no trajectory to the solution ({exc.status}): {exc}",
+                    start,
+                    exc.status,
+                )
+            hit, clearance = _first_collision(robot, env, traj)
+            if hit is None:
+                if via:
+                    message += f"; around the obstacles through {via} intermediate shape{'s' * (via > 1)}"
+                return MotionPlan(status, traj, tuple(reaches), reached, message, start, via=via, clearance=clearance)
+            k, label, depth = hit
+            leg = int(np.searchsorted(traj.waypoint_times, traj.t[k], side="left"))
+            where = f"at t = {traj.t[k]:.3f} s the trunk comes {depth * 1e3:.1f} mm inside {label}"
+            if k == 0:
+                where = f"at the start the trunk is {depth * 1e3:.1f} mm inside {label}"
+            rounds += 1
+            if k == 0 or rounds > MAX_ROUNDS:
+                reason = "the start itself collides" if k == 0 else f"still colliding after {MAX_ROUNDS} routes"
+                return MotionPlan(
+                    ReachStatus.FAILED,
+                    None,
+                    tuple(reaches),
+                    0,
+                    f"no trajectory clear of the environment: {where}; {reason}",
+                    start,
+                    TrajectoryStatus.COLLISION,
+                    via=via,
+                )
+            before = np.asarray(start.section_lengths) if leg == 0 else shapes[leg - 1]
+            route = clear_route(robot, env, before, shapes[leg])
+            if not route:
+                why = (
+                    "no collision-free route found between the leg's ends"
+                    if route is None
+                    else ("the leg's straight segment checks clear but its samples do not")
+                )
+                return MotionPlan(
+                    ReachStatus.FAILED,
+                    None,
+                    tuple(reaches),
+                    0,
+                    f"no trajectory clear of the environment: {where}; {why}",
+                    start,
+                    TrajectoryStatus.COLLISION,
+                    via=via,
+                )
+            log.info("%s; going around through %d collision-free shapes", where, len(route))
+            shapes[leg:leg] = route
+            dwell[leg:leg] = [0.0] * len(route)
+            via += len(route)
+            pass_through = False  # a route's legs are straight in length space only from rest to rest
+
+
+def _first_collision(robot, environment: Environment, traj: Trajectory):
+    """``((sample index, obstacle label, depth m) or None, least clearance m)`` of the trajectory's samples: the
+    deepest sample of the first stretch of samples inside the environment."""
+    if environment.mount is None and not environment.obstacles:
+        return None, float("inf")
+    least = least_clearances(robot, environment, traj.config)
+    bad = np.flatnonzero(least < 0.0)
+    if not bad.size:
+        return None, float(least.min())
+    # the deepest sample of the first colliding stretch (pushing out where it enters only moves the entry)
+    first = int(bad[0])
+    stretch = first + int(np.argmax(least[first:] >= 0.0)) if np.any(least[first:] >= 0.0) else len(least)
+    k = first + int(np.argmin(least[first:stretch]))
+    values = clearances(robot, environment, traj.config[k])
+    label = min(values, key=lambda key: float(values[key]))
+    name = "the mount plane" if label == "mount" else label
+    return (k, name, float(-values[label])), float(least.min())
 
 
 def plan_motion(robot, start: MotionState | None, goals: Sequence[Goal | TipGoal], **options) -> MotionPlan:

@@ -89,6 +89,52 @@ def draw_backbones(fig, ax, robot, configs, times, goals=None, goal_labels=None)
     ax.legend(loc="upper left", fontsize="small")
 
 
+def draw_environment(ax, environment, extent: float) -> None:
+    """Draw an environment's obstacles (grey wireframes, their margins not drawn) and its mount plane (a
+    translucent square of half-width ``extent`` m about its point) on a 3-D axis."""
+    if environment is None:
+        return
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 24), np.linspace(0, np.pi, 12))
+    sphere = np.stack([np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v)], axis=-1)
+    for i, obstacle in enumerate(environment.obstacles):
+        label = environment.label(i)
+        if obstacle.kind == "sphere":
+            pts = np.asarray(obstacle.center) + obstacle.radius * sphere
+        elif obstacle.kind == "capsule":
+            a, b = np.asarray(obstacle.a), np.asarray(obstacle.b)
+            axis = b - a
+            length = float(np.linalg.norm(axis))
+            w = axis / length if length > 0 else np.array([0.0, 0.0, 1.0])
+            e1 = np.cross(w, [1.0, 0.0, 0.0] if abs(w[0]) < 0.9 else [0.0, 1.0, 0.0])
+            e1 /= np.linalg.norm(e1)
+            e2 = np.cross(w, e1)
+            t = np.linspace(0.0, 1.0, 12)[:, None]
+            ring = np.cos(u[0])[None, :, None] * e1 + np.sin(u[0])[None, :, None] * e2
+            pts = a + t[:, :, None] * axis + obstacle.radius * ring
+            for end in (a, b):
+                ax.plot_wireframe(*(end + obstacle.radius * sphere).transpose(2, 0, 1), color="0.6", lw=0.3)
+        else:
+            corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=float)
+            corners = corners * np.asarray(obstacle.half_extents) @ obstacle.matrix.T + np.asarray(obstacle.center)
+            edges = [(i, k) for i in range(8) for k in range(i + 1, 8) if bin(i ^ k).count("1") == 1]
+            for i, k in edges:
+                ax.plot(*np.stack([corners[i], corners[k]]).T, color="0.45", lw=0.8)
+            ax.text(*corners[-1], label, fontsize="x-small", color="0.3")
+            continue
+        ax.plot_wireframe(*pts.transpose(2, 0, 1), color="0.6", lw=0.3)
+        ax.text(*pts.reshape(-1, 3).max(axis=0), label, fontsize="x-small", color="0.3")
+    mount = environment.mount
+    if mount is not None:
+        n = np.asarray(mount.normal)
+        e1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(n, e1)
+        g = np.linspace(-extent, extent, 2)
+        a, b = np.meshgrid(g, g)
+        plane = np.asarray(mount.point) + a[..., None] * e1 + b[..., None] * e2
+        ax.plot_surface(*plane.transpose(2, 0, 1), color="tan", alpha=0.15, linewidth=0)
+
+
 def save_figure(fig, path) -> Path:
     """Write ``fig`` as PNG to ``path`` through a temporary file, then close it."""
     plt = pyplot()
@@ -104,7 +150,7 @@ def save_figure(fig, path) -> Path:
     return path
 
 
-def plot_trajectory(path, robot, traj, *, goals=None, snapshots: int = 10) -> Path:
+def plot_trajectory(path, robot, traj, *, goals=None, snapshots: int = 10, environment=None) -> Path:
     """A PNG overview of a trajectory: setpoints, section lengths and velocities with their limits, backbones.
 
     Parameters
@@ -116,6 +162,8 @@ def plot_trajectory(path, robot, traj, *, goals=None, snapshots: int = 10) -> Pa
         The goals of the plan, numbered 1.. as in the command's table and marked at their arrival.
     snapshots : int
         Backbones drawn in 3-D.
+    environment : Environment, optional
+        Obstacles and mount plane to draw with the backbones.
     """
     plt = pyplot()
     n, N = robot.n_sections, robot.n_cables
@@ -169,5 +217,6 @@ def plot_trajectory(path, robot, traj, *, goals=None, snapshots: int = 10) -> Pa
     goal_points = None if goals is None else [g.target.position for g in goals]
     draw_backbones(fig, ax_3d, robot, traj.config[index], t[index], goal_points, labels[: len(goal_points or [])])
     ax_3d.plot(*traj.tip_position.T, color="k", lw=0.6, ls=":")
+    draw_environment(ax_3d, environment, 0.5 * robot.reach)
     ax_3d.set_title("backbones (colour: time) and tip path (dotted)")
     return save_figure(fig, path)

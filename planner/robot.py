@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner.errors import InvalidInputError
+from planner.limits import kappa_max
 from planner.model import RobotModel, Section
 from planner.tolerances import LENGTH_TOLERANCE
 
@@ -202,6 +203,8 @@ class Robot:
         The rest pose: straight, every cable at its mid-range length.
     reach : float
         Longest reach from the base (m): every section at length_max plus connectors.
+    kappa_max : ndarray, shape (n_sections,)
+        Each section's maximum curvature over every direction (1/m), eq. (3).
     velocity_max, acceleration_max, jerk_max : ndarray, shape (n_sections, N)
         Actuator motion limits (m/s, m/s^2, m/s^3).
     box : BoxBounds
@@ -221,6 +224,7 @@ class Robot:
     straight_lengths: np.ndarray
     straight_cables: np.ndarray
     reach: float
+    kappa_max: np.ndarray
     velocity_max: np.ndarray
     acceleration_max: np.ndarray
     jerk_max: np.ndarray
@@ -243,6 +247,7 @@ class Robot:
             "straight_config": _readonly(model.straight_config()),
             "straight_lengths": _readonly(model.straight_lengths()),
             "reach": float(sum(s.length_max + s.connector for s in sections)),
+            "kappa_max": _readonly([kappa_max(s) for s in sections]),
             "velocity_max": _readonly([[s.velocity_max] * N for s in sections]),
             "acceleration_max": _readonly([[s.acceleration_max] * N for s in sections]),
             "jerk_max": _readonly([[s.jerk_max] * N for s in sections]),

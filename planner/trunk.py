@@ -54,12 +54,17 @@ def trunk_points(robot, config, per_section: int) -> TrunkPoints:
         s, kappa, phi = (np.asarray(c, dtype=float)[..., None] for c in config_columns(config[..., j, :]))
         # the arc's entries at every sample: only its position and tangent (the rotation's last column)
         rot, pos = arc_entries(NP, s * u, kappa * np.cos(phi), kappa * np.sin(phi))
-        local_p = np.stack(np.broadcast_arrays(*pos), axis=-1)  # (..., per_section, 3)
-        local_t = np.stack(np.broadcast_arrays(rot[0][2], rot[1][2], rot[2][2]), axis=-1)
+        tangent = (rot[0][2], rot[1][2], rot[2][2])
         base = frames[..., j, :, :]
-        R, origin = base[..., None, :3, :3], base[..., None, :3, 3]
-        section_points = np.einsum("...ij,...j->...i", R, local_p) + origin
-        section_tangents = np.einsum("...ij,...j->...i", R, local_t)
+        # R @ local for every sample, written out (a broadcast einsum is ten times slower here)
+        section_points = np.stack(
+            [sum(base[..., i, m, None] * pos[m] for m in range(3)) + base[..., i, 3, None] for i in range(3)],
+            axis=-1,
+        )
+        section_tangents = np.stack(
+            [sum(base[..., i, m, None] * tangent[m] for m in range(3)) for i in range(3)], axis=-1
+        )
+        section_points, section_tangents = np.broadcast_arrays(section_points, section_tangents)
         points.append(section_points)
         tangents.append(section_tangents)
         radii += [section.outer_radius] * per_section

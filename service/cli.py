@@ -119,6 +119,26 @@ def check_output_paths(*paths) -> list[Path]:
     return out
 
 
+def add_environment_option(parser: argparse.ArgumentParser) -> None:
+    """``--environment FILE|none``: what the trunk keeps clear of, instead of the model's."""
+    parser.add_argument(
+        "--environment",
+        metavar="FILE",
+        help="TOML or JSON environment file (obstacles, mount, margin) to keep clear of instead of the model's "
+        "[environment] (default: the model's, else the base plane as mount); 'none' for nothing",
+    )
+
+
+def environment_arg(args) -> planner.Environment | None:
+    """The environment of ``--environment`` (None: not given, the model's applies)."""
+    value = getattr(args, "environment", None)
+    if value is None:
+        return None
+    if value.strip().lower() == "none":
+        return planner.Environment.none()
+    return planner.load_environment(value)
+
+
 def add_rerun_options(parser: argparse.ArgumentParser) -> None:
     """``--rerun FILE.rrd`` and ``--rerun-spawn``."""
     parser.add_argument(
@@ -185,7 +205,7 @@ def fmt_lengths(robot, lengths, title: str) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``continuum`` command."""
-    from service import cli_figures, cli_grasp, cli_physics, cli_plan, cli_shapes, commands
+    from service import cli_environment, cli_figures, cli_grasp, cli_physics, cli_plan, cli_shapes, commands
 
     parser = argparse.ArgumentParser(
         prog="continuum",
@@ -195,7 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-v info, -vv debug)")
     parser.add_argument("-q", "--quiet", action="store_true", help="only warnings and errors in the log")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for module in (cli_shapes, cli_plan, cli_grasp, cli_figures, cli_physics, commands):
+    for module in (cli_shapes, cli_plan, cli_grasp, cli_figures, cli_environment, cli_physics, commands):
         module.register(sub)
     for command in sub.choices.values():
         command.set_defaults(command_parser=command)  # the nested request actions set their own

@@ -10,12 +10,14 @@ import planner
 from planner.grasp import CONTACT_BAND, GraspGoal, GraspPlanner
 from service.cli import (
     add_deg_option,
+    add_environment_option,
     add_json_option,
     add_model_option,
     angle,
     check_output_paths,
     config_rows,
     emit,
+    environment_arg,
     fmt_config,
     fmt_lengths,
     load_robot_arg,
@@ -59,7 +61,7 @@ def cmd_grasp(args) -> int:
             robot, config_rows(robot, args.start_config, "start-config", args.deg)
         )
     # One solve per process: compiling the NLPs to C would not pay off.
-    result = GraspPlanner(robot, rate_hz=args.rate, jit=False).solve(goal, start)
+    result = GraspPlanner(robot, rate_hz=args.rate, jit=False, environment=environment_arg(args)).solve(goal, start)
     written = []
     if args.plot:
         written.append(str(plot_grasp(args.plot, robot, goal, result)))
@@ -137,5 +139,6 @@ def register(sub) -> None:
     p.add_argument("--rate", type=float, default=500.0, help="approach sample rate in Hz (default: 500)")
     p.add_argument("--plot", help="write a picture of the object, the wrap and the approach to this PNG file")
     p.add_argument("-o", "--output", help="write the approach trajectory to this CSV file")
+    add_environment_option(p)
     add_json_option(p)
     p.set_defaults(func=cmd_grasp)

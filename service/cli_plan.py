@@ -11,6 +11,7 @@ from service.cli import (
     DEFAULT_MODEL,
     InterruptedWorkError,
     add_deg_option,
+    add_environment_option,
     add_json_option,
     add_model_option,
     add_rerun_options,
@@ -18,6 +19,7 @@ from service.cli import (
     check_rerun_args,
     config_rows,
     emit,
+    environment_arg,
     fmt_config,
     fmt_lengths,
     load_robot_arg,
@@ -29,10 +31,11 @@ def cmd_reach(args) -> int:
     """Tip goal -> section configurations inside every limit."""
     want_rerun = check_rerun_args(args)
     robot = load_robot_arg(args)
+    environment = environment_arg(args)
     goal = planner.TipGoal((args.x, args.y, args.z), direction=args.direction)
     start = None if args.start_config is None else config_rows(robot, args.start_config, "start-config", args.deg)
     # One solve per process: compiling the NLP to C (about a second) would not pay off.
-    result = planner.ReachPlanner(robot, jit=False).solve(goal, start)
+    result = planner.ReachPlanner(robot, environment=environment, jit=False).solve(goal, start)
     payload = {
         "model": robot.name,
         "status": str(result.status),
@@ -46,6 +49,7 @@ def cmd_reach(args) -> int:
         "direction_error": result.direction_error,
         "solve_time": result.solve_time,
         "iterations": result.iterations,
+        "clearance": None if result.clearance == float("inf") else result.clearance,
     }
     lines = [
         f"model {robot.name}: {result.status}: {result.message}",
@@ -53,6 +57,8 @@ def cmd_reach(args) -> int:
         f"tip position [m]:  {np.array2string(result.tip_position, precision=5)}",
         f"position error:    {result.position_error:.3g} m",
     ]
+    if result.clearance != float("inf"):
+        lines.append(f"clearance:         {result.clearance * 1e3:.2f} mm from the environment (margins included)")
     if result.direction_error is not None:
         lines.append(f"direction error:   {np.degrees(result.direction_error):.4f} deg")
     lines += [
@@ -62,7 +68,8 @@ def cmd_reach(args) -> int:
     if want_rerun:
         from planner import view
 
-        rrd = view.record_reach(args.rerun, robot, result, goal, spawn=args.rerun_spawn)
+        shown = planner.reach.default_environment(robot) if environment is None else environment
+        rrd = view.record_reach(args.rerun, robot, result, goal, spawn=args.rerun_spawn, environment=shown)
         if rrd is not None:
             lines.append(f"wrote {rrd}")
     emit(args, payload, "\n".join(lines))
@@ -81,6 +88,7 @@ def cmd_trajectory(args) -> int:
     if args.model is None:
         args.model = goals.model or DEFAULT_MODEL
     robot = load_robot_arg(args)
+    environment = environment_arg(args)
     goal_list = goals.goals_for(robot)
     start = None
     if args.start_config is not None:
@@ -99,7 +107,9 @@ def cmd_trajectory(args) -> int:
         bar = tqdm(total=len(goal_list), desc="reach goals", unit="goal", file=sys.stderr, disable=None, delay=0.5)
         try:
             # Compiling the NLP to C (1-2.5 s) pays off only over many solves.
-            motion = planner.MotionPlanner(robot, rate_hz=args.rate, jit=None if len(goal_list) >= 200 else False)
+            motion = planner.MotionPlanner(
+                robot, rate_hz=args.rate, environment=environment, jit=None if len(goal_list) >= 200 else False
+            )
             plan = motion.plan(
                 start,
                 goal_list,
@@ -130,13 +140,21 @@ def cmd_trajectory(args) -> int:
             written.append(str(trajio.write_npz(args.npz, robot, traj)))
         if args.plot:
             stage = f"plotting {args.plot}"
-            written.append(str(plots.plot_trajectory(args.plot, robot, traj, goals=goal_list[: plan.reached])))
+            shown = motion.reach.environment if environment is None else environment
+            written.append(
+                str(plots.plot_trajectory(args.plot, robot, traj, goals=goal_list[: plan.reached], environment=shown))
+            )
         if want_rerun:
             from planner import view
 
             stage = f"recording {args.rerun or 'to the Rerun viewer'}"
             rrd = view.record_trajectory(
-                args.rerun, robot, traj, goals=goal_list[: plan.reached], spawn=args.rerun_spawn
+                args.rerun,
+                robot,
+                traj,
+                goals=goal_list[: plan.reached],
+                spawn=args.rerun_spawn,
+                environment=motion.reach.environment if environment is None else environment,
             )
             if rrd is not None:
                 written.append(str(rrd))
@@ -154,6 +172,7 @@ def cmd_trajectory(args) -> int:
         "samples": traj.n_samples,
         "rate_hz": traj.rate_hz,
         "position_errors": [float(r.position_error) for r in plan.reaches[: plan.reached]],
+        "via": plan.via,
         "files": written,
     }
     text = "\n".join(
@@ -194,6 +213,7 @@ def register(sub) -> None:
         help="also reach this tip tangent direction (any length, normalised)",
     )
     _start_option(p)
+    add_environment_option(p)
     add_rerun_options(p)
     add_json_option(p)
     p.set_defaults(func=cmd_reach)
@@ -212,6 +232,7 @@ def register(sub) -> None:
         action="store_true",
         help="when a goal is unreachable, still write the trajectory through the goals before it",
     )
+    add_environment_option(p)
     add_rerun_options(p)
     add_json_option(p)
     p.set_defaults(func=cmd_trajectory)

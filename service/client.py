@@ -9,9 +9,10 @@ import time
 
 import zenoh
 
+from planner.environment import Environment
 from planner.errors import InvalidInputError
 from service import messages
-from service.transport import live_tokens
+from service.transport import JSON, environment_token, live_tokens
 
 log = logging.getLogger(__name__)
 
@@ -67,8 +68,17 @@ class PlannerClient:
         """Send any payload to ``<prefix>/plan`` and return the decoded reply."""
         return self._query(f"{self.prefix}/plan", payload)
 
-    def reach(self, position, direction=None, *, execute: bool = False, request_id: str | None = None) -> dict:
-        """Request a reach plan for a tip position (m) and optional tip direction."""
+    def reach(
+        self,
+        position,
+        direction=None,
+        *,
+        execute: bool = False,
+        request_id: str | None = None,
+        environment: Environment | None = None,
+    ) -> dict:
+        """Request a reach plan for a tip position (m) and optional tip direction; ``environment``: keep clear
+        of this instead of the map in force (this request only)."""
         goal = {"position": [float(v) for v in position]}
         if direction is not None:
             goal["direction"] = [float(v) for v in direction]
@@ -79,10 +89,20 @@ class PlannerClient:
             "execute": execute,
             "timeout": self.timeout,
         }
+        if environment is not None:
+            request["environment"] = environment.to_dict()
         return self.request_raw(messages.encode(request))
 
     def grasp(
-        self, center, axis, radius: float, *, execute: bool = False, request_id: str | None = None, **options
+        self,
+        center,
+        axis,
+        radius: float,
+        *,
+        execute: bool = False,
+        request_id: str | None = None,
+        environment: Environment | None = None,
+        **options,
     ) -> dict:
         """Request a whole-arm grasp of a cylinder: a point on its axis (m), the axis direction, its radius (m);
         ``options``: ``height``, ``clearance`` (m), ``max_wrap``, ``min_wrap`` (rad)."""
@@ -95,6 +115,8 @@ class PlannerClient:
             "execute": execute,
             "timeout": self.timeout,
         }
+        if environment is not None:
+            request["environment"] = environment.to_dict()
         return self.request_raw(messages.encode(request))
 
     def stop(self, *, request_id: str | None = None) -> dict:
@@ -105,3 +127,58 @@ class PlannerClient:
     def status(self) -> dict:
         """Query ``<prefix>/status``."""
         return self._query(f"{self.prefix}/status", None)
+
+
+class EnvironmentPublisher:
+    """Publish the map of the robot's surroundings on ``<prefix>/environment`` and keep it in force.
+
+    Declares the liveliness token ``<prefix>/environment/alive`` (while it lives the service trusts the
+    map; when it goes, the map is stale), answers queries on the key with the map (a service that starts
+    later fetches it) and puts every :meth:`update`. Use as a context manager, or call :meth:`close`.
+
+    Parameters
+    ----------
+    session : zenoh.Session
+    prefix : str
+    environment : Environment
+    """
+
+    def __init__(self, session: zenoh.Session, prefix: str, environment: Environment):
+        self.session = session
+        self.key = f"{prefix}/environment"
+        self._payload = self._encode(environment)
+        self._queryable = session.declare_queryable(self.key, self._on_query)
+        self._publisher = session.declare_publisher(self.key, encoding=JSON)
+        self._token = session.liveliness().declare_token(environment_token(prefix))
+        self._publisher.put(self._payload)
+
+    @staticmethod
+    def _encode(environment: Environment) -> bytes:
+        if not isinstance(environment, Environment):
+            raise InvalidInputError(f"environment: expected a planner.Environment, got {type(environment).__name__}")
+        return messages.encode(environment.to_dict())
+
+    def _on_query(self, query: zenoh.Query) -> None:
+        try:
+            query.reply(self.key, self._payload, encoding=JSON)
+        except zenoh.ZError as exc:
+            log.info("could not answer an environment query: %s", exc)
+
+    def update(self, environment: Environment) -> None:
+        """Publish a new map (it replaces the one in force once the service has checked it)."""
+        self._payload = self._encode(environment)
+        self._publisher.put(self._payload)
+
+    def close(self) -> None:
+        """Withdraw the liveliness token (the map goes stale) and undeclare everything."""
+        for entity in (self._token, self._publisher, self._queryable):
+            try:
+                entity.undeclare()
+            except zenoh.ZError as exc:
+                log.debug("undeclare: %s", exc)
+
+    def __enter__(self) -> EnvironmentPublisher:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

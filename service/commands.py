@@ -15,10 +15,12 @@ from planner.modelfile import load_model
 from service import cli_physics
 from service.cli import (
     DEFAULT_MODEL,
+    add_environment_option,
     add_json_option,
     add_model_option,
     add_rerun_options,
     check_rerun_args,
+    environment_arg,
     load_robot_arg,
 )
 from service.transport import DEFAULT_ENDPOINT, MODES, default_prefix, make_config, open_session
@@ -26,7 +28,7 @@ from service.transport import DEFAULT_ENDPOINT, MODES, default_prefix, make_conf
 log = logging.getLogger("continuum")
 
 
-def _add_zenoh_options(p: argparse.ArgumentParser, *, listen_default: list[str], connect_default: list[str]) -> None:
+def add_zenoh_options(p: argparse.ArgumentParser, *, listen_default: list[str], connect_default: list[str]) -> None:
     p.add_argument("--prefix", help="key prefix (default: continuum/<robot name>)")
     p.add_argument(
         "--mode",
@@ -62,12 +64,12 @@ def _endpoints(args) -> tuple[list[str], list[str]]:
     return args.listen or [], args.connect or []
 
 
-def _session_from(args):
+def session_from(args):
     listen, connect = _endpoints(args)
     return open_session(make_config(listen=listen, connect=connect, config_file=args.zenoh_config, mode=args.mode))
 
 
-def _wait_for_interrupt() -> None:
+def wait_for_interrupt() -> None:
     stop = threading.Event()
     previous = signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
@@ -78,7 +80,7 @@ def _wait_for_interrupt() -> None:
         signal.signal(signal.SIGINT, previous)
 
 
-def _where(args) -> str:
+def where(args) -> str:
     if args.zenoh_config:
         return f"zenoh configuration {args.zenoh_config}"
     listen, connect = _endpoints(args)
@@ -90,17 +92,22 @@ def _where(args) -> str:
 
 
 def cmd_serve(args) -> int:
+    from planner import MotionPlanner
     from service.server import PlannerService, PrefixTakenError
 
     robot = load_robot_arg(args)
+    environment = environment_arg(args)
     recorder = None
     if check_rerun_args(args):
         from planner import view
 
         recorder = view.ServiceRecorder(args.rerun, robot, spawn=args.rerun_spawn)
-    session = _session_from(args)
+    session = session_from(args)
     try:
-        service = PlannerService(robot, session, prefix=args.prefix, rate_hz=args.rate, recorder=recorder)
+        motion = MotionPlanner(robot, rate_hz=args.rate, environment=environment)
+        service = PlannerService(
+            robot, session, prefix=args.prefix, rate_hz=args.rate, recorder=recorder, motion=motion
+        )
         try:
             service.start()
         except PrefixTakenError as exc:
@@ -108,9 +115,9 @@ def cmd_serve(args) -> int:
             return 1
         try:
             log.info(
-                "ready: planner service for %s on %s/* (%s; Ctrl-C to stop)", robot.name, service.prefix, _where(args)
+                "ready: planner service for %s on %s/* (%s; Ctrl-C to stop)", robot.name, service.prefix, where(args)
             )
-            _wait_for_interrupt()
+            wait_for_interrupt()
             log.info("stopped the planner service for %s", robot.name)
         finally:
             service.close()
@@ -124,7 +131,7 @@ def cmd_serve(args) -> int:
 def cmd_controller_sim(args) -> int:
     robot = load_robot_arg(args)
     controller = cli_physics.controller_factory(args.physics, args.gravity)  # bad input exits before zenoh opens
-    session = _session_from(args)
+    session = session_from(args)
     try:
         with controller(
             robot, session, prefix=args.prefix, rate_hz=args.rate, state_rate_hz=args.state_rate, kp=args.kp, kd=args.kd
@@ -134,15 +141,15 @@ def cmd_controller_sim(args) -> int:
                 "MuJoCo" if args.physics == "mujoco" else "PD",
                 robot.name,
                 sim.prefix,
-                _where(args),
+                where(args),
             )
-            _wait_for_interrupt()
+            wait_for_interrupt()
     finally:
         session.close()
     return 0
 
 
-def _request_prefix(args) -> str:
+def request_prefix(args) -> str:
     if args.prefix:
         return args.prefix
     name = args.robot or load_model(args.model, allow_implausible=args.force).name
@@ -156,7 +163,7 @@ def cmd_router(args) -> int:
     )
     try:
         log.info("ready: zenoh router %s listening on %s (Ctrl-C to stop)", session.info.zid(), ", ".join(listen))
-        _wait_for_interrupt()
+        wait_for_interrupt()
     finally:
         session.close()
     return 0
@@ -165,8 +172,9 @@ def cmd_router(args) -> int:
 def cmd_request(args) -> int:
     from service.client import NoServiceError, PlannerClient
 
-    prefix = _request_prefix(args)
-    session = _session_from(args)
+    prefix = request_prefix(args)
+    environment = environment_arg(args) if args.action in ("reach", "grasp") else None
+    session = session_from(args)
     try:
         client = PlannerClient(session, prefix, timeout=args.timeout)
         if args.action == "status":
@@ -175,9 +183,13 @@ def cmd_request(args) -> int:
             reply = client.stop()
         elif args.action == "grasp":
             options = {key: getattr(args, key) for key in ("height", "clearance") if getattr(args, key) is not None}
-            reply = client.grasp(args.center, args.axis, args.radius, execute=args.execute, **options)
+            reply = client.grasp(
+                args.center, args.axis, args.radius, execute=args.execute, environment=environment, **options
+            )
         else:
-            reply = client.reach([args.x, args.y, args.z], args.direction, execute=args.execute)
+            reply = client.reach(
+                [args.x, args.y, args.z], args.direction, execute=args.execute, environment=environment
+            )
     except NoServiceError as exc:
         print(f"continuum request: {exc}", file=sys.stderr)
         return 1
@@ -245,8 +257,9 @@ def register(sub) -> None:
     p = sub.add_parser("serve", help="run the planner service over zenoh")
     add_model_option(p)
     p.add_argument("--rate", type=float, default=500.0, help="setpoint rate in Hz (default: 500)")
+    add_environment_option(p)
     add_rerun_options(p)
-    _add_zenoh_options(p, listen_default=[DEFAULT_ENDPOINT], connect_default=[])
+    add_zenoh_options(p, listen_default=[DEFAULT_ENDPOINT], connect_default=[])
     p.set_defaults(func=cmd_serve, long_running=True)
 
     p = sub.add_parser("controller-sim", help="run a simulated PD controller that follows the setpoints")
@@ -256,7 +269,7 @@ def register(sub) -> None:
     p.add_argument("--kp", type=float, default=3600.0, help="PD stiffness in 1/s^2 (default: 3600)")
     p.add_argument("--kd", type=float, default=120.0, help="PD damping in 1/s (default: 120)")
     cli_physics.add_physics_options(p)
-    _add_zenoh_options(p, listen_default=[], connect_default=[DEFAULT_ENDPOINT])
+    add_zenoh_options(p, listen_default=[], connect_default=[DEFAULT_ENDPOINT])
     p.set_defaults(func=cmd_controller_sim, long_running=True)
 
     p = sub.add_parser("router", help="run a zenoh router where services, controllers and operators meet")
@@ -299,9 +312,15 @@ def register(sub) -> None:
             q.add_argument("--height", type=float, help="cylinder length along the axis (m; default: unbounded)")
             q.add_argument("--clearance", type=float, help="gap kept between trunk and object (m; default 0.002)")
             q.add_argument("--execute", action="store_true", help="stream the approach to the controller when grasped")
+        if name in ("reach", "grasp"):
+            q.add_argument(
+                "--environment",
+                metavar="FILE",
+                help="TOML or JSON environment file sent with the request (this request only; 'none' for nothing)",
+            )
         q.add_argument("--timeout", type=float, default=10.0, help="reply timeout in s (default: 10)")
         add_json_option(q)
-        _add_zenoh_options(q, listen_default=[], connect_default=[DEFAULT_ENDPOINT])
+        add_zenoh_options(q, listen_default=[], connect_default=[DEFAULT_ENDPOINT])
 
     p = sub.add_parser("demo", help="service + simulated controller + goals on loopback, with a table and a plot")
     p.add_argument("--model", default=DEFAULT_MODEL, help="model name or TOML file (default: air-octor)")

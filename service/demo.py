@@ -49,9 +49,15 @@ def free_port() -> int:
     raise OSError("no free TCP port on 127.0.0.1 in 20000-32000")
 
 
+#: Clearance (m) of the demo's goal shapes from the environment (the mount's is small near the base by nature).
+DEMO_CLEARANCE = 0.0
+
+
 def demo_configs(model: planner.Robot) -> list[np.ndarray]:
-    """A few feasible target shapes: each section bent in a different direction."""
+    """A few feasible target shapes clear of the model's environment (at least the base plane): each section
+    bent in a different direction."""
     model = as_robot(model)
+    environment = planner.reach.default_environment(model)
     out = []
     for level, turn in ((0.35, 0.0), (0.6, 2.1), (0.5, 4.2), (0.2, 1.0)):
         config = np.array(model.straight_config)
@@ -59,9 +65,11 @@ def demo_configs(model: planner.Robot) -> list[np.ndarray]:
             width = sec.length_max - sec.length_min
             kappa = level * width / (sec.radius * (sec.length_max + sec.length_min))
             config[j] = [sec.length_min + (0.4 + 0.2 * level) * width, kappa, np.angle(np.exp(1j * (turn + 1.3 * j)))]
-        for _ in range(20):  # shrink the bend until every limit holds
+        for _ in range(20):  # shrink the bend until every limit holds and the trunk keeps clear
             lengths = planner.section_lengths_from_configs(model, config)
-            if not limit_violations(model, tangle(model, lengths)):
+            if not limit_violations(model, tangle(model, lengths)) and (
+                planner.environment_clearance(model, environment, config) >= DEMO_CLEARANCE
+            ):
                 break
             config[:, 1] *= 0.8
         out.append(config)

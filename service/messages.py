@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner import GraspGoal, InvalidInputError, Robot, TipGoal
+from planner import Environment, GraspGoal, InvalidInputError, Robot, TipGoal
 
 #: Largest payload accepted on any key (bytes).
 MAX_PAYLOAD = 64 * 1024
@@ -46,7 +46,7 @@ class ReplyStatus(enum.StrEnum):
 #: Longest deadline a request may ask for (s).
 MAX_TIMEOUT = 600.0
 
-_PLAN_KEYS = {"id", "kind", "goal", "object", "execute", "timeout"}
+_PLAN_KEYS = {"id", "kind", "goal", "object", "execute", "timeout", "environment"}
 _GOAL_KEYS = {"position", "direction"}
 _OBJECT_KEYS = {"center", "axis", "radius", "height", "clearance", "max_wrap", "min_wrap"}
 _STATE_KEYS = {"t", "cable_lengths"}
@@ -66,6 +66,8 @@ class PlanRequest:
         Tip position (m, base frame) and optional tangent (reach only).
     grasp : GraspGoal or None
         The cylinder to wrap (grasp only).
+    environment : Environment or None
+        What to keep clear of for this request only, instead of the map in force (None).
     execute : bool
         Stream the trajectory to the controller when the plan succeeds (a stop always executes).
     timeout : float or None
@@ -79,6 +81,7 @@ class PlanRequest:
     execute: bool
     timeout: float | None = None
     grasp: GraspGoal | None = None
+    environment: Environment | None = None
 
 
 @dataclass(frozen=True)
@@ -179,6 +182,9 @@ def parse_plan_request(payload: bytes) -> PlanRequest:
     kind = data.get("kind", "reach")
     if not isinstance(kind, str) or kind not in KNOWN_KINDS:
         raise InvalidInputError(f"kind: unknown kind {_describe(kind)}; allowed: {', '.join(KNOWN_KINDS)}")
+    environment = None
+    if kind != "stop" and data.get("environment") is not None:
+        environment = Environment.from_dict(data["environment"], "environment")
     if kind == "stop":
         extra = sorted(set(data) - {"id", "kind", "timeout"})
         if extra:
@@ -190,8 +196,9 @@ def parse_plan_request(payload: bytes) -> PlanRequest:
     if kind == "grasp":
         if "goal" in data:
             raise InvalidInputError("goal: a grasp takes an 'object' (the cylinder to wrap), not a tip 'goal'")
+        grasp = _grasp_object(data.get("object"))
         return PlanRequest(
-            id=rid, kind=kind, goal=None, execute=execute, timeout=timeout, grasp=_grasp_object(data.get("object"))
+            id=rid, kind=kind, goal=None, execute=execute, timeout=timeout, grasp=grasp, environment=environment
         )
     if "object" in data:
         raise InvalidInputError("object: only a grasp takes an 'object'; a reach takes a tip 'goal'")
@@ -211,7 +218,7 @@ def parse_plan_request(payload: bytes) -> PlanRequest:
         target = TipGoal(position, direction=direction)
     except InvalidInputError as exc:
         raise InvalidInputError(f"goal.{exc}") from None
-    return PlanRequest(id=rid, kind=kind, goal=target, execute=execute, timeout=timeout)
+    return PlanRequest(id=rid, kind=kind, goal=target, execute=execute, timeout=timeout, environment=environment)
 
 
 def _number(value, field: str) -> float:
@@ -247,6 +254,20 @@ def _grasp_object(obj) -> GraspGoal:
         )
     except InvalidInputError as exc:
         raise InvalidInputError(f"object.{exc}") from None
+
+
+def parse_environment(payload: bytes) -> Environment:
+    """Parse and check a ``<prefix>/environment`` payload: ``{"obstacles": [{"type": "sphere", "center": [x, y,
+    z], "radius": r, "margin": m (optional), "name": str (optional)}, {"type": "capsule", "a": [...], "b": [...],
+    "radius": r}, {"type": "box", "center": [...], "half_extents": [...], "rotation": 3x3 (optional)}],
+    "mount": {"point": [...], "normal": [...]} | null (optional: the base plane), "margin": m (optional)}``.
+
+    Raises
+    ------
+    InvalidInputError
+        Naming the field (``environment.obstacles[2].radius``) and what is allowed.
+    """
+    return Environment.from_dict(_load_json(payload, "environment"), "environment")
 
 
 def request_id_of(payload: bytes) -> str | None:

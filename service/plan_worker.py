@@ -26,6 +26,7 @@ from planner import (
     plan_stop,
 )
 from service import messages
+from service.environment_intake import EnvironmentIntake, StaleEnvironmentError
 from service.messages import ReplyStatus
 from service.state_intake import StateIntake
 from service.streamer import SetpointStreamer
@@ -68,6 +69,9 @@ class PlanWorker:
     recorder : optional
         An observer with ``on_plan(request_id, trajectory, goal_position, goal_direction=None)`` (a
         :class:`planner.view.ServiceRecorder`), told of every trajectory handed to the stream.
+    environment : EnvironmentIntake, optional
+        The map in force (default: the motion planner's environment, fixed); a request's own
+        ``environment`` replaces it for that request.
     """
 
     def __init__(
@@ -81,8 +85,10 @@ class PlanWorker:
         deadline: float = 10.0,
         clock: Callable[[], float] = time.monotonic,
         recorder=None,
+        environment: EnvironmentIntake | None = None,
     ):
         self.motion = motion
+        self.environment = environment or EnvironmentIntake(motion.robot, motion.reach.environment, clock=clock)
         self._recorder = recorder
         self.streamer = streamer
         self.intake = intake
@@ -173,18 +179,32 @@ class PlanWorker:
                 ),
                 "status": ReplyStatus.UNAVAILABLE,
             }
+        environment = None
+        if request.kind != "stop":
+            try:
+                environment = request.environment or self.environment.current()
+            except StaleEnvironmentError as exc:
+                self._count("unavailable")
+                return {
+                    **rejected(
+                        request.id,
+                        f"unavailable: {exc}; nothing was planned; publish the map again or send an "
+                        "'environment' with the request",
+                    ),
+                    "status": ReplyStatus.UNAVAILABLE,
+                }
         with self.busy:
             try:
                 if request.kind == "stop":
                     return self._stop(request)
                 if request.kind == "grasp":
-                    return self._grasp(request)
-                return self._plan(request)
+                    return self._grasp(request, environment)
+                return self._plan(request, environment)
             except InvalidInputError as exc:
                 self._count("rejected")
                 return rejected(request.id, str(exc))
 
-    def _plan(self, request: messages.PlanRequest) -> dict:
+    def _plan(self, request: messages.PlanRequest, environment) -> dict:
         for _attempt in range(SPLICE_ATTEMPTS):
             t0 = time.perf_counter()
             lead = max(0.02, 3.0 * self._last_plan_seconds)
@@ -193,7 +213,7 @@ class PlanWorker:
                 index, start = splice
             else:
                 index, start = None, self.intake.fresh() or self.streamer.commanded()
-            plan = self.motion.plan(start, [request.goal], reach_only=not request.execute)
+            plan = self.motion.plan(start, [request.goal], reach_only=not request.execute, environment=environment)
             reach = plan.reaches[0]
             reply = {
                 "id": request.id,
@@ -207,6 +227,8 @@ class PlanWorker:
                 "solve_time": reach.solve_time,
                 "wrap_angle": None,
                 "clearance": None,
+                "environment_clearance": _finite(min(reach.clearance, plan.clearance)),
+                "via": plan.via,
                 "trajectory": None,
             }
             if not request.execute:
@@ -231,7 +253,7 @@ class PlanWorker:
             "status": ReplyStatus.FAILED,
         }
 
-    def _grasp(self, request: messages.PlanRequest) -> dict:
+    def _grasp(self, request: messages.PlanRequest, environment) -> dict:
         """Plan a whole-arm grasp from where the robot will be, and stream its approach when grasped."""
         if self._grasp_planner is None:
             self._grasp_planner = GraspPlanner(
@@ -244,7 +266,7 @@ class PlanWorker:
                 index, start = splice
             else:
                 index, start = None, self.intake.fresh() or self.streamer.commanded()
-            result = self._grasp_planner.solve(request.grasp, start)
+            result = self._grasp_planner.solve(request.grasp, start, environment=environment)
             self._last_grasp_seconds = time.perf_counter() - t0
             reply = {
                 **rejected(request.id, result.reason),
@@ -254,6 +276,7 @@ class PlanWorker:
                 "cable_lengths": result.cable_lengths,
                 "wrap_angle": result.wrap_angle,
                 "clearance": result.clearance,
+                "environment_clearance": _finite(result.environment_clearance),
                 "solve_time": result.solve_time,
             }
             if not request.execute:
@@ -307,6 +330,11 @@ class PlanWorker:
         }
 
 
+def _finite(value: float) -> float | None:
+    """A clearance for a reply: None for inf (nothing to keep clear of)."""
+    return float(value) if value is not None and value < float("inf") else None
+
+
 def _request_id(query) -> str | None:
     return None if query.payload is None else messages.request_id_of(query.payload.to_bytes())
 
@@ -325,5 +353,7 @@ def rejected(request_id: str | None, message: str) -> dict:
         "solve_time": None,
         "wrap_angle": None,
         "clearance": None,
+        "environment_clearance": None,
+        "via": 0,
         "trajectory": None,
     }

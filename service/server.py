@@ -6,14 +6,17 @@ Keys under the prefix (``continuum/<robot>`` by default; see the README):
 ``<prefix>/setpoints``            publisher: one tangled cable setpoint per control tick
 ``<prefix>/state``                subscriber: measured tangled cable lengths
 ``<prefix>/status``               publisher and queryable: what the service is doing
+``<prefix>/environment``          subscriber (and queried at start): the map of obstacles and mount
+``<prefix>/environment/alive``    liveliness token of the map's publisher (watched: no token, stale map)
 ``<prefix>/alive/<session>``      liveliness token of this service session
 ``<prefix>/controller/alive``     liveliness token of the robot's controller (watched)
 
-:class:`PlannerService` only wires three roles to zenoh: the
+:class:`PlannerService` only wires its roles to zenoh: the
 :class:`~service.plan_worker.PlanWorker` (requests -> :class:`planner.MotionPlanner`),
 the :class:`~service.streamer.SetpointStreamer` (trajectories -> setpoints, with
-the safety gate) and the :class:`~service.state_intake.StateIntake` (measured
-state). It holds no kinematics and no planning policy. One service owns a prefix:
+the safety gate), the :class:`~service.state_intake.StateIntake` (measured
+state) and the :class:`~service.environment_intake.EnvironmentIntake` (the map in
+force). It holds no kinematics and no planning policy. One service owns a prefix:
 a second one on the same prefix refuses to start.
 """
 
@@ -28,15 +31,18 @@ import zenoh
 from planner import InvalidInputError, MotionPlanner
 from planner.robot import as_robot
 from service import messages
+from service.environment_intake import EnvironmentIntake
 from service.plan_worker import PlanWorker
 from service.state_intake import StateIntake
 from service.streamer import SetpointStreamer
-from service.transport import JSON, controller_token, default_prefix, live_tokens, service_token
+from service.transport import JSON, controller_token, default_prefix, environment_token, live_tokens, service_token
 
 log = logging.getLogger(__name__)
 
 #: How long (s) a starting service looks for another live owner of its prefix.
 OWNER_SEARCH = 1.0
+#: How long (s) the service waits at start for a publisher to answer with the map it holds.
+ENVIRONMENT_FETCH = 0.5
 
 
 class PrefixTakenError(RuntimeError):
@@ -105,6 +111,7 @@ class PlannerService:
             recorder=recorder,
         )
         self.intake = StateIntake(self.robot, state_timeout=state_timeout, recorder=recorder)
+        self.environment = EnvironmentIntake(self.robot, self.motion.reach.environment)
         self.worker = PlanWorker(
             self.motion,
             self.streamer,
@@ -113,6 +120,7 @@ class PlannerService:
             controller_present=self._controller_present,
             deadline=deadline,
             recorder=recorder,
+            environment=self.environment,
         )
         self._controllers: set[str] = set()
         self._controllers_lock = threading.Lock()
@@ -156,7 +164,12 @@ class PlannerService:
                 f"{self.prefix}/state", lambda sample: self.intake.on_payload(sample.payload.to_bytes())
             ),
             s.liveliness().declare_subscriber(controller_token(self.prefix), self._on_controller, history=True),
+            s.declare_subscriber(f"{self.prefix}/environment", self._on_environment),
+            s.liveliness().declare_subscriber(
+                environment_token(self.prefix), self._on_environment_publisher, history=True
+            ),
         ]
+        self._fetch_environment()
         # The token last: once a client sees it, the service answers. Two services starting at once both
         # see each other's tokens now, and the one with the larger session id gives way.
         self._entities.append(s.liveliness().declare_token(service_token(self.prefix, self.session_id)))
@@ -215,6 +228,26 @@ class PlannerService:
                 return True
         return self.intake.fresh() is not None
 
+    # ------------------------------------------------------------------ environment
+
+    def _on_environment(self, sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.environment.on_payload(sample.payload.to_bytes())
+            self._publish_status()
+
+    def _on_environment_publisher(self, sample: zenoh.Sample) -> None:
+        self.environment.on_liveliness(str(sample.key_expr), sample.kind != zenoh.SampleKind.DELETE)
+        self._publish_status()
+
+    def _fetch_environment(self) -> None:
+        """Ask for the map a publisher already holds (it answers queries on ``<prefix>/environment``)."""
+        try:
+            for reply in self._session.get(f"{self.prefix}/environment", timeout=ENVIRONMENT_FETCH):
+                if reply.ok is not None:
+                    self.environment.on_payload(reply.ok.payload.to_bytes())
+        except zenoh.ZError as exc:
+            log.info("could not query the environment map: %s", exc)
+
     # ------------------------------------------------------------------ status
 
     def status(self) -> dict:
@@ -231,7 +264,13 @@ class PlannerService:
             "seq": stream["seq"],
             "last_error": stream["last_error"],
             "controller": controllers > 0,
-            "counters": {**self.worker.counters(), **self.intake.counters(), "published": stream["published"]},
+            "counters": {
+                **self.worker.counters(),
+                **self.intake.counters(),
+                **self.environment.counters(),
+                "published": stream["published"],
+            },
+            "environment": self.environment.snapshot(),
             "measured_state_age": None if age is None else round(age, 4),
         }
 

@@ -29,6 +29,11 @@ def service_token(prefix: str, session_id: str) -> str:
     return f"{prefix}/alive/{session_id}"
 
 
+def environment_token(prefix: str) -> str:
+    """The liveliness token an environment map's publisher declares: ``<prefix>/environment/alive``."""
+    return f"{prefix}/environment/alive"
+
+
 def controller_token(prefix: str) -> str:
     """The liveliness token a controller declares: ``<prefix>/controller/alive``."""
     return f"{prefix}/controller/alive"

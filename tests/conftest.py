@@ -24,5 +24,7 @@ def robots() -> dict:
 
 @pytest.fixture(scope="session")
 def reach_planners(robots) -> dict:
-    """One compiled :class:`planner.ReachPlanner` per shipped model, built once for the whole run."""
-    return {name: planner.ReachPlanner(robot) for name, robot in robots.items()}
+    """One compiled :class:`planner.ReachPlanner` per shipped model, built once for the whole run, with no
+    environment: these exercise the kinematics and the limits on random feasible shapes, some of which dip
+    below the base plane (tests/test_environment.py covers the mount and obstacles)."""
+    return {name: planner.ReachPlanner(robot, environment=planner.Environment.none()) for name, robot in robots.items()}

@@ -146,3 +146,57 @@ def backbone_oracle(model, config, points_per_section: int = 100):
             points.append(end + t * base_R[:, 2])
             radii += [sec.outer_radius] * (points_per_section - 1)
     return np.concatenate(points), np.array(radii)
+
+
+def _segment_distance(points, a, b, samples: int = 2001):
+    """Distance of points (P, 3) to the segment a-b by brute force over ``samples`` points along it."""
+    t = np.linspace(0.0, 1.0, samples)[:, None]
+    seg = np.asarray(a) + t * (np.asarray(b) - np.asarray(a))
+    out = np.empty(len(points))
+    for start in range(0, len(points), 256):
+        chunk = points[start : start + 256]
+        out[start : start + 256] = np.sqrt(((chunk[:, None, :] - seg[None]) ** 2).sum(-1)).min(1)
+    return out
+
+
+def _box_distance(points, center, half, rotation):
+    """Signed distance of points (P, 3) to a box: outside, the distance to the clamped point; inside, minus
+    the distance to the nearest face."""
+    q = (np.asarray(points) - np.asarray(center)) @ np.asarray(rotation)
+    h = np.asarray(half)
+    clamped = np.clip(q, -h, h)
+    outside = np.linalg.norm(q - clamped, axis=1)
+    inside = np.all(np.abs(q) < h, axis=1)
+    depth = np.min(h - np.abs(q), axis=1)
+    return np.where(inside, -depth, outside)
+
+
+def environment_clearance_oracle(model, environment, config, points_per_section: int = 400) -> float:
+    """Least clearance (m) of one shape from an environment, from :func:`backbone_oracle` points (the disc
+    construction), brute-force segment distances and finite-difference tangents for the mount."""
+    points, radii = backbone_oracle(model, config, points_per_section)
+    best = np.inf
+    for obstacle in environment.obstacles:
+        margin = environment.margin if obstacle.margin is None else obstacle.margin
+        if obstacle.kind == "sphere":
+            d = np.linalg.norm(points - np.asarray(obstacle.center), axis=1) - obstacle.radius
+        elif obstacle.kind == "capsule":
+            d = _segment_distance(points, obstacle.a, obstacle.b) - obstacle.radius
+        else:
+            rotation = np.eye(3) if obstacle.rotation is None else np.array(obstacle.rotation)
+            d = _box_distance(points, obstacle.center, obstacle.half_extents, rotation)
+        best = min(best, float(np.min(d - radii - margin)))
+    mount = environment.mount
+    if mount is not None:
+        n = np.asarray(mount.normal)
+        tangent = np.gradient(points, axis=0)
+        tangent /= np.linalg.norm(tangent, axis=1, keepdims=True) + 1e-300
+        height = (points - np.asarray(mount.point)) @ n
+        lowest = height - radii * np.sqrt(np.clip(1.0 - (tangent @ n) ** 2, 0.0, None))
+        if abs(float(np.asarray(mount.point) @ n)) < 1e-12:
+            # the base stands on the mount: the first trunk radius of arc stands on it too (it leaves along the
+            # normal; its lowest point is sin(kappa s) (1/kappa - r) >= 0 above it)
+            arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+            lowest = lowest[arc >= model.sections[0].outer_radius]
+        best = min(best, float(np.min(lowest)))
+    return best

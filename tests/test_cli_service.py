@@ -162,10 +162,12 @@ def test_ctrl_c_during_offline_planning_says_nothing_was_written(tmp_path):
     import numpy as np
 
     import planner
-    from oracles import sample_configs
+    from oracles import environment_clearance_oracle, sample_configs
 
     robot = planner.load_robot("air-octor")
-    tips = planner.tip_position(robot, sample_configs(robot, np.random.default_rng(60), 2000))
+    configs = sample_configs(robot, np.random.default_rng(60), 400)
+    above = [c for c in configs if environment_clearance_oracle(robot, planner.Environment(), c, 30) > 0.005]
+    tips = planner.tip_position(robot, np.array(above))  # reachable over the base plane: planning goes on
     goals = tmp_path / "many.toml"
     goals.write_text("".join(f"[[goals]]\nposition = {[float(v) for v in tip]}\n" for tip in tips))
     csv, png = tmp_path / "out.csv", tmp_path / "out.png"

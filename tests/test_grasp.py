@@ -19,7 +19,11 @@ TENDON = ["air-octor", "tendon-3s", "tendon-4c"]
 
 @pytest.fixture(scope="module")
 def planners():
-    return {name: GraspPlanner(planner.load_robot(name), jit=False) for name in ("octarm", *TENDON, "paper-section")}
+    # the references (known wrapping shapes) ignore the mount plane: plan without one; the environment tests add it
+    return {
+        name: GraspPlanner(planner.load_robot(name), jit=False, environment=planner.Environment.none())
+        for name in ("octarm", *TENDON, "paper-section")
+    }
 
 
 def _geometry(model, config, goal, per_section=400):

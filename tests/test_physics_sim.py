@@ -8,7 +8,7 @@ rest (every joint slower than 1e-3 rad/s or m/s) within 1.3 s of the last setpoi
 the last setpoint it still lags by up to 3.2 % (air-octor). The winch servo holds the cable lengths to the
 setpoints, so what is left is the shape's departure from constant curvature. With gravity on (9.81 m/s^2) the
 cables still hold their lengths but the backbone bends between its guides, where no cable length sees it:
-the tip sags 23-27 cm (air-octor), 3.1 cm (tendon-3s) and 0.4-0.7 cm (tendon-4c), roughly as
+the tip sags 23-48 cm (air-octor, depending on the shape), 3.1 cm (tendon-3s) and 0.4-0.7 cm (tendon-4c), roughly as
 ``rho g L^4 / EI`` (air-octor with a backbone sized for 200 N and 500 N: 7.2 and 2.8 cm). The reference tip is
 the planner's forward kinematics of the planned shape (for intrinsic sections, of its discretised
 equivalent), which shares nothing with MuJoCo.
@@ -43,7 +43,7 @@ TENDON_MODELS = [name for name in ALL_MODELS if planner.load_model(name).section
 GOALS = 3  # seeded random reachable goals per model
 REST_SPEED = 1e-3  # rad/s and m/s: at rest
 #: Upper bounds on the measured sag with gravity on, m (see the module docstring).
-SAG = {"air-octor": 0.30, "tendon-3s": 0.05, "tendon-4c": 0.01}
+SAG = {"air-octor": 0.60, "tendon-3s": 0.05, "tendon-4c": 0.01}
 
 
 @pytest.fixture(scope="module")
@@ -52,8 +52,9 @@ def motions(robots):
 
 
 def _plan(robot, motion, seed):
-    """A reach plan from rest to the tip of a random feasible shape (a reachable goal)."""
-    config = random_feasible_configs(robot, 1, np.random.default_rng(seed))[0]
+    """A reach plan from rest to the tip of a random feasible shape above the base plane (a reachable goal)."""
+    configs = random_feasible_configs(robot, 50, np.random.default_rng(seed))
+    config = next(c for c in configs if planner.environment_clearance(robot, planner.Environment(), c) >= 0)
     plan = motion.plan(None, [planner.TipGoal(planner.tip_position(robot, config))])
     assert plan.status == planner.ReachStatus.SOLVED, plan.message
     return plan.trajectory

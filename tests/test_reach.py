@@ -344,7 +344,7 @@ def test_bad_input_raises_and_the_planner_keeps_working(planners):
 
 def test_compiled_and_interpreted_solvers_agree(planners):
     model = planner.load_model("octarm")
-    vm = ReachPlanner(model, jit=False)
+    vm = ReachPlanner(model, jit=False, environment=planner.Environment.none())
     rng = np.random.default_rng(11)
     for config in sample_configs(model, rng, 3):
         goal = TipGoal(planner.tip_position(model, config))

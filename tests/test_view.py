@@ -525,3 +525,28 @@ def test_the_commands_write_recordings_and_refuse_bad_paths_first(tmp_path, caps
         assert words in capsys.readouterr().err
     assert main(["demo", "--plot", "", "--rerun", "demo.txt"]) == 2
     assert ".rrd file" in capsys.readouterr().err
+
+
+def test_recordings_draw_the_obstacles_and_the_mount(robot, plan, tmp_path):
+    q = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # 90 deg about z
+    env = planner.Environment(
+        [
+            planner.Sphere((0.1, 0.2, 0.3), 0.05, name="ball"),
+            planner.Capsule((0.3, 0.0, 0.1), (0.3, 0.0, 0.5), 0.02),
+            planner.Box((-0.3, 0.1, 0.2), (0.1, 0.05, 0.02), rotation=q),
+        ]
+    )
+    rec = read_rrd(view.record_trajectory(tmp_path / "env.rrd", robot, plan.trajectory, environment=env))
+    ball = rec["world/environment/obstacle_0"]["static"]
+    np.testing.assert_allclose(ball["Ellipsoids3D:centers"][0], [0.1, 0.2, 0.3])
+    np.testing.assert_allclose(ball["Ellipsoids3D:half_sizes"][0], [0.05] * 3)
+    assert ball["Ellipsoids3D:labels"] == ["sphere 'ball'"]
+    pole = rec["world/environment/obstacle_1"]["static"]
+    np.testing.assert_allclose(pole["Capsules3D:lengths"], [0.4])
+    np.testing.assert_allclose(pole["Capsules3D:translations"][0], [0.3, 0.0, 0.1])
+    box = rec["world/environment/obstacle_2"]["static"]
+    x, y, z, w = box["Boxes3D:quaternions"][0]
+    np.testing.assert_allclose(np.abs([x, y, z, w]), [0, 0, np.sqrt(0.5), np.sqrt(0.5)], atol=1e-7)  # about z
+    assert "world/environment/mount" in rec
+    none = read_rrd(view.record_trajectory(tmp_path / "none.rrd", robot, plan.trajectory))
+    assert not any(key.startswith("world/environment") for key in none)

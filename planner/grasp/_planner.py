@@ -8,6 +8,13 @@ import time
 
 import numpy as np
 
+from planner.environment import (
+    Environment,
+    check_base_clear,
+    environment_clearance,
+    least_clearances,
+    near_environment,
+)
 from planner.errors import InvalidInputError, check_int, check_number
 from planner.feasibility import limit_report
 from planner.grasp._geometry import axial_and_radial, clearance_of, self_clearance_of, wrap_angle_of
@@ -16,7 +23,8 @@ from planner.grasp._seeds import GraspSeeds
 from planner.grasp._types import NO_WRAP_ANGLE, GraspGoal, GraspResult, GraspStatus
 from planner.kinematics import configs_from_section_lengths, section_lengths_from_configs
 from planner.limits import kappa_max
-from planner.nlp import ShapeSolver, ipopt_options
+from planner.nlp import ShapeSolver, environment_slots, ipopt_options
+from planner.reach import check_environment, default_environment
 from planner.robot import as_robot
 from planner.tangle import tangle
 from planner.trajectory import MotionLimits, MotionState, TrajectoryError, Waypoints, plan_trajectory
@@ -74,8 +82,11 @@ class GraspPlanner:
         max_seeds: int = 6,
         table_size: int = 3000,
         jit: bool | None = False,
+        environment: Environment | None = None,
     ):
         self.robot = as_robot(robot)
+        self.environment = default_environment(self.robot) if environment is None else check_environment(environment)
+        check_base_clear(self.robot, self.environment)
         self.rate_hz = check_number(rate_hz, "rate_hz", low=0.0, high=1e6, unit="Hz")
         if limits is not None and not isinstance(limits, MotionLimits):
             raise InvalidInputError(f"limits: expected a MotionLimits, got {type(limits).__name__}")
@@ -85,16 +96,18 @@ class GraspPlanner:
         self._seeds = GraspSeeds(self.robot, check_int(table_size, "table_size", low=1))
         self._solvers: dict = {}
 
-    def _solver(self, wrapping: tuple[int, ...], max_wrap: float, self_clear: bool):
-        key = (wrapping, max_wrap, self_clear)
+    def _solver(self, wrapping: tuple[int, ...], max_wrap: float, self_clear: bool, slots):
+        key = (wrapping, max_wrap, self_clear, slots)
         if key not in self._solvers:
-            problem = grasp_problem(self.robot, wrapping, max_wrap, self_clear=self_clear)
+            problem = grasp_problem(self.robot, wrapping, max_wrap, self_clear=self_clear, slots=slots)
             self._solvers[key] = ShapeSolver(
                 problem, ipopt_options(tol=1e-7, max_iter=300), jit=self.jit, name=f"grasp_{len(self._solvers)}"
             )
         return self._solvers[key]
 
-    def solve(self, goal: GraspGoal, start: MotionState | None = None) -> GraspResult:
+    def solve(
+        self, goal: GraspGoal, start: MotionState | None = None, *, environment: Environment | None = None
+    ) -> GraspResult:
         """Wrap the robot around ``goal``'s cylinder, and plan the approach from ``start``.
 
         Parameters
@@ -102,6 +115,8 @@ class GraspPlanner:
         goal : GraspGoal
         start : MotionState, optional
             Where the approach starts; default at rest in the straight mid-length pose.
+        environment : Environment, optional
+            Keep the wrap and its approach clear of this instead of the planner's environment (this call only).
 
         Returns
         -------
@@ -114,6 +129,10 @@ class GraspPlanner:
         start = MotionState.at_rest(robot.straight_lengths) if start is None else start
         if not isinstance(start, MotionState):
             raise InvalidInputError(f"start: expected a planner.MotionState, got {type(start).__name__}")
+        env = self.environment if environment is None else check_environment(environment)
+        env = near_environment(robot, env)
+        check_base_clear(robot, env)
+        self._env = (env, environment_slots(env))
         candidates = goal.wrapping_candidates(robot.n_sections)
         start_config = configs_from_section_lengths(robot, start.section_lengths)
         reason = self._impossible(goal, candidates[0])
@@ -207,12 +226,17 @@ class GraspPlanner:
         """Solve from ``seed``; while the answer dips into the object between the NLP's sample points, raise
         the pad by the depth and solve again from it; if it passes through itself, solve again from it with the
         self-clearance rows. (wrap angle, clearance, config) or None."""
-        solver = self._solver(wrapping, goal.max_wrap, False)
+        env, slots = self._env
+        solver = self._solver(wrapping, goal.max_wrap, False, None)
         z = solver.problem.variables.to_z(seed)
-        pad, self_clear = 0.0, False
-        for _ in range(PAD_ROUNDS + 1):
-            solver = self._solver(wrapping, goal.max_wrap, self_clear)
-            outcome = solver.solve(z, grasp_parameters(goal, start.section_lengths, pad))
+        # the environment's rows join only once an answer collides: they change IPOPT's path, and most wraps
+        # found without them keep clear anyway
+        pad, env_pad, self_clear, with_env = 0.0, 0.0, False, False
+        for _ in range(PAD_ROUNDS + 2):
+            solver = self._solver(wrapping, goal.max_wrap, self_clear, slots if with_env else None)
+            environment = (env, slots) if with_env else None
+            params = grasp_parameters(goal, start.section_lengths, pad, environment, env_pad)
+            outcome = solver.solve(z, params)
             config = solver.problem.variables.to_config(outcome.z)
             if not self._inside_limits(config):
                 log.debug("grasp seed: %s after %d iterations, outside the limits", outcome.status, outcome.iterations)
@@ -229,8 +253,13 @@ class GraspPlanner:
                 itself,
             )
             z = outcome.z
+            outside = float(environment_clearance(self.robot, env, config)) if slots is not None else math.inf
             if clearance < -1e-6:
                 pad -= clearance - PAD_STEP
+            elif outside < 0.0:
+                if with_env:
+                    env_pad -= outside - PAD_STEP
+                with_env = True
             elif itself < -1e-6:
                 if self_clear:
                     return None
@@ -256,6 +285,8 @@ class GraspPlanner:
             return None
         clearance = clearance_of(self.robot, config, goal)
         if clearance < -1e-6 or self_clearance_of(self.robot, config) < -1e-6:
+            return None
+        if environment_clearance(self.robot, self._env[0], config) < 0.0:
             return None
         return wrap_angle_of(self.robot, config, goal), clearance, config
 
@@ -295,10 +326,14 @@ class GraspPlanner:
                 why = f"no trajectory: {exc}"
                 continue
             gap = float(np.min(clearance_of(robot, traj.config, goal, APPROACH_POINTS)))
-            if gap >= -1e-6:
+            outside = float(np.min(least_clearances(robot, self._env[0], traj.config)))
+            if gap >= -1e-6 and outside >= 0.0:
                 return traj, ""
-            deepest = max(deepest, gap)
-            why = f"every approach tried passes into the object (the least by {-deepest * 1e3:.1f} mm)"
+            if gap < -1e-6:
+                deepest = max(deepest, gap)
+                why = f"every approach tried passes into the object (the least by {-deepest * 1e3:.1f} mm)"
+            elif not why:
+                why = f"the approach passes {-outside * 1e3:.1f} mm into the environment"
         log.warning("grasp: %s", why)
         return None, why
 
@@ -312,6 +347,7 @@ class GraspPlanner:
             cable_lengths=_readonly(tangle(robot, lengths)),
             wrap_angle=float(wrap),
             clearance=clearance_of(robot, config, goal),
+            environment_clearance=float(environment_clearance(robot, self._env[0], config)),
             approach=approach,
             solve_time=time.perf_counter() - t0,
             reason=reason,
@@ -319,6 +355,8 @@ class GraspPlanner:
         )
 
 
-def plan_grasp(robot, goal: GraspGoal, start: MotionState | None = None, **options) -> GraspResult:
-    """One-shot convenience: ``GraspPlanner(robot, **options).solve(goal, start)``."""
-    return GraspPlanner(robot, **options).solve(goal, start)
+def plan_grasp(
+    robot, goal: GraspGoal, start: MotionState | None = None, *, environment: Environment | None = None, **options
+) -> GraspResult:
+    """One-shot convenience: ``GraspPlanner(robot, environment=environment, **options).solve(goal, start)``."""
+    return GraspPlanner(robot, environment=environment, **options).solve(goal, start)

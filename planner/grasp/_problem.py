@@ -33,6 +33,9 @@ from planner.nlp import (
     Constraints,
     ShapeProblem,
     backbone_points,
+    environment_parameter_count,
+    environment_parameters,
+    environment_rows,
     least_motion_cost,
     limits,
     self_clearance_rows,
@@ -56,14 +59,18 @@ def grasp_problem(
     max_wrap: float,
     *,
     self_clear: bool,
+    slots: tuple[int, int] | None = None,
     margin: float = 1e-9,
     regularization: float = 1e-6,
 ) -> ShapeProblem:
     """The grasp NLP of ``robot`` with the given wrapping sections (see the module docstring); the trunk kept
-    clear of itself only with ``self_clear`` (hundreds of pair rows: the planner adds them when needed)."""
+    clear of itself only with ``self_clear`` (hundreds of pair rows: the planner adds them when needed), and
+    of ``slots = (capsules, boxes)`` obstacles and the mount (:func:`planner.nlp.environment_rows`, whose
+    parameters follow the grasp's)."""
     v = shape_variables(robot)
     n, N = robot.n_sections, robot.n_cables
-    p = ca.SX.sym("p", 9 + n * N)
+    base = 9 + n * N
+    p = ca.SX.sym("p", base + (0 if slots is None else environment_parameter_count(*slots)))
     center, axis, radius, clearance, pad, start = p[0:3], p[3:6], p[6], p[7], p[8], p[9:]
     counts = [WRAP_POINTS if j in wrapping else OTHER_POINTS for j in range(n)]
     samples = trunk_samples(v, counts, CONNECTOR_SPACING)
@@ -89,6 +96,8 @@ def grasp_problem(
     rows.append(("wrap at most max_wrap", total / max_wrap, -np.inf, 1.0))
     if self_clear:
         rows += self_clearance_rows(samples)
+    if slots is not None:
+        rows += environment_rows(v, p[base:], *slots)
     swept = 0
     weights, radial = [], []
     for q, trunk, _, _ in samples:
@@ -108,9 +117,12 @@ def grasp_problem(
     return ShapeProblem(v, p, objective, limits(v, margin) + Constraints.rows(rows))
 
 
-def grasp_parameters(goal: GraspGoal, start_lengths: np.ndarray, pad: float = 0.0, reward: float = 1.0) -> np.ndarray:
-    """The parameter vector of :func:`grasp_problem` (``reward`` 0: fit the wrap circle only)."""
-    return np.concatenate(
+def grasp_parameters(
+    goal: GraspGoal, start_lengths: np.ndarray, pad: float = 0.0, environment=None, env_pad: float = 0.0
+) -> np.ndarray:
+    """The parameter vector of :func:`grasp_problem`; with ``environment = (Environment, slots)`` its block
+    follows (its samples ``env_pad`` m farther from the obstacles)."""
+    params = np.concatenate(
         [
             goal.center,
             goal.axis,
@@ -118,3 +130,6 @@ def grasp_parameters(goal: GraspGoal, start_lengths: np.ndarray, pad: float = 0.
             np.asarray(start_lengths, dtype=float).ravel(),
         ]
     )
+    if environment is not None:
+        params = np.concatenate([params, environment_parameters(environment[0], *environment[1], pad=env_pad)])
+    return params

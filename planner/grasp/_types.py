@@ -139,6 +139,9 @@ class GraspResult:
         trunk radius plus :data:`CONTACT_BAND` of the surface, and within the height).
     clearance : float
         Smallest distance (m) between the trunk's surface and the object's (negative: they overlap).
+    environment_clearance : float
+        Least clearance (m) of the shape from the environment (obstacle margins included; ``inf`` with
+        nothing to keep clear of); the approach keeps clear too.
     approach : Trajectory or None
         From the start to a pre-grasp pose (the wrapping sections straight), then into the wrap; ``None``
         when infeasible.
@@ -156,6 +159,7 @@ class GraspResult:
     cable_lengths: np.ndarray
     wrap_angle: float
     clearance: float
+    environment_clearance: float
     approach: Trajectory | None
     solve_time: float
     reason: str

@@ -16,6 +16,13 @@ the pose expressions and costs (:func:`tip_pose`, :func:`tip_error_cost`,
 The reach planner (:mod:`planner.reach`) is assembled this way.
 """
 
+from planner.nlp._environment import (
+    environment_counts,
+    environment_parameters,
+    environment_rows,
+    environment_slots,
+)
+from planner.nlp._environment import parameter_count as environment_parameter_count
 from planner.nlp._points import (
     SELF_ARC,
     backbone_points,
@@ -58,6 +65,11 @@ __all__ = [
     "backbone_points",
     "bend_limit",
     "canonical_config",
+    "environment_counts",
+    "environment_parameter_count",
+    "environment_parameters",
+    "environment_rows",
+    "environment_slots",
     "find_compiler",
     "ipopt_options",
     "least_motion_cost",

@@ -37,7 +37,7 @@ Polishing
     to ~1e-6 m.
 """
 
-from planner.reach._planner import ReachPlanner, plan_reach
+from planner.reach._planner import ReachPlanner, check_environment, default_environment, plan_reach
 from planner.reach._types import FARTHEST_GOAL, ReachOptions, ReachResult, ReachStatus, TipGoal, check_goal_range
 from planner.reach._verify import Candidate
 
@@ -49,6 +49,8 @@ __all__ = [
     "ReachResult",
     "ReachStatus",
     "TipGoal",
+    "check_environment",
     "check_goal_range",
+    "default_environment",
     "plan_reach",
 ]

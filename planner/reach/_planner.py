@@ -9,11 +9,25 @@ import time
 
 import numpy as np
 
-from planner.errors import InvalidInputError, check_shape
+from planner.environment import (
+    Environment,
+    check_base_clear,
+    environment_clearance,
+    environment_violations,
+    near_environment,
+)
+from planner.errors import InvalidInputError, check_number, check_shape
 from planner.feasibility import config_violations, limit_report
 from planner.kinematics import check_config, configs_from_section_lengths, section_lengths_from_configs
-from planner.nlp import POLISH_OPTIONS, ShapeSolver, canonical_config, ipopt_options
-from planner.reach._problem import reach_parameters, reach_problem
+from planner.nlp import (
+    POLISH_OPTIONS,
+    ShapeSolver,
+    canonical_config,
+    environment_parameters,
+    environment_slots,
+    ipopt_options,
+)
+from planner.reach._problem import clear_shape_problem, reach_parameters, reach_problem
 from planner.reach._seeds import Seeds, SeedTable
 from planner.reach._types import ReachOptions, ReachResult, ReachStatus, TipGoal, check_goal_range
 from planner.reach._verify import Candidate
@@ -22,6 +36,25 @@ from planner.tangle import tangle
 from planner.workspace import ReachabilityMap
 
 log = logging.getLogger("planner.reach")
+
+#: Re-solves with the NLP's pad raised when the dense numpy check finds the trunk between samples too close.
+PAD_ROUNDS = 3
+
+
+def default_environment(robot) -> Environment:
+    """The environment a planner of ``robot`` uses unless told otherwise: its model's, else the base plane."""
+    model_env = robot.model.environment
+    return Environment() if model_env is None else model_env
+
+
+def check_environment(environment) -> Environment:
+    """``environment`` if it is a :class:`planner.Environment`; refuse anything else."""
+    if not isinstance(environment, Environment):
+        raise InvalidInputError(
+            f"environment: expected a planner.Environment (Environment.none() for nothing), "
+            f"got {type(environment).__name__}"
+        )
+    return environment
 
 
 def _readonly(a) -> np.ndarray:
@@ -36,6 +69,10 @@ class ReachPlanner:
     Parameters
     ----------
     robot : Robot or RobotModel
+    environment : Environment, optional
+        What the trunk keeps clear of (default: the model's ``[environment]``, else the base plane as
+        mount and no obstacles; :meth:`planner.Environment.none` for nothing). :meth:`solve` may
+        replace it per call.
     **options
         Fields of :class:`ReachOptions`.
 
@@ -53,7 +90,7 @@ class ReachPlanner:
     threads; it stays usable after any exception.
     """
 
-    def __init__(self, robot, **options):
+    def __init__(self, robot, environment: Environment | None = None, **options):
         robot = as_robot(robot)
         try:
             self.options = ReachOptions(**options)
@@ -62,15 +99,15 @@ class ReachPlanner:
             raise InvalidInputError(f"options: {exc}; known options: {known}") from None
         t0 = time.perf_counter()
         self.robot = robot
+        self.environment = default_environment(robot) if environment is None else check_environment(environment)
+        check_base_clear(robot, self.environment)
+        # the solvers by obstacle slots: None (no environment rows, compiled) now, and the default
+        # environment's (not compiled: its rows make compilation take minutes) now too; others on first need
+        self._solvers: dict = {}
         problem = reach_problem(robot, self.options)
         self._v = problem.variables
-        self._solver = ShapeSolver(
-            problem,
-            ipopt_options(self.options.tol, self.options.max_iter, dict(self.options.ipopt_options)),
-            polish=POLISH_OPTIONS,
-            jit=self.options.jit,
-            name=f"reach_{robot.name.replace('-', '_').replace('.', '_')}",
-        )
+        self._solvers[None] = self._build_solver(problem, self.options.jit, None)
+        self.solver_for(near_environment(robot, self.environment))
         self._table = SeedTable.sample(self._v, self.options.table_size)
         self._straight_lengths = robot.straight_lengths
         self._straight_cables = robot.straight_cables
@@ -80,7 +117,7 @@ class ReachPlanner:
             robot.name,
             3 * robot.n_sections,
             len(problem.constraints),
-            ", compiled" if self._solver.compiled else "",
+            ", compiled" if self._solvers[None].compiled else "",
             time.perf_counter() - t0,
         )
 
@@ -89,7 +126,7 @@ class ReachPlanner:
         """The NLP's :class:`planner.nlp.ShapeVariables` (scaling, bounds, coordinates)."""
         return self._v
 
-    def solve(self, goal, start=None, *, start_lengths=None) -> ReachResult:
+    def solve(self, goal, start=None, *, start_lengths=None, environment: Environment | None = None) -> ReachResult:
         """Find a configuration whose tip reaches ``goal``.
 
         Parameters
@@ -102,11 +139,16 @@ class ReachPlanner:
         start_lengths : array_like, shape (n_sections, N), optional
             The start given instead as untangled per-section lengths (m), for
             example :func:`planner.untangle` of the measured cable lengths.
+        environment : Environment, optional
+            Keep clear of this instead of the planner's environment (for this call only).
 
         Returns
         -------
         result : ReachResult
-            Whatever the status, its configuration keeps every limit.
+            Whatever the status, its configuration keeps every limit; unless the
+            status is ``"failed"`` it keeps clear of the environment (checked with
+            numpy every 2 mm along the trunk), and a goal that cannot be reached
+            clear of it is ``"unreachable"`` with the closest clear shape.
 
         Raises
         ------
@@ -120,31 +162,34 @@ class ReachPlanner:
             raise InvalidInputError(f"goal: expected a planner.TipGoal, got {type(goal).__name__}")
         robot, v = self.robot, self._v
         check_goal_range(goal, robot.reach)
+        env = self.environment if environment is None else check_environment(environment)
+        env = near_environment(robot, env)
+        check_base_clear(robot, env)
         start_config, start_lengths_arr, start_cables = self._check_start(start, start_lengths)
-        params = reach_parameters(goal, start_lengths_arr)
-        start_z = v.to_z(start_config)
+        call = _Call(self, env, goal, reach_parameters(goal, start_lengths_arr), v.to_z(start_config))
         start_candidate = Candidate.checked(robot, start_config, start_lengths_arr, start_cables, goal, False)
+        call.start = start_candidate = call.with_clearance(start_candidate)
         if self._reach_map is not None:
             verdict = self._reach_map.check(goal.position, tolerance=goal.position_tolerance)
             if verdict.outside:
-                return self._out_of_reach(goal, verdict, params, start_z, start_candidate, t_begin)
+                return self._out_of_reach(call, verdict, t_begin)
         best = start_candidate
         iterations = attempts = 0
         converged_any = polished = False
-        seeds = Seeds(v, self._table, goal, start_z, self.options.max_seeds, self.options.seed_spread)
-        while not best.reached and (z0 := seeds.next()) is not None:
-            outcome = self._solver.solve(z0, params)
+        seeds = Seeds(v, self._table, goal, call.start_z, self.options.max_seeds, self.options.seed_spread)
+        while not best.done and (z0 := seeds.next()) is not None:
+            outcome = call.solve(z0)
             seeds.visit(outcome.z)
-            attempts += 1
+            attempts += 1 + call.extra_solves
             iterations += outcome.iterations
-            candidate = self._candidate(outcome.z, start_z, start_candidate, goal, outcome.converged)
+            candidate = call.candidate(outcome)
             self._log_attempt(attempts, outcome, candidate)
             if outcome.converged and not polished and candidate.worth_polishing(goal):
                 polished = True
-                polish = self._solver.solve(outcome.z, params, warm=outcome.multipliers)
-                attempts += 1
+                polish = call.solve(outcome.z, warm=outcome.multipliers)
+                attempts += 1 + call.extra_solves
                 iterations += polish.iterations
-                refined = self._candidate(polish.z, start_z, start_candidate, goal, polish.converged)
+                refined = call.candidate(polish)
                 self._log_attempt(attempts, polish, refined)
                 if refined.better_than(candidate):
                     candidate = dataclasses.replace(refined, converged=True)
@@ -155,23 +200,105 @@ class ReachPlanner:
             if budget is not None and time.perf_counter() - t_begin > budget:
                 log.debug("time budget spent after %d attempts", attempts)
                 break
-        if best.reached:
+        if not best.clear:
+            status = ReachStatus.FAILED
+        elif best.reached:
             status = ReachStatus.SOLVED
         elif converged_any:
             status = ReachStatus.UNREACHABLE
         else:
             status = ReachStatus.FAILED
-        return self._result(best, status, time.perf_counter() - t_begin, iterations, attempts)
+        return self._result(best, status, time.perf_counter() - t_begin, iterations, attempts, env)
 
     # -- internals ----------------------------------------------------------
 
-    def _out_of_reach(self, goal, verdict, params, start_z, start_candidate, t_begin) -> ReachResult:
+    def _build_solver(self, problem, jit, slots) -> ShapeSolver:
+        suffix = "" if slots is None else f"_env_{slots[0]}_{slots[1]}"
+        return ShapeSolver(
+            problem,
+            ipopt_options(self.options.tol, self.options.max_iter, dict(self.options.ipopt_options)),
+            polish=POLISH_OPTIONS,
+            jit=jit,
+            name=f"reach_{self.robot.name.replace('-', '_').replace('.', '_')}{suffix}",
+        )
+
+    def solver_for(self, environment: Environment) -> tuple[ShapeSolver | None, tuple[int, int] | None]:
+        """The solver whose obstacle slots fit ``environment`` (built on first need, without C compilation);
+        ``(None, None)`` for an environment with nothing to keep clear of."""
+        slots = environment_slots(environment)
+        if slots is None:
+            return None, None
+        if slots not in self._solvers:
+            t0 = time.perf_counter()
+            self._solvers[slots] = self._build_solver(reach_problem(self.robot, self.options, slots), False, slots)
+            log.info("built the reach solver for %s obstacle slots in %.2f s", slots, time.perf_counter() - t0)
+        return self._solvers[slots], slots
+
+    def nearest_clear_shape(
+        self, section_lengths, environment: Environment | None = None, *, extra: float = 0.0
+    ) -> np.ndarray | None:
+        """The shape nearest ``section_lengths`` (n_sections, N) (m; least squared change of every length over
+        its range) that keeps every limit and clear of ``environment`` (default: the planner's), aiming
+        ``extra`` (m, >= 0) beyond every margin (room for the motion to and from it).
+
+        Returns
+        -------
+        config : ndarray, shape (n_sections, 3), or None
+            Checked with numpy (limits and the dense environment check); ``None`` when no solve found one.
+        """
+        robot = self.robot
+        env = near_environment(robot, self.environment if environment is None else check_environment(environment))
+        check_base_clear(robot, env)
+        lengths = check_shape(section_lengths, "section_lengths", (robot.n_sections, robot.n_cables))
+        extra = check_number(extra, "extra", low=0.0, strict=False, unit="m")
+        slots = environment_slots(env)
+        if slots is None:
+            return configs_from_section_lengths(robot, lengths)
+        if ("clear", slots) not in self._solvers:
+            problem = clear_shape_problem(robot, self.options, slots)
+            self._solvers["clear", slots] = self._build_solver(problem, False, slots)
+        solver = self._solvers["clear", slots]
+        target = canonical_config(configs_from_section_lengths(robot, lengths))
+        best, best_cost = None, math.inf
+        for start in _nudged(target):
+            config = self._clear_from(solver, env, slots, lengths, self._v.to_z(start), extra)
+            if config is None:
+                continue
+            ranges = np.array([[sec.length_max - sec.length_min] for sec in robot.sections])
+            change = (section_lengths_from_configs(robot, config) - lengths) / ranges
+            cost = float(np.sum(change**2))
+            if cost < best_cost:
+                best, best_cost = config, cost
+            if best is not None and start is target:
+                break  # found from the target itself
+        return best
+
+    def _clear_from(self, solver, env, slots, lengths, z0, extra) -> np.ndarray | None:
+        """One nearest-clear-shape solve from ``z0`` (and with the pad raised where samples miss a dip)."""
+        robot, pad = self.robot, 0.0
+        for _ in range(1 + PAD_ROUNDS):
+            block = environment_parameters(env, *slots, pad=extra + pad, mount_pad=pad)
+            params = np.concatenate([lengths.ravel(), block])
+            outcome = solver.solve(z0, params)
+            config = self._v.to_config(outcome.z)
+            if config_violations(robot, config):
+                return None
+            clearance = float(environment_clearance(robot, env, config))
+            if clearance >= 0.0:
+                return config
+            pad += -clearance + 2e-4
+            z0 = outcome.z
+        return None
+
+    def _out_of_reach(self, call, verdict, t_begin) -> ReachResult:
         """A goal proved out of reach: the closest shape from one solve started at the map's nearest sample."""
-        outcome = self._solver.solve(self._v.to_z(verdict.nearest_config), params)
-        candidate = self._candidate(outcome.z, start_z, start_candidate, goal, outcome.converged)
+        outcome = call.solve(self._v.to_z(verdict.nearest_config))
+        candidate = call.candidate(outcome)
         self._log_attempt(1, outcome, candidate)
-        best = candidate if candidate.better_than(start_candidate) else start_candidate
-        result = self._result(best, ReachStatus.UNREACHABLE, time.perf_counter() - t_begin, outcome.iterations, 1)
+        best = candidate if candidate.better_than(call.start) else call.start
+        status = ReachStatus.UNREACHABLE if best.clear else ReachStatus.FAILED
+        elapsed = time.perf_counter() - t_begin
+        result = self._result(best, status, elapsed, outcome.iterations, 1 + call.extra_solves, call.environment)
         bound = verdict.lower_bound
         proof = f"; proved: every feasible tip is at least {bound * 1e3:.1f} mm from the goal"
         return dataclasses.replace(result, message=result.message + proof)
@@ -209,16 +336,6 @@ class ReachPlanner:
             candidate.position_error,
         )
 
-    def _candidate(self, z, start_z, start_candidate, goal, converged) -> Candidate:
-        """Check a solver answer; repair it if it breaks a limit (at worst: the start)."""
-        candidate = Candidate.evaluate(self.robot, self._v.to_config(z), goal, converged)
-        if candidate is not None:
-            return candidate
-        repaired = self._repair(z, start_z)
-        if repaired is not None:
-            candidate = Candidate.evaluate(self.robot, repaired, goal, converged)
-        return candidate if candidate is not None else start_candidate
-
     def _repair(self, z, start_z) -> np.ndarray | None:
         """Feasible point on the segment from the (feasible) start to ``z``, as close to ``z`` as bisection finds.
 
@@ -241,7 +358,7 @@ class ReachPlanner:
                 hi = mid
         return best
 
-    def _result(self, best: Candidate, status, elapsed, iterations, attempts) -> ReachResult:
+    def _result(self, best: Candidate, status, elapsed, iterations, attempts, environment) -> ReachResult:
         if status == ReachStatus.SOLVED and attempts == 0:
             message = "the start already reaches the goal"
         elif status == ReachStatus.SOLVED:
@@ -249,9 +366,17 @@ class ReachPlanner:
         elif status == ReachStatus.UNREACHABLE:
             err = best.position_error
             distance = f"{err * 1e3:.3f} mm" if err < 1 else f"{err:.4g} m"
-            message = f"goal out of reach within the limits: the closest feasible tip is {distance} from the goal"
+            where = (
+                "within the limits"
+                if environment.mount is None and not environment.obstacles
+                else ("within the limits and clear of the environment")
+            )
+            message = f"goal out of reach {where}: the closest feasible tip is {distance} from the goal"
             if best.direction_error is not None:
                 message += f", {math.degrees(best.direction_error):.3f} deg off the direction"
+        elif not best.clear:
+            problems = "; ".join(environment_violations(self.robot, environment, best.config))
+            message = f"no shape clear of the environment found in {attempts} solve(s); the start collides: {problems}"
         else:
             message = f"no solve converged in {attempts} seed(s); returning the best feasible configuration found"
         return ReachResult(
@@ -267,7 +392,88 @@ class ReachPlanner:
             iterations=iterations,
             attempts=attempts,
             message=message,
+            clearance=best.clearance,
         )
+
+
+def _nudged(config: np.ndarray) -> list[np.ndarray]:
+    """``config`` and three copies with every section bent a little (0.1 rad over its length) towards 0, 120
+    and 240 degrees: starts off the symmetric points where an obstacle's rows have no useful gradient."""
+    out = [config]
+    for phi in (0.0, 2.0 * math.pi / 3.0, 4.0 * math.pi / 3.0):
+        nudged = config.copy()
+        kx = config[:, 1] * np.cos(config[:, 2]) + 0.1 / config[:, 0] * math.cos(phi)
+        ky = config[:, 1] * np.sin(config[:, 2]) + 0.1 / config[:, 0] * math.sin(phi)
+        nudged[:, 1], nudged[:, 2] = np.hypot(kx, ky), np.arctan2(ky, kx)
+        out.append(nudged)
+    return out
+
+
+class _Call:
+    """One :meth:`ReachPlanner.solve`: its solver, parameters and environment, and how answers are checked."""
+
+    def __init__(self, planner: ReachPlanner, environment: Environment, goal, params, start_z):
+        self.planner, self.environment, self.goal, self.start_z = planner, environment, goal, start_z
+        self.env_solver, self.slots = planner.solver_for(environment)
+        self.params = params
+        self.start = None
+        self.extra_solves = 0
+        if self.slots is not None:
+            self.env_params = np.concatenate([params, environment_parameters(environment, *self.slots)])
+
+    def solve(self, z0, warm=None):
+        """A solve of the reach NLP without environment rows (compiled, fast)."""
+        return self.planner._solvers[None].solve(z0, self.params, warm=warm)
+
+    def solve_clear(self, z0, pad: float = 0.0):
+        """A solve of the NLP that keeps the trunk clear of the environment, its samples ``pad`` (m) farther."""
+        params = self.env_params.copy()
+        params[-2:] = pad  # the mount's pad and the obstacles'
+        return self.env_solver.solve(z0, params)
+
+    def with_clearance(self, candidate: Candidate) -> Candidate:
+        if self.slots is None:
+            return candidate
+        clearance = float(environment_clearance(self.planner.robot, self.environment, candidate.config))
+        return dataclasses.replace(candidate, clearance=clearance)
+
+    def evaluate(self, z, converged) -> Candidate | None:
+        """Check a solver answer against every limit (repaired toward the start if it breaks one) and the
+        environment; ``None`` when neither it nor its repair keeps the limits."""
+        planner = self.planner
+        candidate = Candidate.evaluate(planner.robot, planner.variables.to_config(z), self.goal, converged)
+        if candidate is None:
+            repaired = planner._repair(z, self.start_z)
+            if repaired is not None:
+                candidate = Candidate.evaluate(planner.robot, repaired, self.goal, converged)
+        return None if candidate is None else self.with_clearance(candidate)
+
+    def candidate(self, outcome) -> Candidate:
+        """The checked answer of ``outcome``. One that collides is solved again from there with the
+        environment's rows, and again with the pad raised where the trunk still dips into an obstacle between
+        the NLP's samples (at worst: the start)."""
+        self.extra_solves = 0
+        candidate = self.evaluate(outcome.z, outcome.converged)
+        if candidate is None or candidate.clear or self.slots is None:
+            return self.start if candidate is None else candidate
+        z, pad = outcome.z, 0.0
+        for round_ in range(1 + PAD_ROUNDS):
+            if round_:
+                pad += -candidate.clearance + 2e-4
+                log.debug(
+                    "trunk %.2f mm inside an obstacle between samples; pad %.2f mm",
+                    -candidate.clearance * 1e3,
+                    pad * 1e3,
+                )
+            again = self.solve_clear(z, pad)
+            self.extra_solves += 1
+            found = self.evaluate(again.z, again.converged)
+            if found is None:
+                break
+            candidate, z = found, again.z
+            if candidate.clear:
+                return candidate
+        return self.start
 
 
 def plan_reach(robot, goal: TipGoal, start=None, *, start_lengths=None, **options) -> ReachResult:

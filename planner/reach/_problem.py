@@ -14,20 +14,49 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from planner.nlp import ShapeProblem, least_motion_cost, limits, shape_variables, tip_error_cost
+from planner.nlp import (
+    Constraints,
+    ShapeProblem,
+    environment_parameter_count,
+    environment_rows,
+    least_motion_cost,
+    limits,
+    shape_variables,
+    tip_error_cost,
+)
 from planner.reach._types import ReachOptions, TipGoal
 from planner.robot import Robot
 
 
-def reach_problem(robot: Robot, options: ReachOptions) -> ShapeProblem:
-    """The reach NLP of ``robot`` (goal and start are parameters, see :func:`reach_parameters`)."""
+def reach_problem(robot: Robot, options: ReachOptions, slots: tuple[int, int] | None = None) -> ShapeProblem:
+    """The reach NLP of ``robot`` (goal and start are parameters, see :func:`reach_parameters`).
+
+    With ``slots = (capsules, boxes)`` it also keeps the trunk clear of that many obstacles and the mount
+    (:func:`planner.nlp.environment_rows`), whose parameters follow the reach parameters.
+    """
     v = shape_variables(robot)
-    p = ca.SX.sym("p", 7 + robot.n_sections * robot.n_cables)
-    goal_position, goal_direction, weight, start_lengths = p[0:3], p[3:6], p[6], p[7:]
+    base = 7 + robot.n_sections * robot.n_cables
+    extra = 0 if slots is None else environment_parameter_count(*slots)
+    p = ca.SX.sym("p", base + extra)
+    goal_position, goal_direction, weight, start_lengths = p[0:3], p[3:6], p[6], p[7:base]
     objective = tip_error_cost(v, goal_position, goal_direction, weight) + options.regularization * least_motion_cost(
         v, start_lengths
     )
-    return ShapeProblem(v, p, objective, limits(v, options.margin))
+    constraints = limits(v, options.margin)
+    if slots is not None:
+        constraints = constraints + Constraints.rows(environment_rows(v, p[base:], *slots))
+    return ShapeProblem(v, p, objective, constraints)
+
+
+def clear_shape_problem(robot: Robot, options: ReachOptions, slots: tuple[int, int]) -> ShapeProblem:
+    """The shape nearest given section lengths (least mean squared change, each scaled by its range) that keeps
+    every limit and clear of ``slots`` obstacles and the mount. Parameters: the target lengths (n N), then the
+    environment block (:func:`planner.nlp.environment_parameters`)."""
+    v = shape_variables(robot)
+    base = robot.n_sections * robot.n_cables
+    p = ca.SX.sym("p", base + environment_parameter_count(*slots))
+    constraints = limits(v, options.margin) + Constraints.rows(environment_rows(v, p[base:], *slots))
+    return ShapeProblem(v, p, least_motion_cost(v, p[:base]), constraints)
 
 
 def reach_parameters(goal: TipGoal, start_lengths: np.ndarray) -> np.ndarray:

@@ -211,6 +211,9 @@ class ReachResult:
         reaches the goal.
     message : str
         Human-readable summary.
+    clearance : float
+        Least clearance (m) of the shape from the environment it was planned in (its obstacles' margins
+        included; ``inf`` without obstacles or mount). Never negative unless the status is ``"failed"``.
     """
 
     status: ReachStatus
@@ -225,6 +228,7 @@ class ReachResult:
     iterations: int
     attempts: int
     message: str
+    clearance: float = math.inf
 
     @property
     def success(self) -> bool:

@@ -49,6 +49,17 @@ class Candidate:
     cost: float
     reached: bool
     converged: bool
+    clearance: float = float("inf")
+
+    @property
+    def clear(self) -> bool:
+        """Clear of the environment it was checked against (``clearance`` >= 0)."""
+        return self.clearance >= 0.0
+
+    @property
+    def done(self) -> bool:
+        """Reaches the goal and keeps clear: nothing better is needed."""
+        return self.reached and self.clear
 
     @classmethod
     def evaluate(cls, robot: Robot, config, goal: TipGoal, converged: bool) -> Candidate | None:
@@ -93,7 +104,8 @@ class Candidate:
         return near and coarse
 
     def better_than(self, other: Candidate | None) -> bool:
-        """Reaching the goal beats not reaching it; then lower cost; then convergence."""
+        """Clear beats colliding; then reaching the goal beats not reaching it; then lower cost; then convergence."""
         if other is None:
             return True
-        return (not self.reached, self.cost, not self.converged) < (not other.reached, other.cost, not other.converged)
+        mine = (not self.clear, not self.reached, self.cost, not self.converged)
+        return mine < (not other.clear, not other.reached, other.cost, not other.converged)

@@ -38,12 +38,15 @@ class TrajectoryStatus(enum.StrEnum):
     SAFETY : "safety"
         The final independent check (:func:`planner.safety.limit_violations`,
         finiteness) failed.
+    COLLISION : "collision"
+        Every route found passes through the environment (:meth:`planner.MotionPlanner.plan`).
     """
 
     RUCKIG = "ruckig"
     LIMITS = "limits"
     RATES = "rates"
     SAFETY = "safety"
+    COLLISION = "collision"
 
 
 class TrajectoryError(RuntimeError):

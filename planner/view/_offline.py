@@ -18,6 +18,7 @@ from planner.view._recording import (
     check_path,
     check_rate,
     close_recording,
+    log_environment,
     log_goals,
     log_limits,
     log_series,
@@ -48,7 +49,14 @@ def _written(path: Path | None, robot, spawn: bool):
 
 
 def record_trajectory(
-    path, robot, traj: Trajectory, goals=None, spawn: bool = False, *, geometry_rate_hz: float | None = 50.0
+    path,
+    robot,
+    traj: Trajectory,
+    goals=None,
+    spawn: bool = False,
+    *,
+    geometry_rate_hz: float | None = 50.0,
+    environment=None,
 ) -> Path | None:
     """Write a Rerun recording of a trajectory: shapes, discs, cables, tip path, goals and every series.
 
@@ -65,6 +73,8 @@ def record_trajectory(
         Also show it in a new Rerun viewer (where one can run).
     geometry_rate_hz : float or None
         Rate of the 3-D shapes (Hz); None: every sample.
+    environment : Environment, optional
+        Obstacles and mount plane to draw.
 
     Returns
     -------
@@ -79,6 +89,7 @@ def record_trajectory(
         raise InvalidInputError(f"traj: planned for model {traj.model_name!r}, not {robot.name!r}")
     with _written(path, robot, spawn) as rec:
         rec.log("world/tip_path", tip_path_strips(require_rerun(), traj.tip_position), static=True)
+        log_environment(rec, environment, extent=0.5 * robot.reach)
         if goals:
             targets = [getattr(g, "target", g) for g in goals]
             rec.set_time(TIMELINE, duration=0.0)
@@ -90,7 +101,7 @@ def record_trajectory(
     return path
 
 
-def record_reach(path, robot, result, goal, spawn: bool = False) -> Path | None:
+def record_reach(path, robot, result, goal, spawn: bool = False, *, environment=None) -> Path | None:
     """Write a Rerun recording of one reach answer at time 0: its shape, cables and lengths, and the goal.
 
     Parameters
@@ -102,6 +113,8 @@ def record_reach(path, robot, result, goal, spawn: bool = False) -> Path | None:
     goal : TipGoal
     spawn : bool
         Also show it in a new Rerun viewer.
+    environment : Environment, optional
+        Obstacles and mount plane to draw.
 
     Returns
     -------
@@ -113,6 +126,7 @@ def record_reach(path, robot, result, goal, spawn: bool = False) -> Path | None:
     cables, lengths = (np.asarray(x, dtype=float)[None] for x in (result.cable_lengths, result.section_lengths))
     with _written(path, robot, spawn) as rec:
         rec.set_time(TIMELINE, duration=0.0)
+        log_environment(rec, environment, extent=0.5 * robot.reach)
         log_goals(rec, robot, [goal.position], [goal.direction], [f"goal ({result.status})"])
         log_limits(rec, robot, 0.0, 0.0)
         log_series(rec, robot, [0.0], cables, section_lengths=lengths, config=config[None])

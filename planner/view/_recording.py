@@ -259,6 +259,67 @@ def log_goals(rec, robot, positions, directions=(), labels=None, *, entity: str 
         rec.log(f"{entity}/direction", rr.Clear(recursive=False))
 
 
+def _quaternion_of(matrix: np.ndarray) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) of a proper rotation matrix (3, 3)."""
+    m = np.asarray(matrix, dtype=float)
+    w = np.sqrt(max(0.0, 1.0 + m[0, 0] + m[1, 1] + m[2, 2])) / 2
+    x = np.copysign(np.sqrt(max(0.0, 1.0 + m[0, 0] - m[1, 1] - m[2, 2])) / 2, m[2, 1] - m[1, 2])
+    y = np.copysign(np.sqrt(max(0.0, 1.0 - m[0, 0] + m[1, 1] - m[2, 2])) / 2, m[0, 2] - m[2, 0])
+    z = np.copysign(np.sqrt(max(0.0, 1.0 - m[0, 0] - m[1, 1] + m[2, 2])) / 2, m[1, 0] - m[0, 1])
+    q = np.array([x, y, z, w])
+    return q / np.linalg.norm(q)
+
+
+def log_environment(rec, environment, *, extent: float = 1.0, entity: str = "world/environment") -> None:
+    """The obstacles (grey, labelled; their margins not drawn) and the mount plane (a square of half-width
+    ``extent`` m), static. Nothing for None."""
+    if environment is None:
+        return
+    rr = require_rerun()
+    grey = [[150, 150, 150, 160]]
+    for i, obstacle in enumerate(environment.obstacles):
+        label = [environment.label(i)]
+        key = f"{entity}/obstacle_{i}"
+        if obstacle.kind == "sphere":
+            shape = rr.Ellipsoids3D(
+                centers=[obstacle.center], half_sizes=[[obstacle.radius] * 3], colors=grey, labels=label
+            )
+        elif obstacle.kind == "capsule":
+            a, b = np.asarray(obstacle.a), np.asarray(obstacle.b)
+            length = float(np.linalg.norm(b - a))
+            axis = (b - a) / length if length > 0 else np.array([0.0, 0.0, 1.0])
+            shape = rr.Capsules3D(
+                lengths=[length],
+                radii=[obstacle.radius],
+                translations=[a],
+                quaternions=quaternions_z_to(axis[None]),
+                colors=grey,
+                labels=label,
+            )
+        else:
+            shape = rr.Boxes3D(
+                centers=[obstacle.center],
+                half_sizes=[obstacle.half_extents],
+                quaternions=[_quaternion_of(obstacle.matrix)],
+                colors=grey,
+                labels=label,
+            )
+        rec.log(key, shape, static=True)
+    if environment.mount is not None:
+        n = np.asarray(environment.mount.normal)
+        rec.log(
+            f"{entity}/mount",
+            rr.Boxes3D(
+                centers=[np.asarray(environment.mount.point) - 0.0005 * n],
+                half_sizes=[[extent, extent, 0.0005]],
+                quaternions=quaternions_z_to(n[None]),
+                colors=[[210, 180, 140, 60]],
+                labels=["mount plane"],
+            ),
+            static=True,
+        )
+
+
 def close_recording(rec) -> None:
     """Flush and close every sink; a viewer that could not be reached is only a warning (the file is written)."""
     try:
