@@ -53,6 +53,7 @@ from planner.reach import ReachOptions, ReachPlanner, ReachResult, ReachStatus, 
 from planner.robot import ActuatorMap, Robot
 from planner.safety import limit_violations
 from planner.tangle import tangle, untangle
+from planner.teleop import Teleop, TeleopCommand
 from planner.tolerances import ARC_TOLERANCE, LENGTH_TOLERANCE
 from planner.trajectory import (
     MotionLimits,
@@ -117,6 +118,8 @@ __all__ = [
     "RobotModel",
     "Section",
     "Sphere",
+    "Teleop",
+    "TeleopCommand",
     "TipGoal",
     "Trajectory",
     "TrajectoryError",

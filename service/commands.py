@@ -106,7 +106,13 @@ def cmd_serve(args) -> int:
     try:
         motion = MotionPlanner(robot, rate_hz=args.rate, environment=environment)
         service = PlannerService(
-            robot, session, prefix=args.prefix, rate_hz=args.rate, recorder=recorder, motion=motion
+            robot,
+            session,
+            prefix=args.prefix,
+            rate_hz=args.rate,
+            recorder=recorder,
+            motion=motion,
+            deadman=args.deadman,
         )
         try:
             service.start()
@@ -257,6 +263,12 @@ def register(sub) -> None:
     p = sub.add_parser("serve", help="run the planner service over zenoh")
     add_model_option(p)
     p.add_argument("--rate", type=float, default=500.0, help="setpoint rate in Hz (default: 500)")
+    p.add_argument(
+        "--deadman",
+        type=float,
+        default=0.5,
+        help="teleop: seconds without an operator command before a moving trunk brakes to rest (default: 0.5)",
+    )
     add_environment_option(p)
     add_rerun_options(p)
     add_zenoh_options(p, listen_default=[DEFAULT_ENDPOINT], connect_default=[])

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner import Environment, GraspGoal, InvalidInputError, Robot, TipGoal
+from planner.teleop import TeleopCommand
 
 #: Largest payload accepted on any key (bytes).
 MAX_PAYLOAD = 64 * 1024
@@ -50,6 +51,7 @@ _PLAN_KEYS = {"id", "kind", "goal", "object", "execute", "timeout", "environment
 _GOAL_KEYS = {"position", "direction"}
 _OBJECT_KEYS = {"center", "axis", "radius", "height", "clearance", "max_wrap", "min_wrap"}
 _STATE_KEYS = {"t", "cable_lengths"}
+_TELEOP_KEYS = {"mode", "section", "x", "y", "s", "scale"}
 
 
 @dataclass(frozen=True)
@@ -268,6 +270,40 @@ def parse_environment(payload: bytes) -> Environment:
         Naming the field (``environment.obstacles[2].radius``) and what is allowed.
     """
     return Environment.from_dict(_load_json(payload, "environment"), "environment")
+
+
+def parse_teleop(payload: bytes, n_sections: int) -> TeleopCommand:
+    """Parse and check a ``<prefix>/teleop`` payload: ``{"mode": "position" | "velocity" | "grasp", "section":
+    1..n_sections (base first), "x": .., "y": .. (the deflection, in the unit disc), "s": m (optional,
+    position mode), "scale": "per_direction" | "uniform" (optional, default per_direction)}``.
+
+    Raises
+    ------
+    InvalidInputError
+        Naming the field and what is allowed.
+    """
+    data = _load_json(payload, "teleop")
+    unknown = sorted(set(data) - _TELEOP_KEYS)
+    if unknown:
+        raise InvalidInputError(f"teleop: unknown field {unknown[0]!r}; allowed: {', '.join(sorted(_TELEOP_KEYS))}")
+    for key in ("mode", "section", "x", "y"):
+        if key not in data:
+            raise InvalidInputError(f"teleop.{key}: missing (every command gives mode, section, x and y)")
+    section = data["section"]
+    if isinstance(section, bool) or not isinstance(section, int) or not 1 <= section <= n_sections:
+        raise InvalidInputError(f"teleop.section: expected 1..{n_sections} (base first), got {_describe(section)}")
+    values = {key: _number(data[key], f"teleop.{key}") for key in ("x", "y")}
+    if data.get("s") is not None:
+        values["s"] = _number(data["s"], "teleop.s")
+    try:
+        return TeleopCommand(
+            mode=data["mode"] if isinstance(data["mode"], str) else _describe(data["mode"]),
+            section=section - 1,
+            scale=data.get("scale", "per_direction"),
+            **values,
+        )
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"teleop.{exc}") from None
 
 
 def request_id_of(payload: bytes) -> str | None:

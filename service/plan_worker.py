@@ -103,6 +103,8 @@ class PlanWorker:
         self._last_plan_seconds = 0.01
         self._last_grasp_seconds = 1.0
         self._grasp_planner: GraspPlanner | None = None  # built at the first grasp request
+        #: Called after a request's trajectory was handed to the stream (the service points it at teleop).
+        self.on_execute: Callable[[], None] | None = None
 
     def counters(self) -> dict:
         """``requests``, ``rejected``, ``busy``, ``dropped``, ``unavailable`` and ``failed`` so far."""
@@ -240,7 +242,7 @@ class PlanWorker:
                 return reply
             self._last_plan_seconds = time.perf_counter() - t0
             traj = plan.trajectory
-            if self.streamer.install(request.id, traj, index):
+            if self._install(request.id, traj, index):
                 if self._recorder is not None:
                     self._recorder.on_plan(request.id, traj, request.goal.position, request.goal.direction)
                 reply["trajectory"] = {"id": request.id, "duration": traj.duration, "samples": traj.n_samples}
@@ -285,7 +287,7 @@ class PlanWorker:
                 reply["message"] = f"{result.reason}; not executed (only grasps with an approach are executed)"
                 return reply
             traj = result.approach
-            if self.streamer.install(request.id, traj, index):
+            if self._install(request.id, traj, index):
                 if self._recorder is not None:
                     self._recorder.on_plan(request.id, traj, traj.tip_position[-1])
                 reply["trajectory"] = {"id": request.id, "duration": traj.duration, "samples": traj.n_samples}
@@ -297,6 +299,14 @@ class PlanWorker:
             **rejected(request.id, "could not splice the grasp's approach into the running stream; try again"),
             "status": ReplyStatus.FAILED,
         }
+
+    def _install(self, request_id: str, traj, index) -> bool:
+        """Hand a trajectory to the stream; on success whoever else drives it (teleop) is told it lost it."""
+        if not self.streamer.install(request_id, traj, index):
+            return False
+        if self.on_execute is not None:
+            self.on_execute()
+        return True
 
     def _stop(self, request: messages.PlanRequest) -> dict:
         """Brake the running motion to rest within the limits, spliced in a few ticks ahead."""
@@ -316,7 +326,7 @@ class PlanWorker:
                     "status": ReplyStatus.FAILED,
                     "message": f"no braking stays inside the limits ({exc}); the stream was halted",
                 }
-            if self.streamer.install(request.id, traj, index):
+            if self._install(request.id, traj, index):
                 if self._recorder is not None:
                     self._recorder.on_plan(request.id, traj, traj.tip_position[-1])
                 reply["message"] = f"braking to rest in {traj.duration:.3f} s"

@@ -8,6 +8,7 @@ Keys under the prefix (``continuum/<robot>`` by default; see the README):
 ``<prefix>/status``               publisher and queryable: what the service is doing
 ``<prefix>/environment``          subscriber (and queried at start): the map of obstacles and mount
 ``<prefix>/environment/alive``    liveliness token of the map's publisher (watched: no token, stale map)
+``<prefix>/teleop``               subscriber: operator commands (joystick modes)
 ``<prefix>/alive/<session>``      liveliness token of this service session
 ``<prefix>/controller/alive``     liveliness token of the robot's controller (watched)
 
@@ -35,6 +36,7 @@ from service.environment_intake import EnvironmentIntake
 from service.plan_worker import PlanWorker
 from service.state_intake import StateIntake
 from service.streamer import SetpointStreamer
+from service.teleop_worker import DEADMAN, TeleopWorker
 from service.transport import JSON, controller_token, default_prefix, environment_token, live_tokens, service_token
 
 log = logging.getLogger(__name__)
@@ -71,6 +73,8 @@ class PlannerService:
         A request that waited longer than this (s) before the planner could take it,
         or longer than its own ``timeout``, is dropped unsolved (its caller has gone;
         zenoh's default query timeout is 10 s).
+    deadman : float
+        Teleop: seconds without an operator command after which a moving trunk brakes to rest.
     motion : MotionPlanner, optional
         The motion planner to use (default: a new one for ``robot`` at ``rate_hz``).
     recorder : planner.view.ServiceRecorder, optional
@@ -90,6 +94,7 @@ class PlannerService:
         deadline: float = 10.0,
         motion: MotionPlanner | None = None,
         recorder=None,
+        deadman: float = DEADMAN,
     ):
         if not (isinstance(rate_hz, (int, float)) and 1.0 <= rate_hz <= 10_000.0):
             raise InvalidInputError(f"rate_hz: must be between 1 and 10000 Hz, got {rate_hz!r}")
@@ -122,6 +127,8 @@ class PlannerService:
             recorder=recorder,
             environment=self.environment,
         )
+        self.teleop = TeleopWorker(self.motion, self.streamer, self.environment, self.worker.busy, deadman=deadman)
+        self.worker.on_execute = self.teleop.preempt
         self._controllers: set[str] = set()
         self._controllers_lock = threading.Lock()
         self._stop = threading.Event()
@@ -165,6 +172,9 @@ class PlannerService:
             ),
             s.liveliness().declare_subscriber(controller_token(self.prefix), self._on_controller, history=True),
             s.declare_subscriber(f"{self.prefix}/environment", self._on_environment),
+            s.declare_subscriber(
+                f"{self.prefix}/teleop", lambda sample: self.teleop.on_payload(sample.payload.to_bytes())
+            ),
             s.liveliness().declare_subscriber(
                 environment_token(self.prefix), self._on_environment_publisher, history=True
             ),
@@ -183,6 +193,7 @@ class PlannerService:
             ("setpoint-stream", lambda: self.streamer.run(self._stop)),
             ("planner", lambda: self.worker.run(self._stop, self._reply_plan)),
             ("status", self._status_loop),
+            ("teleop", lambda: self.teleop.run(self._stop)),
         ):
             thread = threading.Thread(target=target, name=name, daemon=True)
             thread.start()
@@ -268,8 +279,10 @@ class PlannerService:
                 **self.worker.counters(),
                 **self.intake.counters(),
                 **self.environment.counters(),
+                **self.teleop.counters(),
                 "published": stream["published"],
             },
+            "teleop": self.teleop.snapshot(),
             "environment": self.environment.snapshot(),
             "measured_state_age": None if age is None else round(age, 4),
         }

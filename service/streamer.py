@@ -33,6 +33,15 @@ class _Active:
     pending: tuple[int, _Active] | None = None  # (splice index, replacement)
 
 
+def _starts_at(new: Trajectory, old: Trajectory, index: int) -> bool:
+    """Whether ``new`` starts in the state of sample ``index`` of ``old`` (lengths, rates, accelerations)."""
+    return bool(
+        np.allclose(new.cable_lengths[0], old.cable_lengths[index], rtol=0.0, atol=1e-12)
+        and np.allclose(new.cable_velocity[0], old.cable_velocity[index], rtol=0.0, atol=1e-9)
+        and np.allclose(new.cable_acceleration[0], old.cable_acceleration[index], rtol=0.0, atol=1e-6)
+    )
+
+
 class SetpointStreamer:
     """Streams the samples of the active trajectory and splices replacements in without a jump.
 
@@ -103,23 +112,30 @@ class SetpointStreamer:
     def splice_point(self, lead: float) -> tuple[int, TrajectoryState] | None:
         """Where a replacement can start while executing: a sample ``lead`` s ahead of the stream, and its state.
 
-        ``None`` when idle. The point is on the trajectory being streamed; a replacement still
-        waiting for its splice is superseded by the one installed at this point.
+        ``None`` when idle. The point is on the trajectory the stream will be in then: the one
+        streaming now, or a replacement waiting for its splice if the stream reaches it first (so
+        replacements that arrive faster than they take effect still take effect).
         """
         with self._lock:
             active = self._active
             if active is None:
                 return None
-            traj = active.trajectory
             ahead = int(np.ceil(lead * self.rate_hz))
-            index = min(active.index + ahead, traj.n_samples - 1)
+            at, index = active, active.index + ahead
+            # follow the replacements still waiting: the stream will run through them
+            while at.pending is not None and index >= at.pending[0]:
+                index, at = index - at.pending[0], at.pending[1]
+            traj = at.trajectory
+            index = min(index, traj.n_samples - 1)
             return index, traj.state_at_sample(index)
 
     def install(self, trajectory_id: str, trajectory: Trajectory, splice: int | None) -> bool:
         """Hand a checked trajectory to the stream; False if the stream moved meanwhile (plan again).
 
         ``splice`` is ``None`` for a start from rest (only accepted while idle), else the sample index
-        of the running trajectory (from :meth:`splice_point`) at which to switch.
+        (from :meth:`splice_point`) at which to switch, in the trajectory streaming now or in a
+        replacement still waiting for its splice; refused unless the new trajectory starts exactly at
+        that sample (the stream never jumps).
         """
         new = _Active(trajectory_id=trajectory_id, trajectory=trajectory)
         with self._lock:
@@ -130,9 +146,19 @@ class SetpointStreamer:
                 self._active = new
                 started = True
             else:
-                if active is None or active.index > splice:
+                # The index is of the trajectory the stream will be in then: the one streaming now or a
+                # replacement waiting for its splice. It is found by where the new one starts (a
+                # replacement starts exactly where it is spliced in), so the stream never jumps.
+                at = active
+                while at is not None:
+                    first = at.index if at is active else 0
+                    traj = at.trajectory
+                    if first <= splice < traj.n_samples and _starts_at(trajectory, traj, splice):
+                        at.pending = (splice, new)  # replaces whatever was waiting there
+                        break
+                    at = None if at.pending is None else at.pending[1]
+                if at is None:
                     return False
-                active.pending = (splice, new)  # replaces a replacement still waiting
                 started = False
         if started and self._on_change is not None:
             self._on_change()

@@ -1,0 +1,388 @@
+"""Operator modes: the joystick mapping against the paper's printed formulas, and teleop over zenoh.
+
+The mapping is checked against the paper's eqs. (3), (5), (10), (11) and the corrected (14) written out
+here in cm, and every shape against the independent limit oracle of ``tests/oracles.py``. The streamed
+setpoints are judged by finite differences against the actuator limits (real sessions on 127.0.0.1).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import planner
+from oracles import feasible_mask
+from planner import Teleop, TeleopCommand
+from planner.errors import InvalidInputError
+from planner.teleop import KAPPA_RATE, MAX_STEP, PHI_RATE
+from service import messages
+from service.client import PlannerClient
+from service.controller_sim import ControllerSim
+from service.demo import free_port
+from service.server import PlannerService
+from service.transport import make_config, open_session
+
+CM = 0.01
+LMIN, LMAX, D = 25.0, 35.0, 1.0  # the paper's section, cm
+PAPER = planner.load_robot("paper-section")
+
+
+def _f(phi):
+    """The paper's f(phi) of eq. (5)."""
+    return np.array([-np.sin(phi), np.sin(np.pi / 3 + phi), -np.cos(np.pi / 6 + phi)])
+
+
+def _kappa_eq11(phi):  # 1/cm
+    f = _f(phi)
+    return (LMAX - LMIN) / (D * (f.max() * LMIN - f.min() * LMAX))
+
+
+def _s_range_eq14(kappa_cm, phi):  # cm, the corrected inequality
+    f = _f(phi)
+    return LMIN / (1 + kappa_cm * D * f.min()), LMAX / (1 + kappa_cm * D * f.max())
+
+
+# ---------------------------------------------------------------------------
+# the mapping
+# ---------------------------------------------------------------------------
+
+
+def test_position_mode_is_eq_11_times_the_deflection_and_s_is_clamped_to_eq_14():
+    teleop = Teleop(PAPER)
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        r, phi = math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
+        x, y = r * math.cos(phi), r * math.sin(phi)
+        s_wanted = rng.uniform(0.2, 0.4)
+        shape, limited = teleop.shape(TeleopCommand("position", 0, x, y, s=s_wanted), PAPER.straight_config)
+        s, kappa, phi_out = shape[0]
+        assert kappa * CM == pytest.approx(r * _kappa_eq11(phi), rel=2e-9)  # (kept 1e-9 inside)
+        assert math.remainder(phi_out - phi, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
+        lo, hi = _s_range_eq14(kappa * CM, phi)
+        assert s / CM == pytest.approx(min(max(s_wanted / CM, lo), hi), rel=1e-6, abs=1e-6)
+        assert not limited and feasible_mask(PAPER.model, shape[None])[0]
+        uniform, _ = teleop.shape(TeleopCommand("position", 0, x, y, scale="uniform"), PAPER.straight_config)
+        kappa_3 = 0.2353 / CM  # eq. (3) as printed
+        assert uniform[0, 1] == pytest.approx(min(r * kappa_3, _kappa_eq11(phi) / CM), rel=2e-4)
+
+
+def test_grasp_mode_snaps_to_30_150_270_deg_with_the_length_of_eq_10():
+    teleop = Teleop(PAPER)
+    assert sorted(np.round(np.degrees(teleop.grasp_directions[0])) % 360) == [30, 150, 270]
+    for stick_deg, snapped in ((10, 30), (80, 30), (100, 150), (200, 150), (220, 270), (-20, 30)):
+        a = math.radians(stick_deg)
+        shape, _ = teleop.shape(TeleopCommand("grasp", 0, 0.9 * math.cos(a), 0.9 * math.sin(a)), PAPER.straight_config)
+        s, kappa, phi = shape[0]
+        assert round(math.degrees(phi)) % 360 == snapped
+        f = _f(phi)
+        assert s / CM == pytest.approx((f.max() * LMIN - f.min() * LMAX) / (f.max() - f.min()), rel=1e-6)  # eq. 10
+        assert kappa * CM == pytest.approx(0.9 * _kappa_eq11(phi), rel=2e-9)
+    shape, _ = teleop.shape(TeleopCommand("grasp", 0, math.cos(math.radians(30)), 0.5), PAPER.straight_config)
+    assert shape[0, 0] / CM == pytest.approx(28.3, abs=0.05) and shape[0, 1] * CM == pytest.approx(0.2353, abs=1e-4)
+
+
+def test_velocity_mode_integrates_the_rates_and_clamps_at_eq_11():
+    teleop = Teleop(PAPER)
+    shape = np.array(PAPER.straight_config)
+    shape[0, 2] = 0.3
+    kappas = []
+    for _ in range(40):
+        shape, _ = teleop.shape(TeleopCommand("velocity", 0, 0.95, 0.2), shape, dt=0.05)
+        kappas.append(shape[0, 1])
+    phi = 0.3 + 40 * 0.2 * PHI_RATE * 0.05
+    assert shape[0, 2] == pytest.approx(math.remainder(phi, 2 * math.pi), abs=1e-9)
+    assert kappas[0] * CM == pytest.approx(
+        KAPPA_RATE * 0.95 * 0.05 * _kappa_eq11(0.3 + 0.2 * PHI_RATE * 0.05), rel=2e-9
+    )
+    assert shape[0, 1] * CM == pytest.approx(_kappa_eq11(shape[0, 2]), rel=1e-8)  # clamped at full bend
+    back, _ = teleop.shape(TeleopCommand("velocity", 0, -1.0, 0.0), shape, dt=5.0)  # a late command: one step
+    assert back[0, 1] == pytest.approx(shape[0, 1] - KAPPA_RATE * MAX_STEP * _kappa_eq11(shape[0, 2]) / CM, rel=1e-8)
+
+
+def test_crossing_the_centre_gives_no_length_step():
+    """The stick swept through the centre: s changes smoothly here, where following eq. (10) jumps."""
+    teleop = Teleop(PAPER)
+    shape = np.array(PAPER.straight_config)
+    ours, papers = [], []
+    for x in np.linspace(-0.999, 0.999, 401):
+        shape, _ = teleop.shape(TeleopCommand("position", 0, float(x), 1e-3), shape)
+        ours.append(shape[0, 0])
+        papers.append(planner.s_at_kappa_max(PAPER.sections[0], math.atan2(1e-3, x)))
+    assert np.max(np.abs(np.diff(ours))) < 2e-3  # m per 0.5 % of stick travel
+    assert np.max(np.abs(np.diff(papers))) > 0.02  # eq. (10)'s step across the centre, as the paper reports
+
+
+@pytest.mark.parametrize("name", planner.available_models())
+def test_every_commanded_shape_keeps_every_limit_of_the_robot(name):
+    robot = planner.load_robot(name)
+    teleop = Teleop(robot)
+    rng = np.random.default_rng(len(name))
+    shape = np.array(robot.straight_config)
+    for _ in range(150):
+        r, a = math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
+        mode = ("position", "velocity", "grasp")[rng.integers(3)]
+        s = float(rng.uniform(0.0, 1.5)) if mode == "position" and rng.random() < 0.5 else None
+        command = TeleopCommand(mode, int(rng.integers(robot.n_sections)), r * math.cos(a), r * math.sin(a), s=s)
+        shape, _ = teleop.shape(command, shape, dt=float(rng.uniform(0, 0.2)))
+        assert feasible_mask(robot.model, shape[None])[0], (mode, shape)
+
+
+def test_bad_commands_are_refused_with_the_field_named():
+    for kwargs, match in (
+        ({"mode": "joystick"}, "mode"),
+        ({"x": 0.9, "y": 0.9}, "unit disc"),
+        ({"x": float("nan")}, "x"),
+        ({"section": -1}, "section"),
+        ({"mode": "grasp", "s": 0.3}, "only position mode"),
+        ({"scale": "log"}, "scale"),
+    ):
+        args = {"mode": "position", "section": 0, "x": 0.1, "y": 0.1, **kwargs}
+        with pytest.raises(InvalidInputError, match=match):
+            TeleopCommand(**args)
+    with pytest.raises(InvalidInputError, match=r"sections 0\.\.1"):
+        Teleop(planner.load_robot("air-octor")).shape(TeleopCommand("position", 2, 0.1, 0.1), np.zeros((2, 3)))
+    for payload, match in (
+        (b'{"mode": "position", "section": 0, "x": 0, "y": 0}', "1..2"),
+        (b'{"mode": "position", "section": 1, "x": 0}', "teleop.y: missing"),
+        (b'{"mode": "position", "section": 1, "x": 0, "y": 0, "z": 1}', "unknown field"),
+        (b'{"mode": 3, "section": 1, "x": 0, "y": 0}', "mode"),
+        (b'{"mode": "position", "section": 1, "x": "1", "y": 0}', "teleop.x"),
+    ):
+        with pytest.raises(InvalidInputError, match=match):
+            messages.parse_teleop(payload, 2)
+    assert messages.parse_teleop(b'{"mode": "grasp", "section": 2, "x": 0.5, "y": 0}', 2).section == 1
+
+
+# ---------------------------------------------------------------------------
+# over zenoh
+# ---------------------------------------------------------------------------
+
+MODEL = "air-octor"
+RATE = 500.0
+
+
+class Setpoints:
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.items = []
+
+    def __call__(self, sample):
+        with self.lock:
+            self.items.append(messages.decode(sample.payload.to_bytes()))
+
+    def since(self, n):
+        with self.lock:
+            return list(self.items[n:])
+
+    def __len__(self):
+        with self.lock:
+            return len(self.items)
+
+
+@pytest.fixture(scope="module")
+def rig():
+    model = planner.load_model(MODEL)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    sessions = [open_session(make_config(listen=[endpoint]))] + [
+        open_session(make_config(connect=[endpoint])) for _ in range(2)
+    ]
+    service = PlannerService(model, sessions[0], rate_hz=RATE, status_period=0.2, deadman=0.3).start()
+    sim = ControllerSim(model, sessions[1], prefix=service.prefix).start()
+    setpoints = Setpoints()
+    sub = sessions[2].declare_subscriber(f"{service.prefix}/setpoints", setpoints)
+    pub = sessions[2].declare_publisher(f"{service.prefix}/teleop")
+    client = PlannerClient(sessions[2], service.prefix, timeout=20.0)
+    deadline = time.monotonic() + 10
+    while not client.status()["controller"]:
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    yield {
+        "model": model,
+        "service": service,
+        "pub": pub,
+        "client": client,
+        "setpoints": setpoints,
+        "endpoint": endpoint,
+    }
+    sub.undeclare()
+    sim.close()
+    service.close()
+    for s in sessions:
+        s.close()
+
+
+def _send(pub, mode, section, x, y, **extra):
+    pub.put(json.dumps({"mode": mode, "section": section, "x": x, "y": y, **extra}).encode())
+
+
+def _stick(pub, mode, section, x, y, seconds):
+    """Hold the stick at (x, y) for ``seconds``, sending at 50 Hz as a joystick does (the dead-man is 0.3 s)."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        _send(pub, mode, section, x, y)
+        time.sleep(0.02)
+
+
+def _idle(client, timeout=20.0):
+    deadline = time.monotonic() + timeout
+    while client.status()["state"] != "idle":
+        assert time.monotonic() < deadline, "the stream never came to rest"
+        time.sleep(0.02)
+
+
+def _assert_smooth_and_inside(model, items):
+    """Setpoints in order, inside every limit, and within the velocity, acceleration and jerk limits
+    (finite differences at the stream's rate)."""
+    robot = planner.Robot(model)
+    seq = np.array([m["seq"] for m in items])
+    assert np.all(np.diff(seq) == 1), "gaps or repeats in seq"
+    cables = np.array([m["cable_lengths"] for m in items])
+    assert np.all(np.isfinite(cables))
+    assert not any(planner.limit_violations(robot, c) for c in cables[:: max(1, len(cables) // 400)])
+    dt = 1.0 / RATE
+    v = np.diff(cables, axis=0) / dt
+    worst = int(np.argmax(np.abs(v).max(axis=(1, 2))))
+    context = [(m["trajectory"], m["seq"], m["t"], m["final"]) for m in items[max(0, worst - 2) : worst + 3]]
+    a = np.diff(v, axis=0) / dt
+    j = np.diff(a, axis=0) / dt
+    sec = model.sections[0]
+    assert np.abs(v).max() <= sec.velocity_max * (1 + 1e-6), context
+    # (third differences of a sampled jerk-limited profile overshoot its jerk by a fraction of a percent
+    # where a splice starts a new profile between the old one's switching times)
+    assert np.abs(a).max() <= sec.acceleration_max * (1 + 1e-3)
+    assert np.abs(j).max() <= sec.jerk_max * 1.01
+
+
+@pytest.mark.integration
+def test_adversarial_command_streams_give_smooth_setpoints_inside_the_limits(rig):
+    pub, setpoints = rig["pub"], rig["setpoints"]
+    _idle(rig["client"])
+    start = len(setpoints)
+    rng = np.random.default_rng(9)
+    t_end = time.monotonic() + 2.5
+    k = 0
+    while time.monotonic() < t_end:
+        k += 1
+        phase = k % 300
+        if phase < 100:  # full-deflection jumps between opposite edges
+            a = 0.0 if (k // 5) % 2 else math.pi
+            _send(pub, "position", 2, math.cos(a), math.sin(a))
+        elif phase < 200:  # through the centre
+            _send(pub, "position", 1, 0.999 * float(np.cos(k / 20.0)), 1e-3)
+        else:  # random modes, sections and values
+            r, a = math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
+            mode = ("position", "velocity", "grasp")[rng.integers(3)]
+            _send(pub, mode, int(rng.integers(1, 3)), r * math.cos(a), r * math.sin(a))
+        time.sleep(0.005)
+    _stick(pub, "position", 2, 0.0, 0.0, 2.5)  # both sections straight (clear of the mount on the way) ...
+    _stick(pub, "position", 1, 0.0, 0.0, 2.5)
+    for _ in range(1000):  # ... then a 1 kHz-and-more burst: only the newest command matters
+        _send(pub, "position", 2, 0.0, -0.3)
+    _stick(pub, "position", 2, 0.0, -0.3, 2.5)  # held there (let go, the dead-man would brake on the way)
+    _idle(rig["client"])
+    items = setpoints.since(start)
+    assert len(items) > 500 and {m["trajectory"].split("-")[0] for m in items} == {"teleop"}
+    _assert_smooth_and_inside(rig["model"], items)
+    counters = rig["client"].status()["counters"]
+    assert counters["teleop"] >= 1000 and counters["bad_teleop"] == 0
+    # the burst's last command was followed: the distal section bent towards -y (clear of the mount plane)
+    final = planner.untangle(rig["model"], np.array(items[-1]["cable_lengths"]))
+    shape = planner.configs_from_section_lengths(rig["model"], final)
+    assert rig["client"].status()["teleop"]["last_refusal"] is None
+    assert shape[0, 1] == pytest.approx(0.0, abs=1e-6) and shape[1, 2] == pytest.approx(-math.pi / 2, abs=0.02)
+
+
+@pytest.mark.integration
+def test_the_dead_man_brakes_a_moving_trunk_and_it_holds(rig):
+    pub, setpoints, client = rig["pub"], rig["setpoints"], rig["client"]
+    _idle(client)
+    _idle(client)
+    holds = client.status()["counters"]["teleop_holds"]
+    start = len(setpoints)
+    for _ in range(40):  # velocity mode: the trunk keeps moving while the stick is held
+        _send(pub, "velocity", 2, 0.6, 0.3)
+        time.sleep(0.02)
+    stopped_sending = time.monotonic()
+    _idle(client)
+    assert time.monotonic() - stopped_sending < 0.3 + 2.0  # the dead-man plus the braking
+    assert client.status()["counters"]["teleop_holds"] == holds + 1
+    items = setpoints.since(start)
+    assert items[-1]["trajectory"] == "teleop-hold" and items[-1]["final"]
+    _assert_smooth_and_inside(rig["model"], items)
+    time.sleep(0.3)
+    assert len(setpoints) == start + len(items)  # holding: nothing more is streamed
+
+
+@pytest.mark.integration
+def test_goals_and_teleop_preempt_each_other_smoothly(rig):
+    pub, setpoints, client, model = rig["pub"], rig["setpoints"], rig["client"], rig["model"]
+    _idle(client)
+    start = len(setpoints)
+    _stick(pub, "position", 2, 0.5, 0.0, 0.2)
+    reply = client.reach([0.3, 0.2, 0.6], execute=True)
+    assert reply["status"] == "solved" and reply["trajectory"] is not None
+    time.sleep(0.2)
+    assert setpoints.since(len(setpoints) - 1)[0]["trajectory"] == reply["id"]  # the goal took the stream
+    _stick(pub, "position", 2, 0.0, 0.3, 0.3)  # teleop takes it back
+    _idle(client)
+    items = setpoints.since(start)
+    owners = [m["trajectory"] for m in items]
+    first_goal, last_goal = owners.index(reply["id"]), len(owners) - 1 - owners[::-1].index(reply["id"])
+    assert client.status()["teleop"]["last_refusal"] is None
+    assert owners[0].startswith("teleop") and owners[-1].startswith("teleop") and first_goal < last_goal
+    _assert_smooth_and_inside(model, items)
+
+
+@pytest.mark.integration
+def test_bad_teleop_messages_are_counted_and_the_stream_survives(rig):
+    pub, client = rig["pub"], rig["client"]
+    before = client.status()["counters"]["bad_teleop"]
+    for payload in (
+        b"nope",
+        b'{"mode": "position"}',
+        b'{"mode": "position", "section": 9, "x": 0, "y": 0}',
+        b'{"mode": "position", "section": 1, "x": 1, "y": 1}',
+    ):
+        pub.put(payload)
+    deadline = time.monotonic() + 5
+    while client.status()["counters"]["bad_teleop"] < before + 4:
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    assert client.status()["state"] in ("idle", "executing")
+
+
+@pytest.mark.integration
+def test_the_teleop_command_sends_a_script(rig, tmp_path):
+    from service.cli import main
+
+    _idle(rig["client"])
+    script = tmp_path / "stick.txt"
+    script.write_text("# t x y\n0.0 0.0 0.0\n0.1 0.5 0.0\n0.2 0.9 0.1\n0.3 0.9, 0.2\n")
+    before = rig["client"].status()["counters"]["teleop"]
+    code = main(
+        [
+            "teleop",
+            "position",
+            "--section",
+            "2",
+            "--script",
+            str(script),
+            "--model",
+            MODEL,
+            "--connect",
+            rig["endpoint"],
+        ]
+    )
+    assert code == 0
+    deadline = time.monotonic() + 5
+    while rig["client"].status()["counters"]["teleop"] < before + 4:
+        assert time.monotonic() < deadline
+        time.sleep(0.02)
+    bad = tmp_path / "bad.txt"
+    bad.write_text("0.0 0.9 0.9\n")
+    assert main(["teleop", "position", "--section", "2", "--script", str(bad), "--connect", rig["endpoint"]]) == 2
