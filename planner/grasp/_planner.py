@@ -132,17 +132,17 @@ class GraspPlanner:
         env = self.environment if environment is None else check_environment(environment)
         env = near_environment(robot, env)
         check_base_clear(robot, env)
-        self._env = (env, environment_slots(env))
+        env = (env, environment_slots(env))  # (the environment, its NLP slots) for this call
         candidates = goal.wrapping_candidates(robot.n_sections)
         start_config = configs_from_section_lengths(robot, start.section_lengths)
         reason = self._impossible(goal, candidates[0])
         if reason:
-            return self._result(GraspStatus.INFEASIBLE, start_config, 0.0, goal, None, t0, reason, ())
+            return self._result(GraspStatus.INFEASIBLE, start_config, 0.0, goal, None, t0, reason, (), env)
         best = None  # (wrap, clearance, config, wrapping)
         for wrapping in candidates:
             if self._too_tight(goal, wrapping):
                 continue
-            found = self._best_wrap(goal, wrapping, start, start_config)
+            found = self._best_wrap(goal, wrapping, start, start_config, env)
             if found is not None and (best is None or found[0] > best[0] + AGREE):
                 best = (*found, wrapping)
             if best is not None and best[0] >= min(goal.max_wrap, goal.min_wrap + math.radians(5)):
@@ -152,7 +152,7 @@ class GraspPlanner:
                 f"no wrap found: none of the seeds ended in a wrap of {math.degrees(NO_WRAP_ANGLE):.0f} deg or more "
                 "inside every limit and out of the object (one may still exist)"
             )
-            return self._result(GraspStatus.FAILED, start_config, 0.0, goal, None, t0, reason, ())
+            return self._result(GraspStatus.FAILED, start_config, 0.0, goal, None, t0, reason, (), env)
         wrap, _, config, wrapping = best
         status = GraspStatus.GRASPED if wrap >= min(goal.min_wrap, goal.max_wrap - 1e-9) else GraspStatus.PARTIAL
         if status == GraspStatus.GRASPED:
@@ -162,12 +162,12 @@ class GraspPlanner:
                 f"wraps only {math.degrees(wrap):.1f} deg: the wrapping sections' limits allow no more at this bend "
                 "radius and placement"
             )
-        approach, why = self._approach(start, config, goal, wrapping)
+        approach, why = self._approach(start, config, goal, wrapping, env)
         if approach is None:
             reason += f"; no approach: {why}"
-        return self._result(status, config, wrap, goal, approach, t0, reason, wrapping)
+        return self._result(status, config, wrap, goal, approach, t0, reason, wrapping, env)
 
-    def _best_wrap(self, goal: GraspGoal, wrapping, start: MotionState, start_config):
+    def _best_wrap(self, goal: GraspGoal, wrapping, start: MotionState, start_config, env):
         """(wrap, clearance, config) of the best of the seeds with these wrapping sections, or None.
 
         Every seed is tried (seeds that end in the same wrap are common, and a better one often follows),
@@ -181,7 +181,7 @@ class GraspPlanner:
         for index, seed in enumerate([*first, *table]):
             if index == self.max_seeds and best is not None:
                 break
-            checked = self._solve_from(wrapping, seed, goal, start)
+            checked = self._solve_from(wrapping, seed, goal, start, env)
             if checked is not None and (best is None or checked[0] > best[0] + AGREE):
                 best = checked
             if best is not None and best[0] >= enough:
@@ -222,11 +222,11 @@ class GraspPlanner:
             f"on it; the tightest any wrapping section bends is {1 / tightest:.4g} m (kappa_max {tightest:.4g} 1/m)"
         )
 
-    def _solve_from(self, wrapping, seed, goal: GraspGoal, start: MotionState):
+    def _solve_from(self, wrapping, seed, goal: GraspGoal, start: MotionState, env):
         """Solve from ``seed``; while the answer dips into the object between the NLP's sample points, raise
         the pad by the depth and solve again from it; if it passes through itself, solve again from it with the
         self-clearance rows. (wrap angle, clearance, config) or None."""
-        env, slots = self._env
+        env, slots = env
         solver = self._solver(wrapping, goal.max_wrap, False, None)
         z = solver.problem.variables.to_z(seed)
         # the environment's rows join only once an answer collides: they change IPOPT's path, and most wraps
@@ -279,18 +279,18 @@ class GraspPlanner:
             return False
         return limit_report(robot, lengths, cables, tolerance=0.0).ok
 
-    def _checked(self, config, goal: GraspGoal):
+    def _checked(self, config, goal: GraspGoal, env):
         """(wrap angle, clearance, config) of a shape inside every limit and out of the object, else None."""
         if not self._inside_limits(config):
             return None
         clearance = clearance_of(self.robot, config, goal)
         if clearance < -1e-6 or self_clearance_of(self.robot, config) < -1e-6:
             return None
-        if environment_clearance(self.robot, self._env[0], config) < 0.0:
+        if environment_clearance(self.robot, env[0], config) < 0.0:
             return None
         return wrap_angle_of(self.robot, config, goal), clearance, config
 
-    def _approach(self, start: MotionState, config: np.ndarray, goal: GraspGoal, wrapping):
+    def _approach(self, start: MotionState, config: np.ndarray, goal: GraspGoal, wrapping, env):
         """(trajectory, "") from start into the wrap by the first route whose every sample stays out of the
         object, or (None, why). Routes: to the pre-grasp pose (the wrapping sections straight), then curl
         the wrapping sections one after the other, base first, through :data:`CURL` fractions of their
@@ -307,9 +307,9 @@ class GraspPlanner:
                 shape[j] = [config[j, 0], fraction * config[j, 1], config[j, 2]]
                 curls.append(shape)
         routes = []
-        if all(self._checked(shape, goal) is not None for shape in curls):
+        if all(self._checked(shape, goal, env) is not None for shape in curls):
             routes.append(curls)
-        if self._checked(curls[0], goal) is not None:
+        if self._checked(curls[0], goal, env) is not None:
             routes.append([curls[0], config])
         routes.append([config])
         why, deepest = "", -np.inf
@@ -326,7 +326,7 @@ class GraspPlanner:
                 why = f"no trajectory: {exc}"
                 continue
             gap = float(np.min(clearance_of(robot, traj.config, goal, APPROACH_POINTS)))
-            outside = float(np.min(least_clearances(robot, self._env[0], traj.config)))
+            outside = float(np.min(least_clearances(robot, env[0], traj.config)))
             if gap >= -1e-6 and outside >= 0.0:
                 return traj, ""
             if gap < -1e-6:
@@ -337,7 +337,7 @@ class GraspPlanner:
         log.warning("grasp: %s", why)
         return None, why
 
-    def _result(self, status, config, wrap, goal, approach, t0, reason, wrapping) -> GraspResult:
+    def _result(self, status, config, wrap, goal, approach, t0, reason, wrapping, env) -> GraspResult:
         robot = self.robot
         lengths = section_lengths_from_configs(robot, config)
         return GraspResult(
@@ -347,7 +347,7 @@ class GraspPlanner:
             cable_lengths=_readonly(tangle(robot, lengths)),
             wrap_angle=float(wrap),
             clearance=clearance_of(robot, config, goal),
-            environment_clearance=float(environment_clearance(robot, self._env[0], config)),
+            environment_clearance=float(environment_clearance(robot, env[0], config)),
             approach=approach,
             solve_time=time.perf_counter() - t0,
             reason=reason,
