@@ -165,7 +165,7 @@ def test_ctrl_c_during_offline_planning_says_nothing_was_written(tmp_path):
     from oracles import environment_clearance_oracle, sample_configs
 
     robot = planner.load_robot("air-octor")
-    configs = sample_configs(robot, np.random.default_rng(60), 400)
+    configs = sample_configs(robot, np.random.default_rng(60), 1500)
     above = [c for c in configs if environment_clearance_oracle(robot, planner.Environment(), c, 30) > 0.005]
     tips = planner.tip_position(robot, np.array(above))  # reachable over the base plane: planning goes on
     goals = tmp_path / "many.toml"

@@ -228,6 +228,15 @@ def _stick(pub, mode, section, x, y, seconds):
         time.sleep(0.02)
 
 
+def _stick_until_there(pub, client, mode, section, x, y, timeout=20.0):
+    """Hold the stick at (x, y) until the trunk has arrived (the stream is idle while the stick is held)."""
+    _stick(pub, mode, section, x, y, 0.3)
+    deadline = time.monotonic() + timeout
+    while client.status()["state"] != "idle":
+        assert time.monotonic() < deadline, "the trunk never arrived"
+        _stick(pub, mode, section, x, y, 0.1)
+
+
 def _idle(client, timeout=20.0):
     deadline = time.monotonic() + timeout
     while client.status()["state"] != "idle":
@@ -237,25 +246,32 @@ def _idle(client, timeout=20.0):
 
 def _assert_smooth_and_inside(model, items):
     """Setpoints in order, inside every limit, and within the velocity, acceleration and jerk limits
-    (finite differences at the stream's rate)."""
+    (finite differences at the stream's rate, over every run of consecutive seq: the stream is published
+    with congestion control "drop", so a starved machine may lose a few, which the seq shows)."""
     robot = planner.Robot(model)
     seq = np.array([m["seq"] for m in items])
-    assert np.all(np.diff(seq) == 1), "gaps or repeats in seq"
+    assert np.all(np.diff(seq) >= 1), "repeats or reordering in seq"
+    assert seq[-1] - seq[0] + 1 - len(seq) <= 0.01 * len(seq), "more than 1 % of the setpoints lost"
     cables = np.array([m["cable_lengths"] for m in items])
     assert np.all(np.isfinite(cables))
     assert not any(planner.limit_violations(robot, c) for c in cables[:: max(1, len(cables) // 400)])
     dt = 1.0 / RATE
-    v = np.diff(cables, axis=0) / dt
-    worst = int(np.argmax(np.abs(v).max(axis=(1, 2))))
-    context = [(m["trajectory"], m["seq"], m["t"], m["final"]) for m in items[max(0, worst - 2) : worst + 3]]
-    a = np.diff(v, axis=0) / dt
-    j = np.diff(a, axis=0) / dt
     sec = model.sections[0]
-    assert np.abs(v).max() <= sec.velocity_max * (1 + 1e-6), context
-    # (third differences of a sampled jerk-limited profile overshoot its jerk by a fraction of a percent
-    # where a splice starts a new profile between the old one's switching times)
-    assert np.abs(a).max() <= sec.acceleration_max * (1 + 1e-3)
-    assert np.abs(j).max() <= sec.jerk_max * 1.01
+    for run in np.split(np.arange(len(seq)), np.flatnonzero(np.diff(seq) != 1) + 1):
+        part = cables[run]
+        v = np.diff(part, axis=0) / dt
+        a = np.diff(v, axis=0) / dt
+        j = np.diff(a, axis=0) / dt
+        if len(v):
+            worst = int(np.argmax(np.abs(v).max(axis=(1, 2))))
+            context = [(m["trajectory"], m["seq"], m["t"]) for m in items[run[0] + max(0, worst - 2) :][:5]]
+            assert np.abs(v).max() <= sec.velocity_max * (1 + 1e-6), context
+        # (third differences of a sampled jerk-limited profile overshoot its jerk by a fraction of a percent
+        # where a splice starts a new profile between the old one's switching times)
+        if len(a):
+            assert np.abs(a).max() <= sec.acceleration_max * (1 + 1e-3)
+        if len(j):
+            assert np.abs(j).max() <= sec.jerk_max * 1.01
 
 
 @pytest.mark.integration
@@ -279,11 +295,12 @@ def test_adversarial_command_streams_give_smooth_setpoints_inside_the_limits(rig
             mode = ("position", "velocity", "grasp")[rng.integers(3)]
             _send(pub, mode, int(rng.integers(1, 3)), r * math.cos(a), r * math.sin(a))
         time.sleep(0.005)
-    _stick(pub, "position", 2, 0.0, 0.0, 2.5)  # both sections straight (clear of the mount on the way) ...
-    _stick(pub, "position", 1, 0.0, 0.0, 2.5)
+    client = rig["client"]  # both sections straight (clear of the mount on the way) ...
+    _stick_until_there(pub, client, "position", 2, 0.0, 0.0)
+    _stick_until_there(pub, client, "position", 1, 0.0, 0.0)
     for _ in range(1000):  # ... then a 1 kHz-and-more burst: only the newest command matters
         _send(pub, "position", 2, 0.0, -0.3)
-    _stick(pub, "position", 2, 0.0, -0.3, 2.5)  # held there (let go, the dead-man would brake on the way)
+    _stick_until_there(pub, client, "position", 2, 0.0, -0.3)  # held until there (let go, the dead-man brakes)
     _idle(rig["client"])
     items = setpoints.since(start)
     assert len(items) > 500 and {m["trajectory"].split("-")[0] for m in items} == {"teleop"}
