@@ -178,7 +178,9 @@ class SetpointStreamer:
             active = self._active
             if active is None:
                 return False
-            if active.pending is not None and active.index >= active.pending[0]:
+            # switch to the replacement spliced at this sample (and to its own, if that one is spliced in at
+            # its first sample: each replacement starts in the state of the sample it replaces)
+            while active.pending is not None and active.index >= active.pending[0]:
                 active = self._active = active.pending[1]
             traj, i, seq = active.trajectory, active.index, self._seq
             final = i == traj.n_samples - 1

@@ -96,6 +96,46 @@ def test_a_splice_switches_at_its_sample_without_a_jump(robot):
     assert not streamer.install("late", second, 2)
 
 
+def test_replacements_chain_through_waiting_ones_and_never_repeat_or_jump(robot):
+    """Replacements arriving faster than they take effect: the splice point follows the waiting one, a
+    replacement spliced at the first sample of another takes over at once, and one that does not start in
+    the spliced sample's state is refused."""
+    wire = Wire()
+    streamer = SetpointStreamer(robot, wire, rate_hz=500.0)
+    rng = np.random.default_rng(4)
+    first = _trajectory(robot, rng)
+    streamer.install("first", first, None)
+    for _ in range(10):
+        streamer.tick()
+    waypoints = planner.Waypoints.from_section_lengths
+
+    def toward(state):
+        return planner.plan_trajectory(robot, waypoints(robot, random_inside(robot, rng, 1)), start=state)
+
+    index, state = streamer.splice_point(0.02)  # sample 20 of the first
+    second = toward(state)
+    assert streamer.install("second", second, index)
+    at, state = streamer.splice_point(0.02)  # still sample 20 of the first: the second's sample 0
+    assert at == 0 and np.allclose(state.section_lengths, second.section_lengths[0])
+    third = toward(state)
+    assert not streamer.install("wrong", third, 5)  # the third does not start at sample 5 of anything
+    assert streamer.install("third", third, 0)
+    at, state = streamer.splice_point(0.1)  # 50 samples on: in the third
+    fourth = toward(state)
+    assert streamer.install("fourth", fourth, at)
+    while streamer.tick():
+        pass
+    ids = [m["trajectory"] for m in wire.sent]
+    assert "second" not in ids  # replaced at its first sample before it was ever published
+    assert ids == ["first"] * 20 + ["third"] * at + ["fourth"] * fourth.n_samples
+    cables = np.array([m["cable_lengths"] for m in wire.sent])
+    steps = np.abs(np.diff(cables, axis=0)).max(axis=(1, 2))
+    limit = max(s.velocity_max for s in robot.sections) / 500.0
+    assert steps.max() <= limit * (1 + 1e-9)  # no jump
+    moving = [k for k in range(1, len(cables) - 1) if ids[k - 1] != ids[k]]  # at each switch the motion goes on
+    assert all(steps[k - 1] > 0 for k in moving)
+
+
 def test_the_gate_refuses_a_violating_sample_and_stops(robot):
     wire = Wire()
     changes = []
