@@ -161,6 +161,7 @@ def test_a_model_file_carries_its_environment(tmp_path):
         planner.load_model(path)
 
 
+@pytest.mark.slow
 def test_the_numpy_check_agrees_with_the_oracle_on_random_shapes():
     rng = np.random.default_rng(SEED + 1)
     for name in ("air-octor", "octarm", "tendon-3s"):
@@ -194,6 +195,7 @@ def reach():
     return {name: planner.ReachPlanner(planner.load_robot(name)) for name in ("air-octor", "tendon-3s")}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["air-octor", "tendon-3s"])
 def test_no_reach_answer_comes_within_the_margin_of_a_random_environment(reach, name):
     robot, model, planner_ = planner.load_robot(name), planner.load_model(name), reach[name]
@@ -295,6 +297,7 @@ def _trajectory_clearance(model, env, traj, every=3):
     return min(environment_clearance_oracle(model, env, configs[k], 150) for k in picks)
 
 
+@pytest.mark.slow
 def test_a_leg_through_an_obstacle_goes_around_it(motion):
     model = planner.load_model("air-octor")
     pole = Capsule((0.25, -0.05, 0.3), (0.25, -0.05, 0.9), 0.03, name="pole")
@@ -312,6 +315,7 @@ def test_a_leg_through_an_obstacle_goes_around_it(motion):
     assert not planner.limit_violations(motion.robot, around.trajectory.cable_lengths)
 
 
+@pytest.mark.slow
 def test_random_environments_never_get_a_colliding_trajectory(motion):
     robot, model = motion.robot, planner.load_model("air-octor")
     rng = np.random.default_rng(SEED + 3)
