@@ -16,7 +16,7 @@ from planner.environment import (
     environment_violations,
     near_environment,
 )
-from planner.errors import InvalidInputError, check_number, check_shape
+from planner.errors import InvalidInputError, check_shape
 from planner.feasibility import config_violations, limit_report
 from planner.kinematics import check_config, configs_from_section_lengths, section_lengths_from_configs
 from planner.nlp import (
@@ -27,7 +27,7 @@ from planner.nlp import (
     environment_slots,
     ipopt_options,
 )
-from planner.reach._problem import clear_shape_problem, reach_parameters, reach_problem
+from planner.reach._problem import reach_parameters, reach_problem
 from planner.reach._seeds import Seeds, SeedTable
 from planner.reach._types import ReachOptions, ReachResult, ReachStatus, TipGoal, check_goal_range
 from planner.reach._verify import Candidate
@@ -234,62 +234,6 @@ class ReachPlanner:
             log.info("built the reach solver for %s obstacle slots in %.2f s", slots, time.perf_counter() - t0)
         return self._solvers[slots], slots
 
-    def nearest_clear_shape(
-        self, section_lengths, environment: Environment | None = None, *, extra: float = 0.0
-    ) -> np.ndarray | None:
-        """The shape nearest ``section_lengths`` (n_sections, N) (m; least squared change of every length over
-        its range) that keeps every limit and clear of ``environment`` (default: the planner's), aiming
-        ``extra`` (m, >= 0) beyond every margin (room for the motion to and from it).
-
-        Returns
-        -------
-        config : ndarray, shape (n_sections, 3), or None
-            Checked with numpy (limits and the dense environment check); ``None`` when no solve found one.
-        """
-        robot = self.robot
-        env = near_environment(robot, self.environment if environment is None else check_environment(environment))
-        check_base_clear(robot, env)
-        lengths = check_shape(section_lengths, "section_lengths", (robot.n_sections, robot.n_cables))
-        extra = check_number(extra, "extra", low=0.0, strict=False, unit="m")
-        slots = environment_slots(env)
-        if slots is None:
-            return configs_from_section_lengths(robot, lengths)
-        if ("clear", slots) not in self._solvers:
-            problem = clear_shape_problem(robot, self.options, slots)
-            self._solvers["clear", slots] = self._build_solver(problem, False, slots)
-        solver = self._solvers["clear", slots]
-        target = canonical_config(configs_from_section_lengths(robot, lengths))
-        best, best_cost = None, math.inf
-        for start in _nudged(target):
-            config = self._clear_from(solver, env, slots, lengths, self._v.to_z(start), extra)
-            if config is None:
-                continue
-            ranges = np.array([[sec.length_max - sec.length_min] for sec in robot.sections])
-            change = (section_lengths_from_configs(robot, config) - lengths) / ranges
-            cost = float(np.sum(change**2))
-            if cost < best_cost:
-                best, best_cost = config, cost
-            if best is not None and start is target:
-                break  # found from the target itself
-        return best
-
-    def _clear_from(self, solver, env, slots, lengths, z0, extra) -> np.ndarray | None:
-        """One nearest-clear-shape solve from ``z0`` (and with the pad raised where samples miss a dip)."""
-        robot, pad = self.robot, 0.0
-        for _ in range(1 + PAD_ROUNDS):
-            block = environment_parameters(env, *slots, pad=extra + pad, mount_pad=pad)
-            params = np.concatenate([lengths.ravel(), block])
-            outcome = solver.solve(z0, params)
-            config = self._v.to_config(outcome.z)
-            if config_violations(robot, config):
-                return None
-            clearance = float(environment_clearance(robot, env, config))
-            if clearance >= 0.0:
-                return config
-            pad += -clearance + 2e-4
-            z0 = outcome.z
-        return None
-
     def _out_of_reach(self, call, verdict, t_begin) -> ReachResult:
         """A goal proved out of reach: the closest shape from one solve started at the map's nearest sample."""
         outcome = call.solve(self._v.to_z(verdict.nearest_config))
@@ -394,19 +338,6 @@ class ReachPlanner:
             message=message,
             clearance=best.clearance,
         )
-
-
-def _nudged(config: np.ndarray) -> list[np.ndarray]:
-    """``config`` and three copies with every section bent a little (0.1 rad over its length) towards 0, 120
-    and 240 degrees: starts off the symmetric points where an obstacle's rows have no useful gradient."""
-    out = [config]
-    for phi in (0.0, 2.0 * math.pi / 3.0, 4.0 * math.pi / 3.0):
-        nudged = config.copy()
-        kx = config[:, 1] * np.cos(config[:, 2]) + 0.1 / config[:, 0] * math.cos(phi)
-        ky = config[:, 1] * np.sin(config[:, 2]) + 0.1 / config[:, 0] * math.sin(phi)
-        nudged[:, 1], nudged[:, 2] = np.hypot(kx, ky), np.arctan2(ky, kx)
-        out.append(nudged)
-    return out
 
 
 class _Call:

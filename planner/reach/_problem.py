@@ -48,17 +48,6 @@ def reach_problem(robot: Robot, options: ReachOptions, slots: tuple[int, int] | 
     return ShapeProblem(v, p, objective, constraints)
 
 
-def clear_shape_problem(robot: Robot, options: ReachOptions, slots: tuple[int, int]) -> ShapeProblem:
-    """The shape nearest given section lengths (least mean squared change, each scaled by its range) that keeps
-    every limit and clear of ``slots`` obstacles and the mount. Parameters: the target lengths (n N), then the
-    environment block (:func:`planner.nlp.environment_parameters`)."""
-    v = shape_variables(robot)
-    base = robot.n_sections * robot.n_cables
-    p = ca.SX.sym("p", base + environment_parameter_count(*slots))
-    constraints = limits(v, options.margin) + Constraints.rows(environment_rows(v, p[base:], *slots))
-    return ShapeProblem(v, p, least_motion_cost(v, p[:base]), constraints)
-
-
 def reach_parameters(goal: TipGoal, start_lengths: np.ndarray) -> np.ndarray:
     """The parameter vector of :func:`reach_problem` for a goal and the start's section lengths (n, N)."""
     direction = (0.0, 0.0, 1.0) if goal.direction is None else goal.direction
