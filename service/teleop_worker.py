@@ -34,6 +34,10 @@ log = logging.getLogger(__name__)
 TELEOP_RATE = 100.0
 #: Default dead-man timeout (s).
 DEADMAN = 0.5
+#: A command's trajectory is spliced in this far ahead of the stream: the margin (s) plus this many times
+#: the last command's planning time (planning must finish before the stream reaches the splice).
+LEAD_MARGIN = 0.004
+LEAD_FACTOR = 1.5
 
 
 class TeleopWorker:
@@ -137,11 +141,14 @@ class TeleopWorker:
         while not stop.is_set():
             self._wake.wait(timeout=period)
             self._wake.clear()
+            began = time.perf_counter()
             try:
                 self.step()
             except Exception:  # a bug must not end teleop for the session: log it, keep serving
                 log.exception("teleop step failed")
-            stop.wait(period)
+            rest = period - (time.perf_counter() - began)
+            if rest > 0:
+                stop.wait(rest)
 
     def step(self) -> None:
         """One round: the newest command if there is one, else the dead-man check."""
@@ -162,11 +169,12 @@ class TeleopWorker:
             return
         try:
             t0 = time.perf_counter()
-            splice = self.streamer.splice_point(max(0.01, 3.0 * self._plan_seconds))
+            splice = self.streamer.splice_point(LEAD_MARGIN + LEAD_FACTOR * self._plan_seconds)
             index, start = splice if splice is not None else (None, self.streamer.commanded())
             with self._lock:
                 base = self._target
-                dt = 0.0 if self._last_command_at is None else received_at - self._last_command_at
+                previous = self._last_command_at
+                dt = 0.0 if previous is None else received_at - previous
                 self._last_command_at = received_at
                 self._mode = command.mode
             if base is None:
@@ -195,12 +203,17 @@ class TeleopWorker:
                 self._refuse("the motion to the commanded shape would enter the environment; holding")
                 return
             self._count += 1
+            self._plan_seconds = time.perf_counter() - t0
             if self.streamer.install(f"teleop-{self._count}", traj, index):
                 with self._lock:
                     self._target = target
                     self._active = True
                     self._last_refusal = None
-            self._plan_seconds = time.perf_counter() - t0
+            else:  # the stream passed the splice point while planning: try again unless a newer one came
+                with self._lock:
+                    if self._latest is None:
+                        self._latest = (received_at, command)
+                        self._last_command_at = previous  # (its velocity step is integrated on the retry)
         finally:
             self.busy.release()
 
