@@ -36,7 +36,7 @@ log = logging.getLogger(__name__)
 #: Plan requests that may wait for the planner; more are answered "rejected" (busy) at once.
 QUEUE_LENGTH = 64
 #: Attempts to splice a new trajectory into a running stream before giving up.
-SPLICE_ATTEMPTS = 3
+SPLICE_ATTEMPTS = 4
 #: Reply status of each grasp outcome.
 _GRASP_REPLY = {
     GraspStatus.GRASPED: ReplyStatus.SOLVED,
@@ -207,9 +207,10 @@ class PlanWorker:
                 return rejected(request.id, str(exc))
 
     def _plan(self, request: messages.PlanRequest, environment) -> dict:
-        for _attempt in range(SPLICE_ATTEMPTS):
+        for attempt in range(SPLICE_ATTEMPTS):
             t0 = time.perf_counter()
-            lead = max(0.02, 3.0 * self._last_plan_seconds)
+            # each attempt the stream outran splices twice as far ahead as the one before
+            lead = max(0.02, 3.0 * self._last_plan_seconds) * 2.0**attempt
             splice = self.streamer.splice_point(lead)
             if splice is not None:
                 index, start = splice

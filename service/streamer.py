@@ -158,6 +158,16 @@ class SetpointStreamer:
                         break
                     at = None if at.pending is None else at.pending[1]
                 if at is None:
+                    log.debug(
+                        "splice at %d refused: the stream is at sample %d of %s (%d samples)%s",
+                        splice,
+                        -1 if active is None else active.index,
+                        None if active is None else active.trajectory_id,
+                        0 if active is None else active.trajectory.n_samples,
+                        ""
+                        if active is None or active.pending is None
+                        else f", {active.pending[1].trajectory_id} waiting",
+                    )
                     return False
                 started = False
         if started and self._on_change is not None:

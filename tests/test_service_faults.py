@@ -362,7 +362,7 @@ def test_controller_killed_and_restarted_mid_stream(peers):
             what="the controller",
         )
         reply = client.reach(GOALS[1], execute=True, request_id="long")
-        assert reply["status"] == "solved"
+        assert reply["status"] == "solved", reply["message"]
         time.sleep(0.3 * reply["trajectory"]["duration"])
         controller.send_signal(signal.SIGKILL)
         controller.wait(10)
@@ -402,7 +402,7 @@ def test_service_killed_and_restarted_mid_stream():
     try:
         _wait(lambda: client.alive(0.2), timeout=60, what="the service")
         reply = client.reach(GOALS[1], execute=True, request_id="cut")
-        assert reply["status"] == "solved"
+        assert reply["status"] == "solved", reply["message"]
         time.sleep(0.3 * reply["trajectory"]["duration"])
         first_session = sim.session
         service.send_signal(signal.SIGKILL)
@@ -468,7 +468,7 @@ def test_a_stalled_subscriber_does_not_slow_the_stream_for_the_others(peers):
             t0, before = time.perf_counter(), sim.setpoints_received
             for k in range(3):
                 reply = client.reach(GOALS[(k + 1) % 4], execute=True)
-                assert reply["status"] == "solved"
+                assert reply["status"] == "solved", reply["message"]
                 time.sleep(0.8 * reply["trajectory"]["duration"])
             rate = (sim.setpoints_received - before) / (time.perf_counter() - t0)
             assert rate > 0.97 * service.rate_hz, rate
