@@ -127,3 +127,10 @@ def check_bool(value, name: str) -> bool:
 
 def _shape_text(dims: tuple[int | None, ...]) -> str:
     return "(..., " + ", ".join("*" if d is None else str(d) for d in dims) + ")"
+
+
+def readonly_array(values) -> np.ndarray:
+    """A read-only float copy of ``values`` (what frozen results hold)."""
+    arr = np.array(values, dtype=float)
+    arr.setflags(write=False)
+    return arr

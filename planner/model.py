@@ -12,18 +12,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planner.errors import InvalidInputError, is_real
+from planner.errors import InvalidInputError, is_real, readonly_array
 
 #: How a section is actuated: ``"intrinsic"`` actuators extend along the section
 #: (OctArm's McKibben muscles); ``"tendon"`` cables are routed through guide discs
 #: (Air-Octor).
 ACTUATIONS = ("intrinsic", "tendon")
-
-
-def _readonly(values) -> np.ndarray:
-    arr = np.array(values, dtype=float)
-    arr.setflags(write=False)
-    return arr
 
 
 @dataclass(frozen=True)
@@ -115,8 +109,8 @@ class Section:
         if isinstance(self.cable_angles, (list, np.ndarray)):
             object.__setattr__(self, "cable_angles", tuple(float(a) for a in np.ravel(self.cable_angles)))
         _check_cable_angles(self.cable_angles)
-        object.__setattr__(self, "cos_psi", _readonly(np.cos(self.cable_angles)))
-        object.__setattr__(self, "sin_psi", _readonly(np.sin(self.cable_angles)))
+        object.__setattr__(self, "cos_psi", readonly_array(np.cos(self.cable_angles)))
+        object.__setattr__(self, "sin_psi", readonly_array(np.sin(self.cable_angles)))
 
     @property
     def n_cables(self) -> int:

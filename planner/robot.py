@@ -27,16 +27,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.errors import InvalidInputError
+from planner.errors import InvalidInputError, readonly_array
 from planner.limits import kappa_max
 from planner.model import RobotModel, Section
 from planner.tolerances import LENGTH_TOLERANCE
-
-
-def _readonly(arr) -> np.ndarray:
-    arr = np.array(arr, dtype=float)
-    arr.setflags(write=False)
-    return arr
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,10 +120,10 @@ class BoxBounds:
         """The boxes of ``robot`` widened by ``tolerance`` (m)."""
         act = robot.has_actuator_limits
         return cls(
-            _readonly((robot.length_min - tolerance)[:, None]),
-            _readonly((robot.length_max + tolerance)[:, None]),
-            _readonly((robot.actuator_min - tolerance)[:, None]) if act else None,
-            _readonly((robot.actuator_max + tolerance)[:, None]) if act else None,
+            readonly_array((robot.length_min - tolerance)[:, None]),
+            readonly_array((robot.length_max + tolerance)[:, None]),
+            readonly_array((robot.actuator_min - tolerance)[:, None]) if act else None,
+            readonly_array((robot.actuator_max + tolerance)[:, None]) if act else None,
         )
 
     def shaped(self, ndim: int) -> tuple:
@@ -237,22 +231,22 @@ class Robot:
         N = model.n_cables
         values = {
             "model": model,
-            "length_min": _readonly([s.length_min for s in sections]),
-            "length_max": _readonly([s.length_max for s in sections]),
-            "actuator_min": _readonly([-np.inf if s.actuator_min is None else s.actuator_min for s in sections]),
-            "actuator_max": _readonly([np.inf if s.actuator_max is None else s.actuator_max for s in sections]),
+            "length_min": readonly_array([s.length_min for s in sections]),
+            "length_max": readonly_array([s.length_max for s in sections]),
+            "actuator_min": readonly_array([-np.inf if s.actuator_min is None else s.actuator_min for s in sections]),
+            "actuator_max": readonly_array([np.inf if s.actuator_max is None else s.actuator_max for s in sections]),
             "has_actuator_limits": any(s.actuator_min is not None or s.actuator_max is not None for s in sections),
             "actuators": _actuator_map(model),
             "through": _through_tables(model),
-            "straight_config": _readonly(model.straight_config()),
-            "straight_lengths": _readonly(model.straight_lengths()),
+            "straight_config": readonly_array(model.straight_config()),
+            "straight_lengths": readonly_array(model.straight_lengths()),
             "reach": float(sum(s.length_max + s.connector for s in sections)),
-            "kappa_max": _readonly([kappa_max(s) for s in sections]),
-            "velocity_max": _readonly([[s.velocity_max] * N for s in sections]),
-            "acceleration_max": _readonly([[s.acceleration_max] * N for s in sections]),
-            "jerk_max": _readonly([[s.jerk_max] * N for s in sections]),
+            "kappa_max": readonly_array([kappa_max(s) for s in sections]),
+            "velocity_max": readonly_array([[s.velocity_max] * N for s in sections]),
+            "acceleration_max": readonly_array([[s.acceleration_max] * N for s in sections]),
+            "jerk_max": readonly_array([[s.jerk_max] * N for s in sections]),
         }
-        values["straight_cables"] = _readonly(values["actuators"].cables(values["straight_lengths"]))
+        values["straight_cables"] = readonly_array(values["actuators"].cables(values["straight_lengths"]))
         for key, value in values.items():
             object.__setattr__(self, key, value)
         object.__setattr__(self, "box", BoxBounds.of(self, LENGTH_TOLERANCE))
@@ -329,11 +323,11 @@ def _actuator_map(model: RobotModel) -> ActuatorMap:
             residual[j * N : (j + 1) * N, j * N : (j + 1) * N] = (
                 np.eye(N) - (1.0 + 2.0 * np.cos(sec.psi[:, None] - sec.psi[None, :])) / N
             )
-        residual = _readonly(residual)
+        residual = readonly_array(residual)
     return ActuatorMap(
-        matrix=_readonly(matrix),
-        offset=_readonly(offset),
-        inverse=_readonly(np.linalg.inv(matrix)),
+        matrix=readonly_array(matrix),
+        offset=readonly_array(offset),
+        inverse=readonly_array(np.linalg.inv(matrix)),
         shape=(n, N),
         residual=residual,
     )
@@ -350,8 +344,8 @@ def _through_tables(model: RobotModel) -> tuple[ThroughTable, ...]:
                 index=j,
                 section=section,
                 distal=len(distal),
-                cos_psi=_readonly(np.concatenate([s.cos_psi for s in distal])),
-                sin_psi=_readonly(np.concatenate([s.sin_psi for s in distal])),
+                cos_psi=readonly_array(np.concatenate([s.cos_psi for s in distal])),
+                sin_psi=readonly_array(np.concatenate([s.sin_psi for s in distal])),
             )
         )
     return tuple(out)

@@ -15,7 +15,7 @@ from planner.environment import (
     least_clearances,
     near_environment,
 )
-from planner.errors import InvalidInputError, check_int, check_number
+from planner.errors import InvalidInputError, check_int, check_number, readonly_array
 from planner.feasibility import limit_report
 from planner.grasp._geometry import axial_and_radial, clearance_of, self_clearance_of, wrap_angle_of
 from planner.grasp._problem import grasp_parameters, grasp_problem
@@ -41,12 +41,6 @@ CURL = (0.5, 1.0)
 APPROACH_POINTS = 60
 #: A seed's wrap must beat the best so far by this much (rad) to replace it (ties keep the earlier seed).
 AGREE = 1e-3
-
-
-def _readonly(a) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 class GraspPlanner:
@@ -342,9 +336,9 @@ class GraspPlanner:
         lengths = section_lengths_from_configs(robot, config)
         return GraspResult(
             status=status,
-            config=_readonly(config),
-            section_lengths=_readonly(lengths),
-            cable_lengths=_readonly(tangle(robot, lengths)),
+            config=readonly_array(config),
+            section_lengths=readonly_array(lengths),
+            cable_lengths=readonly_array(tangle(robot, lengths)),
             wrap_angle=float(wrap),
             clearance=clearance_of(robot, config, goal),
             environment_clearance=float(environment_clearance(robot, env[0], config)),

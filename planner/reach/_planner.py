@@ -16,7 +16,7 @@ from planner.environment import (
     environment_violations,
     near_environment,
 )
-from planner.errors import InvalidInputError, check_shape
+from planner.errors import InvalidInputError, check_shape, readonly_array
 from planner.feasibility import config_violations, limit_report
 from planner.kinematics import check_config, configs_from_section_lengths, section_lengths_from_configs
 from planner.nlp import (
@@ -55,12 +55,6 @@ def check_environment(environment) -> Environment:
             f"got {type(environment).__name__}"
         )
     return environment
-
-
-def _readonly(a) -> np.ndarray:
-    a = np.array(a, dtype=float)
-    a.setflags(write=False)
-    return a
 
 
 class ReachPlanner:
@@ -325,13 +319,13 @@ class ReachPlanner:
             message = f"no solve converged in {attempts} seed(s); returning the best feasible configuration found"
         return ReachResult(
             status=status,
-            config=_readonly(best.config),
-            section_lengths=_readonly(best.section_lengths),
-            cable_lengths=_readonly(best.cable_lengths),
+            config=readonly_array(best.config),
+            section_lengths=readonly_array(best.section_lengths),
+            cable_lengths=readonly_array(best.cable_lengths),
             position_error=best.position_error,
             direction_error=best.direction_error,
-            tip_position=_readonly(best.tip_position),
-            tip_direction=_readonly(best.tip_direction),
+            tip_position=readonly_array(best.tip_position),
+            tip_direction=readonly_array(best.tip_direction),
             solve_time=elapsed,
             iterations=iterations,
             attempts=attempts,

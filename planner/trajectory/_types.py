@@ -7,19 +7,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planner.errors import InvalidInputError, check_array, check_shape
+from planner.errors import InvalidInputError, check_array, check_shape, readonly_array
 from planner.feasibility import limit_report
 from planner.kinematics import check_config, section_lengths_from_configs
 from planner.robot import ActuatorMap, Robot, as_robot
 from planner.tangle import check_positive_lengths, tangle
 from planner.trajectory._limits import MotionLimits
 from planner.trajectory._profile import PiecewiseCubic
-
-
-def _readonly(arr) -> np.ndarray:
-    arr = np.array(arr, dtype=float)
-    arr.setflags(write=False)
-    return arr
 
 
 def check_shapes_inside(robot: Robot, lengths: np.ndarray, name: str) -> np.ndarray:
@@ -81,7 +75,7 @@ class Waypoints:
                 f"waypoints: expected shape (W, {robot.n_sections}, {robot.n_cables}) with W >= 1, got {lengths.shape}"
             )
         cables = check_shapes_inside(robot, lengths, "waypoints")
-        return cls(_readonly(lengths), _readonly(cables), robot.name)
+        return cls(readonly_array(lengths), readonly_array(cables), robot.name)
 
     def __len__(self) -> int:
         return int(self.section_lengths.shape[0])
@@ -108,7 +102,9 @@ class MotionState:
         if lengths.ndim != 2:
             raise InvalidInputError(f"start.section_lengths: expected shape (n_sections, N), got {lengths.shape}")
         for name in ("section_lengths", "section_velocity", "section_acceleration"):
-            object.__setattr__(self, name, _readonly(check_shape(getattr(self, name), f"start.{name}", lengths.shape)))
+            object.__setattr__(
+                self, name, readonly_array(check_shape(getattr(self, name), f"start.{name}", lengths.shape))
+            )
 
     @classmethod
     def at_rest(cls, section_lengths) -> MotionState:

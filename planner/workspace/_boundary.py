@@ -16,19 +16,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.errors import InvalidInputError, check_int, check_number
+from planner.errors import InvalidInputError, check_int, check_number, readonly_array
 from planner.kinematics import section_transform
 from planner.limits import kappa_max_at_s
 from planner.model import Section
 
 # Bisection steps for the longest feasible trunk of a tendon section (2**-60 of the bracket).
 _TOP_STEPS = 60
-
-
-def _readonly(values) -> np.ndarray:
-    arr = np.array(values, dtype=float)
-    arr.setflags(write=False)
-    return arr
 
 
 @dataclass(frozen=True, eq=False)
@@ -174,4 +168,6 @@ def workspace_boundary(
     phi = np.linspace(first, last, n_phi)
     s = np.linspace(section.length_min, longest_trunk(section, phi), n_s)
     kappa, points = boundary_from_grid(section, s[None, :], phi[:, None])
-    return WorkspaceBoundary(section, _readonly(phi), _readonly(s), _readonly(kappa), _readonly(points))
+    return WorkspaceBoundary(
+        section, readonly_array(phi), readonly_array(s), readonly_array(kappa), readonly_array(points)
+    )

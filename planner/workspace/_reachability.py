@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.errors import InvalidInputError, check_int, check_number, check_vector3
+from planner.errors import InvalidInputError, check_int, check_number, check_vector3, readonly_array
 from planner.robot import Robot, RobotModel, as_robot
 from planner.workspace._cover import ArcEndCover
 from planner.workspace._sampling import WorkspaceSample, sample_workspace
@@ -178,12 +178,12 @@ class ReachabilityMap:
         else:
             verdict = Verdict.PROBABLY_INSIDE
         return Reachability(
-            point=_readonly(point),
+            point=readonly_array(point),
             verdict=verdict,
             lower_bound=float(lower),
             upper_bound=upper,
-            nearest_config=_readonly(self.sample.configs[index]),
-            nearest_tip=_readonly(self.sample.points[index]),
+            nearest_config=readonly_array(self.sample.configs[index]),
+            nearest_tip=readonly_array(self.sample.points[index]),
             tolerance=tolerance,
         )
 
@@ -213,9 +213,3 @@ def reachability(robot, point, *, tolerance: float = TOLERANCE) -> Reachability:
         )
     log.debug("building a reachability map for one call; build one with ReachabilityMap.build for many")
     return ReachabilityMap.build(robot).check(point, tolerance=tolerance)
-
-
-def _readonly(values) -> np.ndarray:
-    arr = np.array(values, dtype=float)
-    arr.setflags(write=False)
-    return arr
