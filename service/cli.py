@@ -61,6 +61,11 @@ def add_deg_option(parser: argparse.ArgumentParser, what: str) -> None:
     parser.add_argument("--deg", action="store_true", help=f"{what} in degrees (default: radians)")
 
 
+def add_config_option(parser: argparse.ArgumentParser, flag: str, help_text: str) -> None:
+    """``flag S KAPPA PHI``, repeated once per section (read with :func:`config_rows`)."""
+    parser.add_argument(flag, nargs=3, type=float, action="append", metavar=("S", "KAPPA", "PHI"), help=help_text)
+
+
 def load_robot_arg(args) -> planner.Robot:
     """The robot of ``--model`` (and ``--force``)."""
     return planner.load_robot(args.model, allow_implausible=getattr(args, "force", False))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import planner
 from planner.errors import InvalidInputError
 from service.cli import (
+    add_config_option,
     add_deg_option,
     add_json_option,
     check_output_paths,
@@ -112,13 +113,8 @@ def register(sub) -> None:
     p.add_argument(
         "--radii", nargs=2, type=float, metavar=("D1", "D2"), help="fig10: the two trunk radii (m; default d, 2.25 d)"
     )
-    p.add_argument(
-        "--config",
-        nargs=3,
-        type=float,
-        action="append",
-        metavar=("S", "KAPPA", "PHI"),
-        help="backbone: one section's configuration (m, 1/m, rad); repeat once per section, base first",
+    add_config_option(
+        p, "--config", "backbone: one section's configuration (m, 1/m, rad); repeat once per section, base first"
     )
     add_deg_option(p, "PHI of --config")
     p.add_argument("--samples", type=int, metavar="N", help="workspace: shapes to sample (default 200000)")

@@ -9,6 +9,7 @@ import numpy as np
 import planner
 from planner.grasp import CONTACT_BAND, GraspGoal, GraspPlanner
 from service.cli import (
+    add_config_option,
     add_deg_option,
     add_environment_option,
     add_json_option,
@@ -127,13 +128,10 @@ def register(sub) -> None:
         help="gap kept between trunk and object in the wrap (m; default 0.002)",
     )
     p.add_argument("--max-wrap", type=float, help="largest bend of the wrapping sections (rad; default one turn)")
-    p.add_argument(
+    add_config_option(
+        p,
         "--start-config",
-        nargs=3,
-        type=float,
-        action="append",
-        metavar=("S", "KAPPA", "PHI"),
-        help="start configuration of one section (m, 1/m, rad); repeat per section (default: straight mid-length)",
+        "start configuration of one section (m, 1/m, rad); repeat per section (default: straight mid-length)",
     )
     add_deg_option(p, "--max-wrap and PHI of --start-config")
     p.add_argument("--rate", type=float, default=500.0, help="approach sample rate in Hz (default: 500)")

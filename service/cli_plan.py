@@ -10,6 +10,7 @@ import planner
 from service.cli import (
     DEFAULT_MODEL,
     InterruptedWorkError,
+    add_config_option,
     add_deg_option,
     add_environment_option,
     add_json_option,
@@ -187,13 +188,10 @@ def cmd_trajectory(args) -> int:
 
 
 def _start_option(parser) -> None:
-    parser.add_argument(
+    add_config_option(
+        parser,
         "--start-config",
-        nargs=3,
-        type=float,
-        action="append",
-        metavar=("S", "KAPPA", "PHI"),
-        help="start configuration of one section (m, 1/m, rad); repeat per section (default: straight mid-length)",
+        "start configuration of one section (m, 1/m, rad); repeat per section (default: straight mid-length)",
     )
     add_deg_option(parser, "PHI of --start-config")
 

@@ -11,6 +11,7 @@ from planner import limits
 from planner.errors import InvalidInputError
 from planner.modelfile import read_toml
 from service.cli import (
+    add_config_option,
     add_deg_option,
     add_json_option,
     add_model_option,
@@ -265,14 +266,7 @@ def register(sub) -> None:
 
     p = sub.add_parser("fk", help="forward kinematics: (s, kappa, phi) per section -> tip frame and lengths")
     add_model_option(p)
-    p.add_argument(
-        "--config",
-        nargs=3,
-        type=float,
-        action="append",
-        metavar=("S", "KAPPA", "PHI"),
-        help="one section's configuration (m, 1/m, rad); repeat once per section, base first",
-    )
+    add_config_option(p, "--config", "one section's configuration (m, 1/m, rad); repeat once per section, base first")
     add_deg_option(p, "PHI")
     add_json_option(p)
     p.set_defaults(func=cmd_fk)
