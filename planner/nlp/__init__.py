@@ -23,6 +23,7 @@ from planner.nlp._environment import (
     environment_slots,
 )
 from planner.nlp._environment import parameter_count as environment_parameter_count
+from planner.nlp._fast import FAST_CONVERGED, MU_COLD, FastSolver, LeastSquaresProblem
 from planner.nlp._points import (
     SELF_ARC,
     backbone_points,
@@ -54,9 +55,13 @@ from planner.nlp._variables import ShapeVariables, canonical_config, shape_varia
 
 __all__ = [
     "CONVERGED",
+    "FAST_CONVERGED",
+    "MU_COLD",
     "POLISH_OPTIONS",
     "SELF_ARC",
     "Constraints",
+    "FastSolver",
+    "LeastSquaresProblem",
     "ShapeProblem",
     "ShapeSolver",
     "ShapeVariables",
