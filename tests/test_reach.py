@@ -276,12 +276,14 @@ def test_unreachable_goal_gives_the_closest_feasible_point(planners, name):
         assert result.position_error == pytest.approx(np.linalg.norm(result.tip_position - target))
 
 
-def test_failed_solve_still_returns_a_feasible_configuration():
+@pytest.mark.parametrize("fast", [False, True])
+def test_failed_solve_still_returns_a_feasible_configuration(fast):
     model = planner.load_model("tendon-3s")
-    reach = ReachPlanner(model, max_iter=1, max_seeds=2, jit=False)
+    reach = ReachPlanner(model, max_iter=1, fast=fast, fast_max_iter=1, max_seeds=2, jit=False)
     result = reach.solve(TipGoal((0.15, -0.05, 0.45)))
     assert result.status == ReachStatus.FAILED
-    assert result.attempts == 3
+    # IPOPT from the start and two seeds, after the fast path from the same three
+    assert result.attempts == (6 if fast else 3)
     assert_feasible(model, result)
 
 
@@ -293,6 +295,7 @@ def test_loose_solver_output_is_repaired(caplog):
         model,
         margin=0.0,
         max_seeds=0,
+        fast=False,  # the fast path keeps strictly inside by construction
         jit=False,
         ipopt_options={"bound_relax_factor": 0.05, "constr_viol_tol": 0.05, "honor_original_bounds": "no"},
     )

@@ -1,10 +1,14 @@
 """Reach planner: section configurations that put the tip at a goal, inside every limit.
 
 Given a :class:`TipGoal` (a tip position and, optionally, a tip tangent
-direction), :class:`ReachPlanner` solves a small nonlinear program with IPOPT
-(through CasADi) for the configuration ``(s, kappa, phi)`` of every section,
-with every actuator/cable length -- per section and, for tendon robots, tangled
-at the actuator -- inside its limits.
+direction), :class:`ReachPlanner` solves a small nonlinear program for the
+configuration ``(s, kappa, phi)`` of every section, with every actuator/cable
+length -- per section and, for tendon robots, tangled at the actuator -- inside
+its limits: first with a compiled barrier Gauss-Newton fast path
+(:class:`planner.nlp.FastSolver`, tens of microseconds per solve), and with
+IPOPT (through CasADi) wherever the fast path does not reach the goal.
+:meth:`ReachPlanner.track` is the per-tick form for a goal that moves a little
+each tick (one warm fast solve).
 
 Formulation
 -----------
@@ -25,9 +29,17 @@ Constraints, in length space
 Objective
     The scaled tip-pose error plus a least-actuator-motion term
     (:mod:`planner.reach._problem`).
+Solvers, in order
+    The fast path from the start; for a goal proved out of reach (below), the
+    fast path with Newton steps from the map's nearest shape; then the fast path
+    from the fallback seeds; then IPOPT from the start and the same seeds. The
+    first answer that reaches the goal ends the solve; otherwise the best
+    feasible answer is kept, ``"unreachable"`` when some solve converged. The
+    fast path starts from a start already near the goal (scaled error below
+    1e-2) with a tiny barrier parameter, so its answer stays near the start.
 Seeding
     The start, then a fixed seed table and a whole-trunk arc
-    (:mod:`planner.reach._seeds`). The best feasible answer is kept.
+    (:mod:`planner.reach._seeds`).
 Polishing
     An interior-point method keeps its iterates about ``sqrt(mu / curvature)``
     from an active bound, so goals on the workspace boundary end up to ~0.1 mm
@@ -38,6 +50,7 @@ Polishing
 """
 
 from planner.reach._planner import ReachPlanner, check_environment, default_environment, plan_reach
+from planner.reach._problem import fast_parameters, reach_least_squares
 from planner.reach._types import FARTHEST_GOAL, ReachOptions, ReachResult, ReachStatus, TipGoal, check_goal_range
 from planner.reach._verify import Candidate
 
@@ -52,5 +65,7 @@ __all__ = [
     "check_environment",
     "check_goal_range",
     "default_environment",
+    "fast_parameters",
     "plan_reach",
+    "reach_least_squares",
 ]

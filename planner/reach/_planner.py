@@ -17,28 +17,41 @@ from planner.environment import (
     near_environment,
 )
 from planner.errors import InvalidInputError, check_shape, readonly_array
-from planner.feasibility import config_violations, limit_report
-from planner.kinematics import check_config, configs_from_section_lengths, section_lengths_from_configs
+from planner.feasibility import limit_report
+from planner.kinematics import check_config, configs_from_section_lengths, section_lengths_from_configs, tip_transform
 from planner.nlp import (
+    MU_COLD,
     POLISH_OPTIONS,
+    FastSolver,
     ShapeSolver,
     canonical_config,
     environment_parameters,
     environment_slots,
     ipopt_options,
 )
-from planner.reach._problem import reach_parameters, reach_problem
+from planner.reach._problem import fast_parameters, reach_least_squares, reach_parameters, reach_problem
 from planner.reach._seeds import Seeds, SeedTable
 from planner.reach._types import ReachOptions, ReachResult, ReachStatus, TipGoal, check_goal_range
 from planner.reach._verify import Candidate
 from planner.robot import as_robot
 from planner.tangle import tangle
+from planner.tolerances import LENGTH_TOLERANCE
 from planner.workspace import ReachabilityMap
 
 log = logging.getLogger("planner.reach")
 
 #: Re-solves with the NLP's pad raised when the dense numpy check finds the trunk between samples too close.
 PAD_ROUNDS = 3
+#: A start whose scaled tip-pose error is below WARM_COST (about a tenth of the reach) starts the fast path
+#: with barrier parameter WARM_MU instead of MU_COLD: on the redundant solution set a barrier pulls the
+#: answer towards the middle of the limits, and only a barrier far below the least-motion term keeps the
+#: answer of a start already near the goal near the start.
+WARM_COST = 1e-2
+WARM_MU = 1e-12
+#: Fast-path iterations for a goal proved out of reach (Newton steps; typically 60-110).
+FAR_ITERATIONS = 200
+#: A start on a limit is moved this far (and then farther) towards the interior anchor for the fast path.
+_INWARD = (1e-6, 1e-3, 0.1, 0.5, 1.0)
 
 
 def default_environment(robot) -> Environment:
@@ -102,16 +115,29 @@ class ReachPlanner:
         self._v = problem.variables
         self._solvers[None] = self._build_solver(problem, self.options.jit, None)
         self.solver_for(near_environment(robot, self.environment))
+        self._fast = None
+        if self.options.fast:
+            self._fast = FastSolver(
+                reach_least_squares(robot, self.options),
+                max_iter=self.options.fast_max_iter,
+                jit=self.options.jit,
+                name=f"fast_{robot.name.replace('-', '_').replace('.', '_')}",
+            )
+        self._anchor = self._v.to_z(robot.straight_config)
         self._table = SeedTable.sample(self._v, self.options.table_size)
         self._straight_lengths = robot.straight_lengths
         self._straight_cables = robot.straight_cables
+        straight_T = tip_transform(robot, robot.straight_config)
+        self._straight_tip = (straight_T[:3, 3], straight_T[:3, 2])
+        self._last: ReachResult | None = None  # the answer returned last (track() takes its checked data)
         self._reach_map = ReachabilityMap.build(robot) if self.options.reachability else None
         log.info(
-            "built the %s reach planner (%d variables, %d constraints%s) in %.2f s",
+            "built the %s reach planner (%d variables, %d constraints%s%s) in %.2f s",
             robot.name,
             3 * robot.n_sections,
             len(problem.constraints),
             ", compiled" if self._solvers[None].compiled else "",
+            "; fast path " + ("compiled" if self._fast.compiled else "interpreted") if self._fast else "",
             time.perf_counter() - t0,
         )
 
@@ -152,6 +178,73 @@ class ReachPlanner:
             breaks the limits.
         """
         t_begin = time.perf_counter()
+        call = self._prepare(goal, start, start_lengths, environment)
+        best, from_start = call.start, True
+        beyond = math.hypot(*call.goal.position) > self.robot.reach + call.goal.position_tolerance
+        if self._fast is not None and not best.done and not beyond:  # most goals: one fast solve, no more
+            best = self._attempt(call, best, call.start_z, fast=True, mu=call.start_mu)
+            from_start = False
+            if best.done:
+                return self._verdict(call, best, t_begin)
+        if self._reach_map is not None:
+            verdict = self._reach_map.check(call.goal.position, tolerance=call.goal.position_tolerance)
+            if verdict.outside:
+                return self._out_of_reach(call, verdict, t_begin, best)
+        if self._fast is not None:
+            best = self._search(call, best, t_begin, fast=True, from_start=from_start)
+        if not best.done and not self._spent(t_begin):
+            best = self._search(call, best, t_begin, fast=False)
+        return self._verdict(call, best, t_begin)
+
+    def track(self, goal, previous, *, environment: Environment | None = None) -> ReachResult:
+        """One tick of a goal that moves a little each tick: a warm fast solve from the previous answer.
+
+        Parameters
+        ----------
+        goal : TipGoal
+        previous : ReachResult or array_like, shape (n_sections, 3)
+            The previous tick's answer, or the configuration ``(s, kappa, phi)`` per section the trunk was
+            commanded to; the warm start and the anchor of the least-motion term.
+        environment : Environment, optional
+            As for :meth:`solve`.
+
+        Returns
+        -------
+        ReachResult
+            As :meth:`solve`. One fast solve from ``previous`` with a barrier parameter scaled to how far
+            the previous tip is from the goal (a few iterations, tens of microseconds); when it does not
+            reach the goal, the tick falls back to the whole of :meth:`solve` from ``previous``.
+
+        Raises
+        ------
+        InvalidInputError
+            As :meth:`solve`, or ``previous`` of the wrong type.
+        """
+        t_begin = time.perf_counter()
+        previous_result = previous
+        if isinstance(previous, ReachResult):
+            previous = previous.config
+        elif not isinstance(previous, (np.ndarray, list, tuple)):
+            raise InvalidInputError(
+                f"previous: expected a ReachResult or a configuration (n_sections, 3), got {type(previous).__name__}"
+            )
+        if self._fast is None:
+            return self.solve(goal, previous, environment=environment)
+        call = self._prepare(goal, previous, None, environment, mine=previous_result is self._last)
+        best = call.start
+        if not best.done:
+            best = self._attempt(call, best, call.start_z, fast=True, mu=call.start_mu)
+        if best.done:
+            return self._verdict(call, best, t_begin)
+        return self.solve(goal, previous, environment=environment)
+
+    # -- internals ----------------------------------------------------------
+
+    def _prepare(self, goal, start, start_lengths, environment, mine: bool = False) -> _Call:
+        """Check the inputs of a solve and set up its :class:`_Call` (the start checked as a candidate).
+
+        ``mine``: the start is the configuration of the answer this planner returned last (checked then:
+        its lengths, cable lengths and tip are taken from it)."""
         if not isinstance(goal, TipGoal):
             raise InvalidInputError(f"goal: expected a planner.TipGoal, got {type(goal).__name__}")
         robot, v = self.robot, self._v
@@ -159,52 +252,73 @@ class ReachPlanner:
         env = self.environment if environment is None else check_environment(environment)
         env = near_environment(robot, env)
         check_base_clear(robot, env)
-        start_config, start_lengths_arr, start_cables = self._check_start(start, start_lengths)
-        call = _Call(self, env, goal, reach_parameters(goal, start_lengths_arr), v.to_z(start_config))
-        start_candidate = Candidate.checked(robot, start_config, start_lengths_arr, start_cables, goal, False)
-        call.start = start_candidate = call.with_clearance(start_candidate)
-        if self._reach_map is not None:
-            verdict = self._reach_map.check(goal.position, tolerance=goal.position_tolerance)
-            if verdict.outside:
-                return self._out_of_reach(call, verdict, t_begin)
-        best = start_candidate
-        iterations = attempts = 0
-        converged_any = polished = False
-        seeds = Seeds(v, self._table, goal, call.start_z, self.options.max_seeds, self.options.seed_spread)
+        last = self._last
+        if mine and last is not None:
+            start_config, start_lengths_arr, start_cables = last.config, last.section_lengths, last.cable_lengths
+            tip = (last.tip_position, last.tip_direction)
+        else:
+            start_config, start_lengths_arr, start_cables = self._check_start(start, start_lengths)
+            tip = self._straight_tip if start is None and start_lengths is None else None
+        call = _Call(self, env, goal, start_lengths_arr, v.to_z(start_config))
+        start_candidate = Candidate.checked(robot, start_config, start_lengths_arr, start_cables, goal, False, tip)
+        call.start = call.with_clearance(start_candidate)
+        call.start_mu = WARM_MU if start_candidate.cost < WARM_COST else MU_COLD
+        return call
+
+    def _spent(self, t_begin: float) -> bool:
+        budget = self.options.time_budget
+        if budget is not None and time.perf_counter() - t_begin > budget:
+            log.debug("time budget spent")
+            return True
+        return False
+
+    def _attempt(self, call: _Call, best: Candidate, z0, *, fast: bool, mu=MU_COLD, far=False) -> Candidate:
+        """One solve from ``z0``; the better of its checked answer and ``best``."""
+        outcome = call.solve_fast(z0, mu, far=far) if fast else call.solve(z0)
+        candidate = call.candidate(outcome)
+        call.tally(outcome)
+        self._log_attempt(call.attempts, outcome, candidate)
+        return candidate if candidate.better_than(best) else best
+
+    def _search(self, call: _Call, best: Candidate, t_begin: float, *, fast: bool, from_start=True) -> Candidate:
+        """Solve from the start and the fallback seeds (fast path or IPOPT) until one reaches the goal."""
+        goal, polished = call.goal, False
+        options = self.options
+        seeds = Seeds(
+            self._v, self._table, goal, call.start_z, options.max_seeds, options.seed_spread, from_start=from_start
+        )
         while not best.done and (z0 := seeds.next()) is not None:
-            outcome = call.solve(z0)
+            mu = call.start_mu if z0 is call.start_z else MU_COLD
+            outcome = call.solve_fast(z0, mu) if fast else call.solve(z0)
             seeds.visit(outcome.z)
-            attempts += 1 + call.extra_solves
-            iterations += outcome.iterations
             candidate = call.candidate(outcome)
-            self._log_attempt(attempts, outcome, candidate)
-            if outcome.converged and not polished and candidate.worth_polishing(goal):
+            call.tally(outcome)
+            self._log_attempt(call.attempts, outcome, candidate)
+            if outcome.multipliers is not None and not polished and candidate.worth_polishing(goal):
                 polished = True
                 polish = call.solve(outcome.z, warm=outcome.multipliers)
-                attempts += 1 + call.extra_solves
-                iterations += polish.iterations
                 refined = call.candidate(polish)
-                self._log_attempt(attempts, polish, refined)
+                call.tally(polish)
+                self._log_attempt(call.attempts, polish, refined)
                 if refined.better_than(candidate):
                     candidate = dataclasses.replace(refined, converged=True)
             if candidate.better_than(best):
                 best = candidate
-            converged_any |= outcome.converged
-            budget = self.options.time_budget
-            if budget is not None and time.perf_counter() - t_begin > budget:
-                log.debug("time budget spent after %d attempts", attempts)
+            if self._spent(t_begin):
                 break
+        return best
+
+    def _verdict(self, call: _Call, best: Candidate, t_begin: float) -> ReachResult:
         if not best.clear:
             status = ReachStatus.FAILED
         elif best.reached:
             status = ReachStatus.SOLVED
-        elif converged_any:
+        elif call.converged_any:
             status = ReachStatus.UNREACHABLE
         else:
             status = ReachStatus.FAILED
-        return self._result(best, status, time.perf_counter() - t_begin, iterations, attempts, env)
-
-    # -- internals ----------------------------------------------------------
+        elapsed = time.perf_counter() - t_begin
+        return self._result(best, status, elapsed, call.iterations, call.attempts, call.environment)
 
     def _build_solver(self, problem, jit, slots) -> ShapeSolver:
         suffix = "" if slots is None else f"_env_{slots[0]}_{slots[1]}"
@@ -228,15 +342,20 @@ class ReachPlanner:
             log.info("built the reach solver for %s obstacle slots in %.2f s", slots, time.perf_counter() - t0)
         return self._solvers[slots], slots
 
-    def _out_of_reach(self, call, verdict, t_begin) -> ReachResult:
-        """A goal proved out of reach: the closest shape from one solve started at the map's nearest sample."""
-        outcome = call.solve(self._v.to_z(verdict.nearest_config))
-        candidate = call.candidate(outcome)
-        self._log_attempt(1, outcome, candidate)
-        best = candidate if candidate.better_than(call.start) else call.start
+    def _out_of_reach(self, call, verdict, t_begin, best) -> ReachResult:
+        """A goal proved out of reach: the closest shape from one solve started at the map's nearest sample
+        (the fast path, and IPOPT when the fast path does not converge)."""
+        z0 = self._v.to_z(verdict.nearest_config)
+        converged = call.converged_any
+        for fast in (True, False) if self._fast is not None else (False,):
+            call.converged_any = False
+            best = self._attempt(call, best, z0, fast=fast, far=True)
+            if call.converged_any:
+                break
+        call.converged_any |= converged
         status = ReachStatus.UNREACHABLE if best.clear else ReachStatus.FAILED
         elapsed = time.perf_counter() - t_begin
-        result = self._result(best, status, elapsed, outcome.iterations, 1 + call.extra_solves, call.environment)
+        result = self._result(best, status, elapsed, call.iterations, call.attempts, call.environment)
         bound = verdict.lower_bound
         proof = f"; proved: every feasible tip is at least {bound * 1e3:.1f} mm from the goal"
         return dataclasses.replace(result, message=result.message + proof)
@@ -258,11 +377,15 @@ class ReachPlanner:
                 raise InvalidInputError(f"start: expected shape ({robot.n_sections}, 3), got {config.shape}")
             name = "start"
         config = canonical_config(config)
-        problems = config_violations(robot, config)
-        if problems:
-            raise InvalidInputError(f"{name}: breaks the limits: {'; '.join(problems)}")
-        lengths = section_lengths_from_configs(robot, config)
-        return config, lengths, tangle(robot, lengths)
+        try:
+            lengths = section_lengths_from_configs(robot, config)
+            cables = tangle(robot, lengths)
+        except InvalidInputError as exc:
+            raise InvalidInputError(f"{name}: breaks the limits: {exc}") from None
+        report = limit_report(robot, lengths, cables, tolerance=LENGTH_TOLERANCE)
+        if not report.ok:
+            raise InvalidInputError(f"{name}: breaks the limits: {'; '.join(report.messages(robot))}")
+        return config, lengths, cables
 
     @staticmethod
     def _log_attempt(attempt: int, outcome, candidate: Candidate) -> None:
@@ -317,7 +440,7 @@ class ReachPlanner:
             message = f"no shape clear of the environment found in {attempts} solve(s); the start collides: {problems}"
         else:
             message = f"no solve converged in {attempts} seed(s); returning the best feasible configuration found"
-        return ReachResult(
+        result = ReachResult(
             status=status,
             config=readonly_array(best.config),
             section_lengths=readonly_array(best.section_lengths),
@@ -331,24 +454,52 @@ class ReachPlanner:
             attempts=attempts,
             message=message,
             clearance=best.clearance,
+            solver=best.solver,
         )
+        self._last = result
+        return result
 
 
 class _Call:
-    """One :meth:`ReachPlanner.solve`: its solver, parameters and environment, and how answers are checked."""
+    """One :meth:`ReachPlanner.solve`: its solver, parameters and environment, how answers are checked, and
+    the tally of solves."""
 
-    def __init__(self, planner: ReachPlanner, environment: Environment, goal, params, start_z):
+    def __init__(self, planner: ReachPlanner, environment: Environment, goal, start_lengths, start_z):
         self.planner, self.environment, self.goal, self.start_z = planner, environment, goal, start_z
         self.env_solver, self.slots = planner.solver_for(environment)
-        self.params = params
+        self.params = reach_parameters(goal, start_lengths)
+        self.fast_params = fast_parameters(goal, start_lengths) if planner._fast is not None else None
         self.start = None
+        self.start_mu = MU_COLD
         self.extra_solves = 0
+        self.iterations = self.attempts = 0
+        self.converged_any = False
         if self.slots is not None:
-            self.env_params = np.concatenate([params, environment_parameters(environment, *self.slots)])
+            self.env_params = np.concatenate([self.params, environment_parameters(environment, *self.slots)])
+
+    def tally(self, outcome) -> None:
+        """Count a solve (and the environment re-solves its candidate needed)."""
+        self.attempts += 1 + self.extra_solves
+        self.iterations += outcome.iterations
+        self.converged_any |= outcome.converged
 
     def solve(self, z0, warm=None):
         """A solve of the reach NLP without environment rows (compiled, fast)."""
         return self.planner._solvers[None].solve(z0, self.params, warm=warm)
+
+    def solve_fast(self, z0, mu: float = MU_COLD, *, far: bool = False):
+        """The fast path from ``z0``; a start on a limit (the fast path needs one strictly inside) is moved
+        towards the planner's interior anchor first. ``far``: a goal proved out of reach (Newton steps, more
+        iterations: the residual stays large)."""
+        fast, anchor = self.planner._fast, self.planner._anchor
+        z0 = np.clip(np.asarray(z0, dtype=float), self.planner.variables.lbx, self.planner.variables.ubx)
+        kwargs = {"exact": True, "max_iter": FAR_ITERATIONS} if far else {}
+        outcome = fast.solve(z0, self.fast_params, mu, **kwargs)
+        for inward in _INWARD:
+            if outcome.status != "Fast_Infeasible_Start":
+                break
+            outcome = fast.solve(z0 + inward * (anchor - z0), self.fast_params, MU_COLD, **kwargs)
+        return outcome
 
     def solve_clear(self, z0, pad: float = 0.0):
         """A solve of the NLP that keeps the trunk clear of the environment, its samples ``pad`` (m) farther."""
@@ -378,7 +529,10 @@ class _Call:
         environment's rows, and again with the pad raised where the trunk still dips into an obstacle between
         the NLP's samples (at worst: the start)."""
         self.extra_solves = 0
+        solver = "fast" if outcome.status.startswith("Fast") else "ipopt"
         candidate = self.evaluate(outcome.z, outcome.converged)
+        if candidate is not None:
+            candidate = dataclasses.replace(candidate, solver=solver)
         if candidate is None or candidate.clear or self.slots is None:
             return self.start if candidate is None else candidate
         z, pad = outcome.z, 0.0
@@ -395,7 +549,7 @@ class _Call:
             found = self.evaluate(again.z, again.converged)
             if found is None:
                 break
-            candidate, z = found, again.z
+            candidate, z = dataclasses.replace(found, solver="ipopt"), again.z
             if candidate.clear:
                 return candidate
         return self.start

@@ -7,6 +7,12 @@ length range): among redundant solutions the one with the least actuator motion
 wins. Constraints: every limit of the robot (:func:`planner.nlp.limits`).
 Parameters: goal position (3), goal direction (3), direction weight (1), start
 section lengths (n N); the NLP is built once per planner and reused.
+
+The fast path (:class:`planner.nlp.FastSolver`) solves the same problem written as
+residuals -- ``(p - p_goal) / L``, ``sqrt(w) (t - t_goal)`` and ``sqrt(eps / (n N))``
+times every scaled length change, whose squares sum to the objective -- and stops as
+soon as the tip is within :data:`FAST_REACHED` of both goal tolerances (two more
+parameters: those thresholds, squared and scaled).
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ import numpy as np
 
 from planner.nlp import (
     Constraints,
+    LeastSquaresProblem,
     ShapeProblem,
     environment_parameter_count,
     environment_rows,
@@ -23,6 +30,7 @@ from planner.nlp import (
     limits,
     shape_variables,
     tip_error_cost,
+    tip_pose,
 )
 from planner.reach._types import ReachOptions, TipGoal
 from planner.robot import Robot
@@ -46,6 +54,36 @@ def reach_problem(robot: Robot, options: ReachOptions, slots: tuple[int, int] | 
     if slots is not None:
         constraints = constraints + Constraints.rows(environment_rows(v, p[base:], *slots))
     return ShapeProblem(v, p, objective, constraints)
+
+
+#: The fast path stops once the tip is within this fraction of the goal's position and direction tolerances.
+FAST_REACHED = 0.01
+
+
+def reach_least_squares(robot: Robot, options: ReachOptions) -> LeastSquaresProblem:
+    """The reach NLP without environment rows as residuals for the fast path (see the module docstring)."""
+    v = shape_variables(robot)
+    N, n = robot.n_cables, robot.n_sections
+    base = 7 + n * N
+    p = ca.SX.sym("p", base + 2)
+    goal_position, goal_direction, weight, start_lengths = p[0:3], p[3:6], p[6], p[7:base]
+    pos, tangent = tip_pose(v)
+    residuals = [(pos - goal_position) / robot.reach, ca.sqrt(weight) * (tangent - goal_direction)]
+    scale = np.sqrt(options.regularization / (n * N))
+    for j, sec in enumerate(robot.sections):
+        width = sec.length_max - sec.length_min
+        residuals += [scale * (length - start_lengths[j * N + i]) / width for i, length in enumerate(v.lengths[j])]
+    near_position = ca.sumsqr(pos - goal_position) <= p[base]
+    near_direction = ca.logic_or(weight == 0, ca.sumsqr(tangent - goal_direction) <= p[base + 1])
+    done = ca.logic_and(near_position, near_direction)
+    return LeastSquaresProblem(v, p, ca.vertcat(*residuals), limits(v, options.margin), done)
+
+
+def fast_parameters(goal: TipGoal, start_lengths: np.ndarray) -> np.ndarray:
+    """The parameter vector of :func:`reach_least_squares`: :func:`reach_parameters` and the stop thresholds."""
+    position = FAST_REACHED * goal.position_tolerance
+    chord = 2.0 * np.sin(0.5 * FAST_REACHED * goal.direction_tolerance)
+    return np.concatenate([reach_parameters(goal, start_lengths), [position**2, chord**2]])
 
 
 def reach_parameters(goal: TipGoal, start_lengths: np.ndarray) -> np.ndarray:

@@ -83,7 +83,8 @@ def arc_seed(v: ShapeVariables, goal: TipGoal) -> np.ndarray | None:
 
 
 class Seeds:
-    """The start, then fallbacks that explore new ground (see the module docstring).
+    """The start (unless ``from_start`` is false: it was solved from already), then fallbacks that explore
+    new ground (see the module docstring).
 
     Fallbacks come from a pool -- the seed-table poses nearest the goal, with the
     whole-trunk arc second -- taken in that order, skipping any within ``spread``
@@ -92,15 +93,23 @@ class Seeds:
     """
 
     def __init__(
-        self, v: ShapeVariables, table: SeedTable, goal: TipGoal, start_z: np.ndarray, max_seeds: int, spread: float
+        self,
+        v: ShapeVariables,
+        table: SeedTable,
+        goal: TipGoal,
+        start_z: np.ndarray,
+        max_seeds: int,
+        spread: float,
+        *,
+        from_start: bool = True,
     ):
         self._v = v
         self._table = table
         self._goal = goal
-        self._first: np.ndarray | None = start_z
+        self._first: np.ndarray | None = start_z if from_start else None
         self._left = max_seeds
         self._spread = spread
-        self._visited: list[np.ndarray] = []
+        self._visited: list[np.ndarray] = [] if from_start else [start_z]
         self._pool: list[np.ndarray] | None = None  # built on first use: most solves need no fallback
 
     def _fill_pool(self) -> list[np.ndarray]:

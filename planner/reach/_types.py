@@ -138,6 +138,13 @@ class ReachOptions:
     ipopt_options : mapping or None
         Extra IPOPT options (expert use), overriding the planner's own; stored
         as a sorted tuple of ``(name, value)`` pairs.
+    fast : bool
+        Solve with the compiled barrier Gauss-Newton fast path
+        (:class:`planner.nlp.FastSolver`) first, from every seed, and with IPOPT
+        only when no fast solve reaches the goal (IPOPT decides what the fast
+        path could not). ``False``: IPOPT only. Default True.
+    fast_max_iter : int
+        Iterations per fast solve before it counts as not converged. Default 60.
     """
 
     tol: float = 1e-6
@@ -151,6 +158,8 @@ class ReachOptions:
     time_budget: float | None = None
     reachability: bool = True
     ipopt_options: tuple = ()
+    fast: bool = True
+    fast_max_iter: int = 60
 
     def __post_init__(self):
         check_number(self.tol, "tol", low=0.0)
@@ -161,8 +170,10 @@ class ReachOptions:
         check_int(self.table_size, "table_size", low=0)
         if self.jit is not None and not isinstance(self.jit, bool):
             raise InvalidInputError(f"jit: must be True, False or None, got {self.jit!r}")
-        if not isinstance(self.reachability, bool):
-            raise InvalidInputError(f"reachability: must be True or False, got {self.reachability!r}")
+        for key in ("reachability", "fast"):
+            if not isinstance(getattr(self, key), bool):
+                raise InvalidInputError(f"{key}: must be True or False, got {getattr(self, key)!r}")
+        check_int(self.fast_max_iter, "fast_max_iter", low=1)
         if self.time_budget is not None:
             check_number(self.time_budget, "time_budget", low=0.0, unit="s")
         extra = self.ipopt_options
@@ -205,15 +216,18 @@ class ReachResult:
     solve_time : float
         Wall-clock time of the whole solve, all seeds and checks included (s).
     iterations : int
-        IPOPT iterations summed over all seeds.
+        Solver iterations (fast path and IPOPT) summed over all seeds.
     attempts : int
-        IPOPT solves run (seeds and polishing); 0 when the start already
+        Solves run (fast path, IPOPT, polishing); 0 when the start already
         reaches the goal.
     message : str
         Human-readable summary.
     clearance : float
         Least clearance (m) of the shape from the environment it was planned in (its obstacles' margins
         included; ``inf`` without obstacles or mount). Never negative unless the status is ``"failed"``.
+    solver : str
+        What produced ``config``: ``"fast"`` (the compiled fast path), ``"ipopt"``, or ``"start"`` (no
+        solve improved on the start).
     """
 
     status: ReachStatus
@@ -229,6 +243,7 @@ class ReachResult:
     attempts: int
     message: str
     clearance: float = math.inf
+    solver: str = "start"
 
     @property
     def success(self) -> bool:

@@ -6,12 +6,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.errors import InvalidInputError
+from planner.arcs import chain_frames, lengths_through
 from planner.feasibility import limit_report
-from planner.kinematics import section_lengths_from_configs, tip_transform
+from planner.kinematics import tip_transform
 from planner.reach._types import TipGoal
 from planner.robot import Robot
-from planner.tangle import tangle
 
 # A converged answer between these many tolerances from the goal is polished.
 POLISH_WITHIN = 20.0
@@ -37,6 +36,10 @@ class Candidate:
         Within the goal's tolerances.
     converged : bool
         The solve that produced it converged.
+    clearance : float
+        Least clearance from the environment it was checked against (m).
+    solver : str
+        ``"fast"``, ``"ipopt"`` or ``"start"``: what produced it.
     """
 
     config: np.ndarray
@@ -50,6 +53,7 @@ class Candidate:
     reached: bool
     converged: bool
     clearance: float = float("inf")
+    solver: str = "start"
 
     @property
     def clear(self) -> bool:
@@ -63,26 +67,26 @@ class Candidate:
 
     @classmethod
     def evaluate(cls, robot: Robot, config, goal: TipGoal, converged: bool) -> Candidate | None:
-        """Check ``config`` with the numpy kinematics; ``None`` if it breaks any limit.
+        """Check ``config`` (n, 3), a solver's answer in canonical form, with the numpy kinematics; ``None``
+        if it breaks any limit.
 
         Strict (no slack): the solver's margin keeps its answers strictly inside, so
         anything on or beyond a limit goes to the repair.
         """
-        try:
-            lengths = section_lengths_from_configs(robot, config)
-            cables = tangle(robot, lengths)
-        except InvalidInputError:
+        found = _lengths_of(robot, config)
+        if found is None or not limit_report(robot, *found, tolerance=0.0).ok:
             return None
-        if not limit_report(robot, lengths, cables, tolerance=0.0).ok:
-            return None
-        return cls.checked(robot, config, lengths, cables, goal, converged)
+        T = chain_frames(robot.sections, config)[-1]
+        return cls.checked(robot, config, *found, goal, converged, (T[:3, 3], T[:3, 2]))
 
     @classmethod
-    def checked(cls, robot: Robot, config, lengths, cables, goal: TipGoal, converged: bool, T=None) -> Candidate:
-        """Candidate from a configuration whose limits have been checked already (``T``: its tip frame)."""
-        if T is None:
+    def checked(cls, robot: Robot, config, lengths, cables, goal: TipGoal, converged: bool, tip=None) -> Candidate:
+        """Candidate from a configuration whose limits have been checked already (``tip``: its tip position
+        and tangent, when known)."""
+        if tip is None:
             T = tip_transform(robot, config)
-        tip, tangent = T[:3, 3], T[:3, 2]
+            tip = (T[:3, 3], T[:3, 2])
+        tip, tangent = tip
         position_error = float(np.linalg.norm(tip - np.asarray(goal.position)))
         cost = (position_error / robot.reach) ** 2
         direction_error = None
@@ -109,3 +113,22 @@ class Candidate:
             return True
         mine = (not self.clear, not self.reached, self.cost, not self.converged)
         return mine < (not other.clear, not other.reached, other.cost, not other.converged)
+
+
+def _lengths_of(robot: Robot, config: np.ndarray):
+    """Section lengths and tangled cable lengths (n, N) of one finite configuration (n, 3), straight from the
+    numpy cores of the length formula (the public functions' validation is for outside input; one pass
+    instead of lengths, then arcs again from the lengths for the tangle). ``None`` where the formula's
+    domain ends: a tendon section bent more than 90 deg between guides."""
+    own = np.empty((robot.n_sections, robot.n_cables))
+    for j, sec in enumerate(robot.sections):
+        s, kappa, phi = config[j, 0], config[j, 1], config[j, 2]
+        if sec.is_tendon and kappa * s > np.pi * sec.guides:
+            return None
+        own[j] = lengths_through(sec, s, kappa, phi, sec.cos_psi, sec.sin_psi)
+    cables = own.copy()
+    for table in robot.through:
+        s, kappa, phi = config[table.index]
+        through = lengths_through(table.section, s, kappa, phi, table.cos_psi, table.sin_psi) + table.section.connector
+        cables[table.index + 1 :] += through.reshape(table.distal, table.section.n_cables)
+    return own, cables
