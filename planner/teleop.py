@@ -1,6 +1,6 @@
 """Operator modes (paper Sec. IV): a joystick deflection to the shape of one section.
 
-Three modes, as the paper drives its trunks:
+Three modes drive one section, as the paper drives its trunks; a fourth moves the tip:
 
 ``position``
     The deflection ``(x, y)`` in the unit disc is ``r (cos phi, sin phi)``; ``kappa = c r`` with
@@ -17,6 +17,13 @@ Three modes, as the paper drives its trunks:
     ``phi`` snaps to the nearest direction where the section bends most (the paper's 30, 150 and 270 deg
     for its intrinsic section), ``kappa = r kappa_max_at(phi)`` and ``s`` is eq. (10)'s, for the
     tightest wrap.
+
+``tip``
+    ``(x, y, z)`` in the unit ball is the tip's velocity in the base frame (full deflection: :data:`TIP_SPEED`
+    m/s), integrated over the time between commands from the tip of the current shape; every command is
+    one warm reach solve (:meth:`planner.ReachPlanner.track`) from the current shape, so the whole trunk
+    follows with the least actuator motion. Where the goal is out of reach the trunk takes the closest
+    shape within the limits, and the next command starts from its tip (the goal does not run away).
 
 Near ``kappa = 0`` the direction is ill-defined. The paper's trunk took step-like length changes there
 because ``s`` followed eq. (10), which jumps between directions; here ``s`` follows eq. (10) only in grasp
@@ -37,11 +44,16 @@ import numpy as np
 
 from planner.errors import InvalidInputError, check_number
 from planner.feasibility import config_violations
-from planner.kinematics import check_config
+from planner.kinematics import check_config, tip_position
 from planner.limits import kappa_max_at, limits_summary, s_at_kappa_max, s_range
+from planner.reach import TipGoal
 from planner.robot import Robot, as_robot
 
-MODES = ("position", "velocity", "grasp")
+MODES = ("position", "velocity", "grasp", "tip")
+#: The modes that drive one section (``tip`` moves the tip with the whole trunk).
+SECTION_MODES = ("position", "velocity", "grasp")
+#: Tip mode: full deflection moves the tip this fast (m/s).
+TIP_SPEED = 0.1
 SCALES = ("per_direction", "uniform")
 #: Velocity mode: full deflection changes kappa by this fraction of its scale per second ...
 KAPPA_RATE = 1.0
@@ -63,37 +75,54 @@ class TeleopCommand:
     Attributes
     ----------
     mode : str
-        ``"position"``, ``"velocity"`` or ``"grasp"``.
-    section : int
-        0-based section index (the zenoh message and the command line count from 1).
+        ``"position"``, ``"velocity"``, ``"grasp"`` or ``"tip"``.
+    section : int or None
+        0-based section index (the zenoh message and the command line count from 1); ``None`` in tip mode
+        (and only there).
     x, y : float
-        Joystick deflection, in the unit disc.
+        Joystick deflection, in the unit disc; in tip mode with ``z``, in the unit ball.
     s : float or None
         Trunk length wanted (m; position mode only), clamped to eq. (14); None: keep the current one.
     scale : str
         ``"per_direction"`` (eq. 11) or ``"uniform"`` (eq. 3) for what full deflection means.
+    z : float or None
+        Tip mode only (and required there): the vertical deflection.
     """
 
     mode: str
-    section: int
+    section: int | None
     x: float
     y: float
     s: float | None = None
     scale: str = "per_direction"
+    z: float | None = None
 
     def __post_init__(self):
         if self.mode not in MODES:
             raise InvalidInputError(f"mode: must be one of {', '.join(MODES)}, got {self.mode!r}")
-        if isinstance(self.section, bool) or not isinstance(self.section, (int, np.integer)) or self.section < 0:
+        tip = self.mode == "tip"
+        if tip and self.section is not None:
+            raise InvalidInputError("section: tip mode moves the tip with the whole trunk; give no section")
+        if not tip and (
+            isinstance(self.section, bool) or not isinstance(self.section, (int, np.integer)) or self.section < 0
+        ):
             raise InvalidInputError(f"section: expected a section index >= 0, got {self.section!r}")
+        if tip and self.z is None:
+            raise InvalidInputError("z: tip mode needs the vertical deflection z as well as x and y")
+        if not tip and self.z is not None:
+            raise InvalidInputError(f"z: only tip mode takes a vertical deflection, not {self.mode} mode")
         x = check_number(self.x, "x", low=-1.0, high=1.0, strict=False)
         y = check_number(self.y, "y", low=-1.0, high=1.0, strict=False)
-        if math.hypot(x, y) > 1.0 + 1e-9:
+        z = 0.0 if self.z is None else check_number(self.z, "z", low=-1.0, high=1.0, strict=False)
+        if math.hypot(x, y, z) > 1.0 + 1e-9:
+            where = "ball" if tip else "disc"
             raise InvalidInputError(
-                f"x, y: the deflection must lie in the unit disc, got |(x, y)| = {math.hypot(x, y):.4g}"
+                f"deflection: must lie in the unit {where}, got |deflection| = {math.hypot(x, y, z):.4g}"
             )
         object.__setattr__(self, "x", x)
         object.__setattr__(self, "y", y)
+        if tip:
+            object.__setattr__(self, "z", z)
         if self.s is not None:
             if self.mode != "position":
                 raise InvalidInputError(f"s: only position mode takes a trunk length, not {self.mode} mode")
@@ -104,10 +133,20 @@ class TeleopCommand:
 
 class Teleop:
     """The operator modes of one robot: build once (the grasp directions of every section are found
-    here, a few ms), map commands to shapes with :meth:`shape`."""
+    here, a few ms), map commands to shapes with :meth:`shape`.
 
-    def __init__(self, robot):
+    Parameters
+    ----------
+    robot : Robot or RobotModel
+    reach : ReachPlanner, optional
+        The reach planner tip mode solves with (of the same robot); without one, tip commands are refused.
+    """
+
+    def __init__(self, robot, reach=None):
         self.robot: Robot = as_robot(robot)
+        if reach is not None and reach.robot.model != self.robot.model:
+            raise InvalidInputError("reach: a reach planner of another robot")
+        self.reach = reach
         self.grasp_directions = tuple(
             np.array(limits_summary(section)["phi_kappa_max"], dtype=float) for section in self.robot.sections
         )
@@ -129,11 +168,14 @@ class Teleop:
         config : ndarray, shape (n_sections, 3)
             Inside every limit of the robot.
         limited : bool
-            True when the robot's limits (beyond the section's own eq. 11 / 14) reduced the curvature.
+            True when the robot's limits (beyond the section's own eq. 11 / 14) reduced the curvature; in tip
+            mode, when the tip could not reach its goal.
         """
         robot = self.robot
         if not isinstance(command, TeleopCommand):
             raise InvalidInputError(f"command: expected a planner.TeleopCommand, got {type(command).__name__}")
+        if command.mode == "tip":
+            return self._tip(command, current, dt)
         if command.section >= robot.n_sections:
             raise InvalidInputError(
                 f"section: {robot.name} has sections 0..{robot.n_sections - 1} (1..{robot.n_sections} on the wire), "
@@ -169,6 +211,19 @@ class Teleop:
         phi = math.remainder(phi, 2.0 * math.pi)
         target = wanted_s if wanted_s is not None else s0
         return self._feasible(current, j, target, kappa * (1.0 - INSET), phi)
+
+    def _tip(self, command: TeleopCommand, current, dt: float) -> tuple[np.ndarray, bool]:
+        """Tip mode: the tip of ``current`` moved by the commanded velocity times ``dt``, reached warm."""
+        if self.reach is None:
+            raise InvalidInputError("mode: tip mode needs a reach planner (Teleop(robot, reach=ReachPlanner(...)))")
+        current = check_config(current, self.robot.n_sections, "current")
+        if current.ndim != 2:
+            raise InvalidInputError(f"current: expected shape ({self.robot.n_sections}, 3), got {current.shape}")
+        dt = min(check_number(dt, "dt", low=0.0, strict=False, unit="s"), MAX_STEP)
+        tip = tip_position(self.robot, current)
+        velocity = TIP_SPEED * np.array([command.x, command.y, command.z])
+        result = self.reach.track(TipGoal(tip + velocity * dt), current)
+        return np.array(result.config, dtype=float), not result.success
 
     def grasp_direction(self, index: int, phi: float) -> float:
         """The direction nearest ``phi`` (rad) in which section ``index`` bends most (eq. 3)."""

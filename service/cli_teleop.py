@@ -1,10 +1,11 @@
 """The teleop command: an operator client for trying the joystick modes without hardware.
 
 ``--script FILE`` sends the deflections of a text file (one command per line, ``t x y [s]``: seconds
-from the start, the deflection, an optional trunk length in m; ``#`` starts a comment) at their times;
-``--circle SECONDS`` sweeps the stick round the unit circle; ``--keyboard`` reads the arrow keys or
-WASD from the terminal (each press moves the stick by 0.1, space centres it, q quits) and sends the
-stick at ``--rate`` Hz, so the service's dead-man keeps the trunk moving only while this runs.
+from the start, the deflection, an optional trunk length in m; in tip mode ``t x y z``, the tip velocity;
+``#`` starts a comment) at their times; ``--circle SECONDS`` sweeps the stick round the unit circle (in
+tip mode: the tip round a horizontal circle); ``--keyboard`` reads the arrow keys or WASD from the
+terminal (each press moves the stick by 0.1, R/F move z in tip mode, space centres it, q quits) and sends
+the stick at ``--rate`` Hz, so the service's dead-man keeps the trunk moving only while this runs.
 """
 
 from __future__ import annotations
@@ -22,8 +23,10 @@ from service.cli import add_model_option
 log = logging.getLogger("continuum")
 
 
-def load_script(path) -> list[tuple[float, float, float, float | None]]:
-    """``(t, x, y, s or None)`` rows of a teleop script, in time order; errors name the file and line."""
+def load_script(path, tip: bool = False) -> list[tuple[float, float, float, float | None]]:
+    """``(t, x, y, s or None)`` rows of a teleop script, in time order (``tip``: ``(t, x, y, z)`` rows, the
+    tip's velocity); errors name the file and line."""
+    form = "'t x y z'" if tip else "'t x y [s]'"
     rows = []
     try:
         text = open(path, encoding="utf-8").read()
@@ -37,10 +40,13 @@ def load_script(path) -> list[tuple[float, float, float, float | None]]:
         try:
             values = [float(v) for v in parts]
         except ValueError:
-            raise InvalidInputError(f"{path}:{number}: expected numbers 't x y [s]', got {line!r}") from None
-        if len(values) not in (3, 4) or not all(math.isfinite(v) for v in values):
-            raise InvalidInputError(f"{path}:{number}: expected 't x y [s]' (finite numbers), got {line!r}")
-        if math.hypot(values[1], values[2]) > 1.0 + 1e-9:
+            raise InvalidInputError(f"{path}:{number}: expected numbers {form}, got {line!r}") from None
+        counts = (4,) if tip else (3, 4)
+        if len(values) not in counts or not all(math.isfinite(v) for v in values):
+            raise InvalidInputError(f"{path}:{number}: expected {form} (finite numbers), got {line!r}")
+        if tip and math.hypot(*values[1:]) > 1.0 + 1e-9:
+            raise InvalidInputError(f"{path}:{number}: the tip velocity (x, y, z) must lie in the unit ball")
+        if not tip and math.hypot(values[1], values[2]) > 1.0 + 1e-9:
             raise InvalidInputError(f"{path}:{number}: the deflection (x, y) must lie in the unit disc")
         if rows and values[0] < rows[-1][0]:
             raise InvalidInputError(f"{path}:{number}: times must not decrease ({values[0]} after {rows[-1][0]})")
@@ -50,18 +56,23 @@ def load_script(path) -> list[tuple[float, float, float, float | None]]:
     return rows
 
 
-def circle_script(seconds: float, rate_hz: float) -> list[tuple[float, float, float, None]]:
-    """The stick round the unit circle once in ``seconds``, at ``rate_hz``."""
+def circle_script(seconds: float, rate_hz: float, tip: bool = False) -> list[tuple[float, float, float, float]]:
+    """The stick round the unit circle once in ``seconds``, at ``rate_hz`` (``tip``: ``z = 0`` as the fourth
+    entry, so the tip goes round a horizontal circle; else ``None``, no trunk length)."""
     count = max(2, int(seconds * rate_hz))
+    last = 0.0 if tip else None
     return [
-        (k / rate_hz, math.cos(2 * math.pi * k / count), math.sin(2 * math.pi * k / count), None) for k in range(count)
+        (k / rate_hz, math.cos(2 * math.pi * k / count), math.sin(2 * math.pi * k / count), last) for k in range(count)
     ]
 
 
-def _command(args, x, y, s=None) -> bytes:
+def _command(args, x, y, extra=None) -> bytes:
+    """The message: ``extra`` is z in tip mode, else the trunk length s (or None)."""
+    if args.teleop_mode == "tip":
+        return json.dumps({"mode": "tip", "x": x, "y": y, "z": extra}).encode()
     message = {"mode": args.teleop_mode, "section": args.section, "x": x, "y": y, "scale": args.scale}
-    if s is not None:
-        message["s"] = s
+    if extra is not None:
+        message["s"] = extra
     return json.dumps(message).encode()
 
 
@@ -74,26 +85,30 @@ def _keyboard(args, publisher) -> None:
         raise InvalidInputError("--keyboard: stdin is not a terminal; use --script or --circle")
     keys = {"w": (0, 0.1), "s": (0, -0.1), "a": (-0.1, 0), "d": (0.1, 0), "A": (0, 0.1), "B": (0, -0.1)}
     keys.update({"D": (-0.1, 0), "C": (0.1, 0)})  # arrow keys end in A (up), B (down), C (right), D (left)
-    x = y = 0.0
+    tip = args.teleop_mode == "tip"
+    x = y = z = 0.0
     settings = termios.tcgetattr(sys.stdin)
     try:
         tty.setcbreak(sys.stdin.fileno())
-        print("arrows/WASD move the stick, space centres it, q quits", file=sys.stderr)
+        help_line = "arrows/WASD move the stick" + (", R/F up/down" if tip else "") + ", space centres it, q quits"
+        print(help_line, file=sys.stderr)
         while True:
             if select.select([sys.stdin], [], [], 1.0 / args.rate)[0]:
                 key = sys.stdin.read(1)
                 if key == "q":
                     return
                 if key == " ":
-                    x = y = 0.0
-                elif key in keys:
-                    dx, dy = keys[key]
+                    x = y = z = 0.0
+                elif key in keys or (tip and key in "rf"):
+                    dx, dy = keys.get(key, (0.0, 0.0))
                     x, y = x + dx, y + dy
-                    r = math.hypot(x, y)
+                    z += {"r": 0.1, "f": -0.1}.get(key, 0.0) if tip else 0.0
+                    r = math.hypot(x, y, z)
                     if r > 1.0:
-                        x, y = x / r, y / r
-                print(f"\rstick x {x:+.2f} y {y:+.2f}  ", end="", file=sys.stderr, flush=True)
-            publisher.put(_command(args, x, y))
+                        x, y, z = x / r, y / r, z / r
+                shown = f"x {x:+.2f} y {y:+.2f}" + (f" z {z:+.2f}" if tip else "")
+                print(f"\rstick {shown}  ", end="", file=sys.stderr, flush=True)
+            publisher.put(_command(args, x, y, z if tip else None))
     finally:
         termios.tcsetattr(sys.stdin, termios.TCSADRAIN, settings)
 
@@ -106,15 +121,20 @@ def cmd_teleop(args) -> int:
         raise InvalidInputError("give one of --script FILE, --circle SECONDS or --keyboard")
     if not (isinstance(args.rate, float) and 1.0 <= args.rate <= 1000.0):
         raise InvalidInputError(f"--rate: must be between 1 and 1000 Hz, got {args.rate}")
-    if args.section < 1:
+    tip = args.teleop_mode == "tip"
+    if tip and args.section is not None:
+        raise InvalidInputError("--section: tip mode moves the tip with the whole trunk; give no section")
+    if not tip and args.section is None:
+        raise InvalidInputError(f"--section: {args.teleop_mode} mode drives one section; give --section K")
+    if not tip and args.section < 1:
         raise InvalidInputError(f"--section: sections count from 1 (base first), got {args.section}")
     rows = None
     if args.script is not None:
-        rows = load_script(args.script)
+        rows = load_script(args.script, tip)
     elif args.circle is not None:
         if not 0.1 <= args.circle <= 3600:
             raise InvalidInputError(f"--circle: seconds must be between 0.1 and 3600, got {args.circle}")
-        rows = circle_script(args.circle, args.rate)
+        rows = circle_script(args.circle, args.rate, tip)
     prefix = commands.request_prefix(args)
     session = commands.session_from(args)
     try:
@@ -124,11 +144,11 @@ def cmd_teleop(args) -> int:
             _keyboard(args, publisher)
             return 0
         start = time.monotonic()
-        for t, x, y, s in rows:
+        for t, x, y, extra in rows:
             delay = start + t - time.monotonic()
             if delay > 0:
                 time.sleep(delay)
-            publisher.put(_command(args, x, y, s))
+            publisher.put(_command(args, x, y, extra))
         log.info("sent %d teleop commands to %s/teleop in %.2f s", len(rows), prefix, time.monotonic() - start)
     finally:
         session.close()
@@ -139,13 +159,22 @@ def register(sub) -> None:
     """Add the ``teleop`` command to the ``continuum`` parser."""
     from service import commands
 
-    p = sub.add_parser("teleop", help="drive one section from a script, a circle or the keyboard (joystick modes)")
+    p = sub.add_parser(
+        "teleop", help="drive one section, or the tip, from a script, a circle or the keyboard (joystick modes)"
+    )
     add_model_option(p)
     p.add_argument("--robot", help="robot name for the prefix instead of loading --model")
-    p.add_argument("teleop_mode", choices=MODES, metavar="MODE", help="position, velocity or grasp (paper Sec. IV)")
-    p.add_argument("--section", type=int, required=True, metavar="K", help="the section to drive, 1-based")
+    p.add_argument(
+        "teleop_mode",
+        choices=MODES,
+        metavar="MODE",
+        help="position, velocity or grasp (paper Sec. IV: one section), or tip (the tip's velocity, whole trunk)",
+    )
+    p.add_argument("--section", type=int, metavar="K", help="the section to drive, 1-based (not in tip mode)")
     p.add_argument("--scale", choices=SCALES, default="per_direction", help="what full deflection means (eq. 11 or 3)")
-    p.add_argument("--script", metavar="FILE", help="lines 't x y [s]': send each deflection at its time")
+    p.add_argument(
+        "--script", metavar="FILE", help="lines 't x y [s]' ('t x y z' in tip mode): send each command at its time"
+    )
     p.add_argument("--circle", type=float, metavar="SECONDS", help="sweep the stick round the unit circle")
     p.add_argument("--keyboard", action="store_true", help="arrows/WASD move the stick, space centres, q quits")
     p.add_argument("--rate", type=float, default=50.0, help="commands per second for --circle/--keyboard (default 50)")

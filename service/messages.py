@@ -51,7 +51,7 @@ _PLAN_KEYS = {"id", "kind", "goal", "object", "execute", "timeout", "environment
 _GOAL_KEYS = {"position", "direction"}
 _OBJECT_KEYS = {"center", "axis", "radius", "height", "clearance", "max_wrap", "min_wrap"}
 _STATE_KEYS = {"t", "cable_lengths"}
-_TELEOP_KEYS = {"mode", "section", "x", "y", "s", "scale"}
+_TELEOP_KEYS = {"mode", "section", "x", "y", "z", "s", "scale"}
 
 
 @dataclass(frozen=True)
@@ -275,7 +275,9 @@ def parse_environment(payload: bytes) -> Environment:
 def parse_teleop(payload: bytes, n_sections: int) -> TeleopCommand:
     """Parse and check a ``<prefix>/teleop`` payload: ``{"mode": "position" | "velocity" | "grasp", "section":
     1..n_sections (base first), "x": .., "y": .. (the deflection, in the unit disc), "s": m (optional,
-    position mode), "scale": "per_direction" | "uniform" (optional, default per_direction)}``.
+    position mode), "scale": "per_direction" | "uniform" (optional, default per_direction)}``, or
+    ``{"mode": "tip", "x": .., "y": .., "z": ..}`` (the tip's velocity in the base frame, in the unit ball;
+    no section).
 
     Raises
     ------
@@ -286,19 +288,26 @@ def parse_teleop(payload: bytes, n_sections: int) -> TeleopCommand:
     unknown = sorted(set(data) - _TELEOP_KEYS)
     if unknown:
         raise InvalidInputError(f"teleop: unknown field {unknown[0]!r}; allowed: {', '.join(sorted(_TELEOP_KEYS))}")
-    for key in ("mode", "section", "x", "y"):
+    tip = data.get("mode") == "tip"
+    required = ("mode", "x", "y", "z") if tip else ("mode", "section", "x", "y")
+    for key in required:
         if key not in data:
-            raise InvalidInputError(f"teleop.{key}: missing (every command gives mode, section, x and y)")
-    section = data["section"]
-    if isinstance(section, bool) or not isinstance(section, int) or not 1 <= section <= n_sections:
+            what = "tip commands give mode, x, y and z" if tip else "every command gives mode, section, x and y"
+            raise InvalidInputError(f"teleop.{key}: missing ({what})")
+    section = data.get("section")
+    if tip:
+        if section is not None:
+            raise InvalidInputError("teleop.section: tip mode moves the tip with the whole trunk; give no section")
+    elif isinstance(section, bool) or not isinstance(section, int) or not 1 <= section <= n_sections:
         raise InvalidInputError(f"teleop.section: expected 1..{n_sections} (base first), got {_describe(section)}")
     values = {key: _number(data[key], f"teleop.{key}") for key in ("x", "y")}
-    if data.get("s") is not None:
-        values["s"] = _number(data["s"], "teleop.s")
+    for key in ("s", "z"):
+        if data.get(key) is not None:
+            values[key] = _number(data[key], f"teleop.{key}")
     try:
         return TeleopCommand(
             mode=data["mode"] if isinstance(data["mode"], str) else _describe(data["mode"]),
-            section=section - 1,
+            section=None if tip else section - 1,
             scale=data.get("scale", "per_direction"),
             **values,
         )

@@ -72,7 +72,7 @@ class TeleopWorker:
             raise InvalidInputError(f"deadman: must be in (0, 60] s, got {deadman!r}")
         self.motion = motion
         self.robot = motion.robot
-        self.teleop = Teleop(self.robot)
+        self.teleop = Teleop(self.robot, reach=motion.reach)
         self.streamer = streamer
         self.environment = environment
         self.busy = busy

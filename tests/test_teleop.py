@@ -19,7 +19,7 @@ import planner
 from oracles import feasible_mask
 from planner import Teleop, TeleopCommand
 from planner.errors import InvalidInputError
-from planner.teleop import KAPPA_RATE, MAX_STEP, PHI_RATE
+from planner.teleop import KAPPA_RATE, MAX_STEP, PHI_RATE, TIP_SPEED
 from service import messages
 from service.client import PlannerClient
 from service.controller_sim import ControllerSim
@@ -149,13 +149,51 @@ def test_bad_commands_are_refused_with_the_field_named():
     for payload, match in (
         (b'{"mode": "position", "section": 0, "x": 0, "y": 0}', "1..2"),
         (b'{"mode": "position", "section": 1, "x": 0}', "teleop.y: missing"),
-        (b'{"mode": "position", "section": 1, "x": 0, "y": 0, "z": 1}', "unknown field"),
+        (b'{"mode": "position", "section": 1, "x": 0, "y": 0, "z": 1}', "only tip mode"),
+        (b'{"mode": "position", "section": 1, "x": 0, "y": 0, "w": 1}', "unknown field"),
+        (b'{"mode": "tip", "section": 1, "x": 0, "y": 0, "z": 0}', "give no section"),
+        (b'{"mode": "tip", "x": 0, "y": 0}', "teleop.z: missing"),
+        (b'{"mode": "tip", "x": 0.8, "y": 0, "z": 0.8}', "unit ball"),
         (b'{"mode": 3, "section": 1, "x": 0, "y": 0}', "mode"),
         (b'{"mode": "position", "section": 1, "x": "1", "y": 0}', "teleop.x"),
     ):
         with pytest.raises(InvalidInputError, match=match):
             messages.parse_teleop(payload, 2)
     assert messages.parse_teleop(b'{"mode": "grasp", "section": 2, "x": 0.5, "y": 0}', 2).section == 1
+    tip = messages.parse_teleop(b'{"mode": "tip", "x": 0.5, "y": 0, "z": -0.5}', 2)
+    assert (tip.section, tip.x, tip.y, tip.z) == (None, 0.5, 0.0, -0.5)
+    with pytest.raises(InvalidInputError, match="needs a reach planner"):
+        Teleop(planner.load_robot("air-octor")).shape(tip, np.zeros((2, 3)))
+
+
+def test_tip_mode_moves_the_tip_by_the_commanded_velocity_times_dt(reach_planners):
+    """Tip mode: the new shape's tip is the old tip plus TIP_SPEED (x, y, z) dt (closed form), within limits."""
+    robot = planner.load_robot("tendon-3s")
+    teleop = Teleop(robot, reach=reach_planners["tendon-3s"])
+    rng = np.random.default_rng(12)
+    current = robot.straight_config.copy()
+    for _ in range(50):
+        direction = rng.normal(size=3)
+        x, y, z = 0.9 * direction / np.linalg.norm(direction)
+        dt = float(rng.uniform(0.005, 0.02))
+        before = planner.tip_position(robot, current)
+        shape, limited = teleop.shape(TeleopCommand("tip", None, x, y, z=z), current, dt)
+        assert feasible_mask(robot.model, shape[None])[0]
+        if not limited:
+            moved = planner.tip_position(robot, shape) - before
+            np.testing.assert_allclose(moved, TIP_SPEED * dt * np.array([x, y, z]), atol=1e-6)
+        current = shape
+    # a long push outwards ends at the edge of the workspace, inside the limits, and says so
+    for _ in range(100):
+        current, limited = teleop.shape(TeleopCommand("tip", None, 0.0, 0.0, z=1.0), current, MAX_STEP)
+    assert limited
+    assert feasible_mask(robot.model, current[None])[0]
+    with pytest.raises(InvalidInputError, match="give no section"):
+        TeleopCommand("tip", 0, 0.1, 0.1, z=0.0)
+    with pytest.raises(InvalidInputError, match="tip mode needs the vertical"):
+        TeleopCommand("tip", None, 0.1, 0.1)
+    with pytest.raises(InvalidInputError, match="another robot"):
+        Teleop(planner.load_robot("octarm"), reach=reach_planners["tendon-3s"])
 
 
 # ---------------------------------------------------------------------------
@@ -371,6 +409,35 @@ def test_bad_teleop_messages_are_counted_and_the_stream_survives(rig):
         assert time.monotonic() < deadline
         time.sleep(0.02)
     assert client.status()["state"] in ("idle", "executing")
+
+
+@pytest.mark.integration
+def test_tip_mode_over_zenoh_moves_the_tip_and_streams_inside_the_limits(rig):
+    """Tip commands at 50 Hz for 1.5 s: the tip rises by about what was commanded, and every setpoint is
+    smooth and inside the limits."""
+    pub, setpoints, client, model = rig["pub"], rig["setpoints"], rig["client"], rig["model"]
+    _idle(client)
+    before_items = setpoints.since(len(setpoints) - 1)
+    before = planner.tip_position(
+        model,
+        planner.configs_from_section_lengths(
+            model, planner.untangle(model, np.array(before_items[-1]["cable_lengths"]))
+        ),
+    )
+    start = len(setpoints)
+    end = time.monotonic() + 1.5
+    while time.monotonic() < end:
+        pub.put(json.dumps({"mode": "tip", "x": 0.0, "y": 0.0, "z": -0.5}).encode())
+        time.sleep(0.02)
+    _idle(client)
+    items = setpoints.since(start)
+    assert items, "no setpoints streamed for tip commands"
+    _assert_smooth_and_inside(model, items)
+    last = np.array(items[-1]["cable_lengths"])
+    after = planner.tip_position(model, planner.configs_from_section_lengths(model, planner.untangle(model, last)))
+    drop = before[2] - after[2]
+    assert 0.5 * 0.5 * TIP_SPEED * 1.5 <= drop <= 1.5 * 0.5 * TIP_SPEED * 1.5 + 0.01, drop
+    assert client.status()["teleop"]["mode"] == "tip"
 
 
 @pytest.mark.integration
