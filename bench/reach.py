@@ -1,35 +1,36 @@
-"""Benchmark: the reach planner on random reachable targets, against two baselines.
+"""Benchmark: the reach planner's fast path against its IPOPT path (the baseline), and two naive baselines.
 
 Run from the repository root::
 
     python bench/reach.py [--targets 1000] [--models octarm air-octor tendon-3s tendon-4c]
-                          [--seed 0] [--baseline-targets N] [--no-baselines]
+                          [--seed 0] [--baseline-targets N] [--track-seconds 10]
 
-Targets are the tip positions of random feasible configurations: section lengths
-uniform in each section's box, configurations from :func:`planner.config_from_lengths`,
-kept when every length and actuator limit holds. Each target is solved
+For every model, in one run and on the same targets, with no environment (the kinematics and the
+limits; the mount's clearance checks cost the same on both paths):
 
-* cold -- from the straight mid-length pose, and
-* warm -- from the generating configuration with every section length moved by up
-  to 2 mm (a controller tracking nearby goals),
+* ``position cold`` -- the tip of random feasible shapes (lengths uniform in each box), from the
+  straight mid-length pose;
+* ``position warm`` -- the same targets from the generating shape with every section length moved by
+  up to 2 mm (a controller tracking nearby goals);
+* ``pose cold`` -- position and tip tangent of the same shapes, from the straight pose;
+* ``beyond reach`` -- goals 1.5 to 2 times the robot's reach from the base, in random upward
+  directions: the answer is "unreachable" with the closest feasible shape;
+* ``tracking`` -- a tip path at 200 Hz for ``--track-seconds`` along a minimum-jerk blend of random
+  feasible section lengths (every limit is a box or a linear inequality in the lengths, so the whole
+  path is reachable), each tick warm from the previous answer: :meth:`ReachPlanner.track` against an
+  IPOPT solve from the previous answer.
 
-by three planners:
+Planners: ``fast`` is :class:`planner.ReachPlanner` with its defaults (the compiled fast path, IPOPT
+where it does not reach the goal); ``ipopt`` is the same planner with ``fast=False`` (the IPOPT path
+as it was before the fast path); for position goals also ``slsqp`` (what a user would write first:
+``scipy.optimize.minimize(method="SLSQP")`` over polar ``(s, kappa, phi)`` with the public numpy
+functions and finite-difference gradients, one start) and ``ipopt-polar`` (a naive unscaled polar
+CasADi/IPOPT model, default options, one start), on ``--baseline-targets`` targets.
 
-* ``ours`` -- :class:`planner.reach.ReachPlanner` with its defaults;
-* ``slsqp`` -- what a user would write first: ``scipy.optimize.minimize(method="SLSQP")``
-  over ``(s, kappa, phi)`` with the public numpy functions (:func:`planner.tip_position`,
-  :func:`planner.lengths_from_config`, :func:`planner.tangle`), the same constraints
-  (every section length and actuator length in its box), objective ``|p - goal|^2 / L^2``,
-  finite-difference gradients, one start;
-* ``ipopt-polar`` -- a naive CasADi/IPOPT model: polar variables ``(s, kappa, phi)``,
-  unscaled, objective ``|p - goal|^2``, the same constraints, exact Hessian, default
-  IPOPT options, one start.
-
-A solve succeeds when the numpy check finds the answer inside every limit
-(:func:`planner.safety.limit_violations`) and within 0.1 mm of the target. Times are
-wall-clock per solve (all seeds and checks included for ``ours``). Prints a markdown
-table; timings depend on the machine and its load, so quote the command and the load
-average with the numbers.
+Every answer is verified here with the public numpy functions: success is a tip within 0.1 mm (and
+0.001 rad) with every length and actuator limit held (for goals beyond reach: "unreachable", every
+limit held); "infeasible" counts answers that break a limit. Times are wall clock per solve, the
+planner's checks included. Prints markdown tables; quote the command and the load average with them.
 """
 
 from __future__ import annotations
@@ -222,16 +223,15 @@ class PolarIpoptBaseline:
         return config, elapsed, int(self.solver.stats()["iter_count"])
 
 
-class OursAdapter:
-    name = "ours"
+class PlannerAdapter:
+    """A :class:`planner.ReachPlanner` (``fast`` or ``ipopt``) on position goals, for the baseline table."""
 
-    def __init__(self, model):
-        self.planner = ReachPlanner(model)
+    def __init__(self, planner_: ReachPlanner, name: str):
+        self.planner, self.name = planner_, name
 
     def solve(self, target, start):
         result = self.planner.solve(TipGoal(target), start)
-        ok = result.status == ReachStatus.SOLVED
-        return result.config, result.solve_time, result.iterations, ok
+        return result.config, result.solve_time, result.iterations
 
 
 # ---------------------------------------------------------------------------
@@ -251,81 +251,163 @@ def run_planner(model, solver, targets, starts, label):
     rows = []
     bar = tqdm(zip(targets, starts), total=len(targets), desc=f"{model.name} {label}", file=sys.stderr, leave=False)
     for target, start in bar:
-        out = solver.solve(target, start)
-        config, elapsed, iterations = out[:3]
+        config, elapsed, iterations = solver.solve(target, start)
         ok, error = evaluate(model, target, config)
-        rows.append((ok, error, elapsed, iterations))
+        rows.append((ok, error, elapsed, iterations, 0.0))
+    return np.array(rows, dtype=float)
+
+
+def run_goals(model, reach, goals, starts, label, *, beyond=False):
+    """Rows (success, error, time, iterations, fast) of ``reach.solve`` on ``goals``."""
+    rows = []
+    bar = tqdm(zip(goals, starts), total=len(goals), desc=f"{model.name} {label}", file=sys.stderr, leave=False)
+    for goal, start in bar:
+        result = reach.solve(goal, start)
+        ok = feasible(model, result.config)
+        error = float(np.linalg.norm(planner.tip_position(model, result.config) - goal.position)) if ok else np.nan
+        if beyond:
+            ok = ok and result.status == ReachStatus.UNREACHABLE
+        else:
+            ok = ok and result.status == ReachStatus.SOLVED and error <= TOLERANCE
+            if goal.direction is not None:
+                T = planner.tip_transform(model, result.config)
+                ok = ok and math.acos(min(1.0, float(T[:3, 2] @ np.asarray(goal.direction)))) <= 1e-3
+        rows.append((ok, error, result.solve_time, result.iterations, result.solver == "fast"))
+    return np.array(rows, dtype=float)
+
+
+def smooth_path(model, rng, seconds, rate_hz, waypoints=6):
+    """Tip positions (K, 3) along a minimum-jerk blend of random feasible section lengths."""
+    points = section_lengths(model, random_feasible_configs(model, waypoints, rng))
+    t = np.arange(int(seconds * rate_hz) + 1) / rate_hz
+    u = t / seconds * (waypoints - 1)
+    k = np.minimum(u.astype(int), waypoints - 2)
+    w = (u - k)[:, None, None]
+    blend = 10 * w**3 - 15 * w**4 + 6 * w**5
+    lengths = points[k] * (1 - blend) + points[k + 1] * blend
+    configs = np.stack([planner.config_from_lengths(sec, lengths[:, j]) for j, sec in enumerate(model.sections)], 1)
+    return planner.tip_position(model, configs)
+
+
+def run_tracking(model, reach, path, label, *, track: bool):
+    """Rows per tick: (success, error, time, iterations, fast); each tick warm from the previous answer."""
+    previous = reach.solve(TipGoal(path[0]))
+    rows = []
+    for target in tqdm(path[1:], desc=f"{model.name} {label}", file=sys.stderr, leave=False):
+        goal = TipGoal(target)
+        result = reach.track(goal, previous) if track else reach.solve(goal, previous.config)
+        ok = feasible(model, result.config) and np.all(np.isfinite(result.cable_lengths))
+        error = float(np.linalg.norm(planner.tip_position(model, result.config) - target))
+        rows.append((ok and error <= 1e-3, error, result.solve_time, result.iterations, result.solver == "fast"))
+        previous = result
     return np.array(rows, dtype=float)
 
 
 def summary(rows: np.ndarray) -> dict:
-    ok, err, t, it = rows.T
+    ok, err, t, it, fast = rows.T
     finite = err[np.isfinite(err)]
     return {
         "n": len(rows),
         "success": ok.mean(),
-        "err_med": np.median(finite) if finite.size else float("nan"),
-        "err_max": finite.max() if finite.size else float("nan"),
         "infeasible": int(np.sum(~np.isfinite(err))),
+        "err_med": np.median(finite) if finite.size else float("nan"),
         "t_med": np.median(t) * 1e3,
         "t_p99": np.percentile(t, 99) * 1e3,
         "it_med": np.median(it),
-        "it_p99": np.percentile(it, 99),
+        "fast": fast.mean(),
     }
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--targets", type=int, default=1000, help="random reachable targets per model (default 1000)")
+    parser.add_argument(
+        "--targets", type=int, default=1000, help="random targets per model and goal kind (default 1000)"
+    )
     parser.add_argument("--models", nargs="+", default=list(MULTI), help="models (default: the multi-section ones)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument(
         "--baseline-targets",
         type=int,
-        default=None,
-        help="targets per model for the baselines (default: --targets; SLSQP takes ~0.1 s per solve)",
+        default=100,
+        help="position targets per model for slsqp and ipopt-polar (default 100; 0: none; SLSQP ~0.1 s per solve)",
     )
-    parser.add_argument("--no-baselines", action="store_true", help="only benchmark the reach planner")
+    parser.add_argument("--track-seconds", type=float, default=10.0, help="tracking path length at 200 Hz (default 10)")
     args = parser.parse_args(argv)
-    n_base = args.targets if args.baseline_targets is None else min(args.baseline_targets, args.targets)
+    if args.targets < 1 or args.baseline_targets < 0 or not 0 < args.track_seconds <= 600:
+        parser.error("--targets >= 1, --baseline-targets >= 0 and 0 < --track-seconds <= 600")
+    n_base = min(args.baseline_targets, args.targets)
 
-    table = []
+    table, tracking = [], []
     for name in args.models:
         model = planner.load_robot(name)
         rng = np.random.default_rng(args.seed)
         configs = random_feasible_configs(model, args.targets, rng)
-        targets = planner.tip_position(model, configs)
-        cold = [model.straight_config] * len(configs)
+        T = planner.tip_transform(model, configs)
+        cold = [None] * len(configs)
         warm = [perturbed(model, rng, c) for c in configs]
-        t0 = time.perf_counter()
-        solvers = [OursAdapter(model)]
-        build = time.perf_counter() - t0
-        if not args.no_baselines and n_base > 0:
-            solvers += [SlsqpBaseline(model), PolarIpoptBaseline(model)]
-        for solver in solvers:
-            count = args.targets if solver.name == "ours" else n_base
-            solver.solve(targets[0], cold[0])  # warm-up (first-call overhead)
-            for mode, starts in (("cold", cold), ("warm", warm)):
-                rows = run_planner(model, solver, targets[:count], starts[:count], f"{solver.name} {mode}")
-                table.append({"model": name, "planner": solver.name, "start": mode, **summary(rows)})
-        print(f"{name}: reach planner built in {build:.2f} s", file=sys.stderr)
+        d = rng.normal(size=(args.targets, 3))
+        d[:, 2] = np.abs(d[:, 2])
+        d /= np.linalg.norm(d, axis=1)[:, None]
+        reach = reach_of(model)
+        far = d * reach * rng.uniform(1.5, 2.0, size=(args.targets, 1))
+        kinds = {
+            "position cold": ([TipGoal(t) for t in T[:, :3, 3]], cold, False),
+            "position warm": ([TipGoal(t) for t in T[:, :3, 3]], warm, False),
+            "pose cold": ([TipGoal(t, direction=u) for t, u in zip(T[:, :3, 3], T[:, :3, 2])], cold, False),
+            "beyond reach": ([TipGoal(t) for t in far], cold, True),
+        }
+        path = smooth_path(model, rng, args.track_seconds, 200.0)
+        none = planner.Environment.none()
+        planners = {
+            "fast": ReachPlanner(model, environment=none),
+            "ipopt": ReachPlanner(model, environment=none, fast=False),
+        }
+        for reach_planner in planners.values():  # warm-up (first-call overhead)
+            reach_planner.solve(kinds["position cold"][0][0])
+        for kind, (goals, starts, beyond) in kinds.items():
+            medians = {}
+            for label, reach_planner in planners.items():
+                rows = run_goals(model, reach_planner, goals, starts, f"{label} {kind}", beyond=beyond)
+                row = {"model": name, "goals": kind, "planner": label, **summary(rows)}
+                medians[label] = row["t_med"]
+                table.append(row)
+            table[-2]["speedup"] = medians["ipopt"] / medians["fast"]
+        if n_base:
+            for solver in (SlsqpBaseline(model), PolarIpoptBaseline(model)):
+                solver.solve(T[0, :3, 3], model.straight_config)
+                for kind, starts in (("position cold", [model.straight_config] * n_base), ("position warm", warm)):
+                    rows = run_planner(model, solver, T[:n_base, :3, 3], starts[:n_base], f"{solver.name} {kind}")
+                    table.append({"model": name, "goals": kind, "planner": solver.name, **summary(rows)})
+        for label, use_track in (("fast track", True), ("ipopt warm solve", False)):
+            rows = run_tracking(model, planners["fast" if use_track else "ipopt"], path, label, track=use_track)
+            tracking.append({"model": name, "planner": label, **summary(rows), "err_max": np.nanmax(rows[:, 1])})
 
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     print(
-        f"reach benchmark: {args.targets} targets per model (baselines: {n_base}), seed {args.seed}; "
+        f"reach benchmark: {args.targets} targets per model and goal kind (slsqp, ipopt-polar: {n_base}), "
+        f"seed {args.seed}, tracking {args.track_seconds:g} s at 200 Hz; "
         f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
         f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}\n"
     )
     print(
-        "| model | planner | start | targets | success | infeasible | error median | error max "
-        "| time median | time p99 | iterations median | iterations p99 |"
+        "| model | goals | planner | targets | success | infeasible | answered by the fast path | error median "
+        "| time median | time p99 | iterations median | speedup (median) |"
     )
     print("|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in table:
+        speedup = f"{r['speedup']:.1f}x" if "speedup" in r else ""
+        fast = f"{100 * r['fast']:.1f} %" if r["planner"] == "fast" else ""
         print(
-            f"| {r['model']} | {r['planner']} | {r['start']} | {r['n']} | {100 * r['success']:.1f} % "
-            f"| {r['infeasible']} | {r['err_med']:.1e} m | {r['err_max']:.1e} m | {r['t_med']:.2f} ms "
-            f"| {r['t_p99']:.2f} ms | {r['it_med']:.0f} | {r['it_p99']:.0f} |"
+            f"| {r['model']} | {r['goals']} | {r['planner']} | {r['n']} | {100 * r['success']:.1f} % "
+            f"| {r['infeasible']} | {fast} | {r['err_med']:.1e} m | {r['t_med']:.3f} ms | {r['t_p99']:.3f} ms "
+            f"| {r['it_med']:.0f} | {speedup} |"
+        )
+    print("\n| model | tracking | ticks | within 1 mm, limits held | error max | time median | time p99 |")
+    print("|---|---|---:|---:|---:|---:|---:|")
+    for r in tracking:
+        print(
+            f"| {r['model']} | {r['planner']} | {r['n']} | {100 * r['success']:.1f} % | {r['err_max']:.1e} m "
+            f"| {r['t_med']:.3f} ms | {r['t_p99']:.3f} ms |"
         )
     return 0
 

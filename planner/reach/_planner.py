@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 
+from planner.arcs import chain_frames
 from planner.environment import (
     Environment,
     check_base_clear,
@@ -32,7 +33,7 @@ from planner.nlp import (
 from planner.reach._problem import fast_parameters, reach_least_squares, reach_parameters, reach_problem
 from planner.reach._seeds import Seeds, SeedTable
 from planner.reach._types import ReachOptions, ReachResult, ReachStatus, TipGoal, check_goal_range
-from planner.reach._verify import Candidate
+from planner.reach._verify import Candidate, lengths_and_cables
 from planner.robot import as_robot
 from planner.tangle import tangle
 from planner.tolerances import LENGTH_TOLERANCE
@@ -179,13 +180,18 @@ class ReachPlanner:
         """
         t_begin = time.perf_counter()
         call = self._prepare(goal, start, start_lengths, environment)
-        best, from_start = call.start, True
+        if call.start_reached and call.start.done:
+            return self._verdict(call, call.start, t_begin)
+        from_start = True
         beyond = math.hypot(*call.goal.position) > self.robot.reach + call.goal.position_tolerance
-        if self._fast is not None and not best.done and not beyond:  # most goals: one fast solve, no more
-            best = self._attempt(call, best, call.start_z, fast=True, mu=call.start_mu)
-            from_start = False
-            if best.done:
+        if self._fast is not None and not beyond:  # most goals: one fast solve, no more
+            best = self._attempt(call, None, call.start_z, fast=True, mu=call.start_mu)
+            if best.done:  # (the start's own clearance is never needed)
                 return self._verdict(call, best, t_begin)
+            best = best if best.better_than(call.start) else call.start
+            from_start = False
+        else:
+            best = call.start
         if self._reach_map is not None:
             verdict = self._reach_map.check(call.goal.position, tolerance=call.goal.position_tolerance)
             if verdict.outside:
@@ -231,9 +237,9 @@ class ReachPlanner:
         if self._fast is None:
             return self.solve(goal, previous, environment=environment)
         call = self._prepare(goal, previous, None, environment, mine=previous_result is self._last)
-        best = call.start
-        if not best.done:
-            best = self._attempt(call, best, call.start_z, fast=True, mu=call.start_mu)
+        if call.start_reached and call.start.done:
+            return self._verdict(call, call.start, t_begin)
+        best = self._attempt(call, None, call.start_z, fast=True, mu=call.start_mu)
         if best.done:
             return self._verdict(call, best, t_begin)
         return self.solve(goal, previous, environment=environment)
@@ -252,16 +258,22 @@ class ReachPlanner:
         env = self.environment if environment is None else check_environment(environment)
         env = near_environment(robot, env)
         check_base_clear(robot, env)
-        last = self._last
+        last, clearance = self._last, None
         if mine and last is not None:
             start_config, start_lengths_arr, start_cables = last.config, last.section_lengths, last.cable_lengths
             tip = (last.tip_position, last.tip_direction)
+            if environment is None:  # checked against the same environment then
+                clearance = last.clearance
         else:
             start_config, start_lengths_arr, start_cables = self._check_start(start, start_lengths)
-            tip = self._straight_tip if start is None and start_lengths is None else None
+            if start is None and start_lengths is None:
+                tip = self._straight_tip
+            else:
+                T = chain_frames(robot.sections, start_config)[-1]
+                tip = (T[:3, 3], T[:3, 2])
         call = _Call(self, env, goal, start_lengths_arr, v.to_z(start_config))
         start_candidate = Candidate.checked(robot, start_config, start_lengths_arr, start_cables, goal, False, tip)
-        call.start = call.with_clearance(start_candidate)
+        call.set_start(start_candidate, clearance)
         call.start_mu = WARM_MU if start_candidate.cost < WARM_COST else MU_COLD
         return call
 
@@ -377,11 +389,12 @@ class ReachPlanner:
                 raise InvalidInputError(f"start: expected shape ({robot.n_sections}, 3), got {config.shape}")
             name = "start"
         config = canonical_config(config)
-        try:
-            lengths = section_lengths_from_configs(robot, config)
-            cables = tangle(robot, lengths)
-        except InvalidInputError as exc:
-            raise InvalidInputError(f"{name}: breaks the limits: {exc}") from None
+        found = lengths_and_cables(robot, config)
+        if found is None:
+            raise InvalidInputError(
+                f"{name}: breaks the limits: a tendon section bends more than 90 deg between guides (kappa s > pi n)"
+            )
+        lengths, cables = found
         report = limit_report(robot, lengths, cables, tolerance=LENGTH_TOLERANCE)
         if not report.ok:
             raise InvalidInputError(f"{name}: breaks the limits: {'; '.join(report.messages(robot))}")
@@ -469,13 +482,30 @@ class _Call:
         self.env_solver, self.slots = planner.solver_for(environment)
         self.params = reach_parameters(goal, start_lengths)
         self.fast_params = fast_parameters(goal, start_lengths) if planner._fast is not None else None
-        self.start = None
+        self._start = None
+        self._start_pending = False
+        self.start_reached = False
         self.start_mu = MU_COLD
         self.extra_solves = 0
         self.iterations = self.attempts = 0
         self.converged_any = False
         if self.slots is not None:
             self.env_params = np.concatenate([self.params, environment_parameters(environment, *self.slots)])
+
+    def set_start(self, candidate: Candidate, clearance: float | None = None) -> None:
+        """The start as a candidate; its clearance (``None``: computed on first use of :attr:`start`, which
+        most solves never make: their first answer reaches the goal clear of the environment)."""
+        if clearance is not None:
+            candidate = dataclasses.replace(candidate, clearance=clearance)
+        self._start, self._start_pending = candidate, clearance is None
+        self.start_reached = candidate.reached
+
+    @property
+    def start(self) -> Candidate:
+        """The start as a candidate, with its clearance."""
+        if self._start_pending:
+            self._start, self._start_pending = self.with_clearance(self._start), False
+        return self._start
 
     def tally(self, outcome) -> None:
         """Count a solve (and the environment re-solves its candidate needed)."""

@@ -73,7 +73,7 @@ class Candidate:
         Strict (no slack): the solver's margin keeps its answers strictly inside, so
         anything on or beyond a limit goes to the repair.
         """
-        found = _lengths_of(robot, config)
+        found = lengths_and_cables(robot, config)
         if found is None or not limit_report(robot, *found, tolerance=0.0).ok:
             return None
         T = chain_frames(robot.sections, config)[-1]
@@ -115,7 +115,7 @@ class Candidate:
         return mine < (not other.clear, not other.reached, other.cost, not other.converged)
 
 
-def _lengths_of(robot: Robot, config: np.ndarray):
+def lengths_and_cables(robot: Robot, config: np.ndarray):
     """Section lengths and tangled cable lengths (n, N) of one finite configuration (n, 3), straight from the
     numpy cores of the length formula (the public functions' validation is for outside input; one pass
     instead of lengths, then arcs again from the lengths for the tangle). ``None`` where the formula's
