@@ -7,7 +7,9 @@ Run from the repository root::
 A planner service and a simulated controller on loopback (zenoh peers, multicast scouting off). An
 operator client sends position-mode commands at ``--rate`` Hz, the stick moving to a new random point
 of the unit disc each time (a worst case: every command is a new target), and records when the first
-setpoint of the trajectory that follows it arrives. Side by side, in the same run: the same number of
+setpoint of the trajectory that follows it arrives; then as many tip-mode commands (a random tip
+velocity in the unit ball each time: one warm reach solve of the whole trunk per command). Side by
+side, in the same run: the same number of
 reach goal requests with ``execute`` (the tip of a random feasible shape above the base plane), timed
 from the request to the first setpoint of its trajectory. Reported: median and p99 latency, and the
 largest setpoint step (it must stay within the velocity limit times the tick).
@@ -82,12 +84,12 @@ def main(argv=None) -> int:
         time.sleep(0.05)
     rng = np.random.default_rng(args.seed)
     try:
-        teleop = []
-        for _ in range(args.commands):
-            r, a = math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
+
+        def timed(message) -> float | None:
+            """Send one command; seconds to the first setpoint of the trajectory that follows it."""
             before = set(seen.first)
             t0 = time.perf_counter()
-            pub.put(json.dumps({"mode": "position", "section": 2, "x": r * math.cos(a), "y": r * math.sin(a)}).encode())
+            pub.put(json.dumps(message).encode())
             deadline = t0 + 1.0 / args.rate
             new = None
             while time.perf_counter() < deadline + 0.5 and new is None:
@@ -95,9 +97,22 @@ def main(argv=None) -> int:
                     fresh = [k for k in seen.first if k not in before and k.startswith("teleop")]
                     new = seen.first[fresh[0]] if fresh else None
                 time.sleep(0.0005)
-            if new is not None:
-                teleop.append(new - t0)
             time.sleep(max(0.0, deadline - time.perf_counter()))
+            return None if new is None else new - t0
+
+        teleop, tip = [], []
+        for _ in range(args.commands):
+            r, a = math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
+            latency = timed({"mode": "position", "section": 2, "x": r * math.cos(a), "y": r * math.sin(a)})
+            if latency is not None:
+                teleop.append(latency)
+        time.sleep(1.0)  # the dead-man brakes the last one
+        for _ in range(args.commands):
+            v = rng.normal(size=3)
+            v *= rng.random() ** (1 / 3) / np.linalg.norm(v)
+            latency = timed({"mode": "tip", "x": float(v[0]), "y": float(v[1]), "z": float(v[2])})
+            if latency is not None:
+                tip.append(latency)
         time.sleep(1.0)  # the dead-man brakes the last one
         env = planner.Environment()
         configs = random_feasible_configs(robot, 20 * args.commands, rng)
@@ -127,7 +142,12 @@ def main(argv=None) -> int:
     )
     print("| input | answered | to the first setpoint: median [ms] | p99 [ms] |")
     print("|---|---:|---:|---:|")
-    for label, values in (("operator command (teleop)", teleop), ("goal request (reach, execute)", goals)):
+    rows = (
+        ("operator command (teleop, position mode)", teleop),
+        ("operator command (teleop, tip mode)", tip),
+        ("goal request (reach, execute)", goals),
+    )
+    for label, values in rows:
         v = np.array(values) * 1e3
         print(f"| {label} | {len(v)} | {np.median(v):.1f} | {np.percentile(v, 99):.1f} |")
     limit = max(s.velocity_max for s in model.sections) / 500.0

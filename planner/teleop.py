@@ -52,8 +52,11 @@ from planner.robot import Robot, as_robot
 MODES = ("position", "velocity", "grasp", "tip")
 #: The modes that drive one section (``tip`` moves the tip with the whole trunk).
 SECTION_MODES = ("position", "velocity", "grasp")
-#: Tip mode: full deflection moves the tip this fast (m/s).
+#: Tip mode: full deflection moves the tip this fast (m/s) ...
 TIP_SPEED = 0.1
+#: ... to within this of the goal each command (m): tighter than a reach goal's default 0.1 mm, so that slow
+#: motion is not answered "already there" until the goal has moved 0.1 mm away.
+TIP_TOLERANCE = 1e-5
 SCALES = ("per_direction", "uniform")
 #: Velocity mode: full deflection changes kappa by this fraction of its scale per second ...
 KAPPA_RATE = 1.0
@@ -222,7 +225,7 @@ class Teleop:
         dt = min(check_number(dt, "dt", low=0.0, strict=False, unit="s"), MAX_STEP)
         tip = tip_position(self.robot, current)
         velocity = TIP_SPEED * np.array([command.x, command.y, command.z])
-        result = self.reach.track(TipGoal(tip + velocity * dt), current)
+        result = self.reach.track(TipGoal(tip + velocity * dt, position_tolerance=TIP_TOLERANCE), current)
         return np.array(result.config, dtype=float), not result.success
 
     def grasp_direction(self, index: int, phi: float) -> float:

@@ -34,30 +34,36 @@ class SeedTable:
     ----------
     z : ndarray, shape (M, 3 n)
     tip, tangent : ndarray, shape (M, 3)
+    tip_squared : ndarray, shape (M,)
+        ``|tip|^2`` (m^2), for the nearest-pose search.
     """
 
     z: np.ndarray
     tip: np.ndarray
     tangent: np.ndarray
+    tip_squared: np.ndarray
 
     @classmethod
     def sample(cls, v: ShapeVariables, size: int) -> SeedTable:
         """``size`` feasible poses drawn with a fixed seed (reproducible plans)."""
         n = v.robot.n_sections
         if size == 0:
-            return cls(np.empty((0, 3 * n)), np.empty((0, 3)), np.empty((0, 3)))
+            return cls(np.empty((0, 3 * n)), np.empty((0, 3)), np.empty((0, 3)), np.empty(0))
         config = random_feasible_configs(v.robot, size, np.random.default_rng(TABLE_SEED), max_rounds=50)
         T = tip_transform(v.robot, config)
         z = np.stack([v.to_z(c) for c in config])
-        return cls(z, T[:, :3, 3], T[:, :3, 2])
+        tip = T[:, :3, 3]
+        return cls(z, tip, T[:, :3, 2], np.sum(tip * tip, axis=1))
 
     def nearest(self, goal: TipGoal, count: int, reach: float) -> list[np.ndarray]:
         """The ``count`` poses whose tip pose is nearest the goal, nearest first."""
         if not len(self.z) or count == 0:
             return []
-        d = np.sum((self.tip - np.asarray(goal.position)) ** 2, axis=1) / reach**2
+        # |tip - p|^2 / L^2 + w |t - d|^2 up to terms equal for every pose (|p|^2; |t|^2 = |d|^2 = 1): one
+        # matrix-vector product instead of a (M, 3) difference (a fifth of the time on 20000 poses)
+        d = (self.tip_squared - 2.0 * (self.tip @ np.asarray(goal.position))) / reach**2
         if goal.direction is not None:
-            d = d + goal.direction_weight * np.sum((self.tangent - np.asarray(goal.direction)) ** 2, axis=1)
+            d = d - 2.0 * goal.direction_weight * (self.tangent @ np.asarray(goal.direction))
         count = min(count, len(d))
         idx = np.argpartition(d, count - 1)[:count]
         idx = idx[np.argsort(d[idx])]
@@ -134,12 +140,20 @@ class Seeds:
         if self._pool is None:
             self._pool = self._fill_pool()
         spread = self._spread
+        if not self._pool:
+            return None
+        pool, visited = np.array(self._pool), np.array(self._visited)
+        # distance of every pool seed to everything tried or reached so far, once per call
+        if len(visited):
+            nearest = np.sqrt(np.min(np.sum((pool[:, None, :] - visited[None, :, :]) ** 2, axis=-1), axis=1))
+        else:
+            nearest = np.full(len(pool), np.inf)
         while spread > 1e-3:
-            for i, z in enumerate(self._pool):
-                if all(np.linalg.norm(z - visited) >= spread for visited in self._visited):
-                    del self._pool[i]
-                    self._visited.append(z)
-                    self._left -= 1
-                    return z
+            far = np.flatnonzero(nearest >= spread)
+            if far.size:
+                z = self._pool.pop(int(far[0]))
+                self._visited.append(z)
+                self._left -= 1
+                return z
             spread *= 0.5
         return None
