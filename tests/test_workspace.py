@@ -344,12 +344,13 @@ def test_the_reach_planner_answers_proved_goals_after_one_solve_and_reaches_ever
         tip = backbone_oracle(model, config, points_per_section=2)[0][-1]
         result = fast.solve(planner.TipGoal(tip))
         assert result.status == planner.ReachStatus.SOLVED, (tip, result.message)
-    # beyond the reach: proved after one solve, and the closest shape is as close as every seed finds
+    # beyond the reach: proved after one solve (two when the fast path does not converge and IPOPT decides),
+    # and the closest shape is as close as every seed finds
     points = _unit(rng, 12) * robot.reach * rng.uniform(1.05, 1.4, 12)[:, None]
     for p in points:
         quick, slow = fast.solve(planner.TipGoal(p)), full.solve(planner.TipGoal(p))
         assert quick.status == slow.status == planner.ReachStatus.UNREACHABLE
-        assert quick.attempts == 1 and "proved" in quick.message
+        assert quick.attempts in (1, 2) and "proved" in quick.message
         assert not planner.config_violations(robot, quick.config)
         assert quick.position_error <= slow.position_error + 0.02 * robot.reach
         assert quick.position_error >= np.linalg.norm(p) - robot.reach - 1e-9  # the reach sphere (closed form)

@@ -92,6 +92,9 @@ class LeastSquaresProblem:
         Rows ``lower <= g <= upper``; the variable box comes from ``variables``.
     done : casadi.SX
         Scalar, nonzero where the point already meets the goal (checked before every step).
+    curved : int or None
+        The Newton step takes the curvature of the first ``curved`` residuals only (the rest, nearly
+        linear or weighted down, get Gauss-Newton's): less code. ``None``: all of them.
     """
 
     variables: ShapeVariables
@@ -99,6 +102,7 @@ class LeastSquaresProblem:
     residuals: ca.SX
     constraints: Constraints
     done: ca.SX
+    curved: int | None = None
 
 
 def _slacks(problem: LeastSquaresProblem) -> ca.SX:
@@ -118,15 +122,27 @@ def _slacks(problem: LeastSquaresProblem) -> ca.SX:
 
 def _functions(problem: LeastSquaresProblem) -> tuple[ca.Function, ca.Function, ca.Function]:
     """The iterations ``(state, p) -> state`` (Gauss-Newton, exact) and the start test ``(z, p) -> min slack``."""
-    return (*(_iteration(problem, exact) for exact in (False, True)), _start_test(problem))
+    merit = _merit(problem)
+    return (*(_iteration(problem, exact, merit) for exact in (False, True)), _start_test(problem))
 
 
 def _start_test(problem: LeastSquaresProblem) -> ca.Function:
     return ca.Function("fast_slack", [problem.variables.z, problem.parameters], [ca.mmin(_slacks(problem))])
 
 
-def _iteration(problem: LeastSquaresProblem, exact: bool) -> ca.Function:
-    """One iteration ``(state, p) -> state``; ``exact``: with the residuals' curvature in the Hessian."""
+def _merit(problem: LeastSquaresProblem) -> ca.Function:
+    """``(z, p, mu) -> (phi, least slack)``: the barrier merit at a trial point (called per backtrack, so its
+    code is generated once, not once per trial)."""
+    z, p, r = problem.variables.z, problem.parameters, problem.residuals
+    c = _slacks(problem)
+    mu = ca.SX.sym("mu")
+    phi = ca.dot(r, r) - mu * ca.sum1(ca.log(ca.fmax(c, 1e-300)))
+    return ca.Function("fast_merit", [z, p, mu], [phi, ca.mmin(c)])
+
+
+def _direction(problem: LeastSquaresProblem, exact: bool) -> ca.Function:
+    """``(state, p) -> (dz, alpha, slope, phi, gnorm, stop)``: the step, its fraction-to-boundary length, the
+    slope and merit there, and the stop test at the current point."""
     z, p, r = problem.variables.z, problem.parameters, problem.residuals
     c = _slacks(problem)
     nz = z.shape[0]
@@ -138,8 +154,12 @@ def _iteration(problem: LeastSquaresProblem, exact: bool) -> ca.Function:
     barrier = mu * (Jc.T @ ca.diag(inv * inv) @ Jc) + delta * ca.SX.eye(nz)
     # Gauss-Newton (robust, and quadratic near a solution with zero residual) or Newton with the residuals'
     # own curvature too (Gauss-Newton converges only linearly where the residual stays large: a goal out of reach)
-    curvature = ca.hessian(ca.dot(r, r), z)[0] if exact else 2.0 * (J.T @ J)
-    rc = ca.Function("rc", [z, p], [r, c])
+    if exact:
+        k = r.shape[0] if problem.curved is None else problem.curved
+        rest = J[k:, :]
+        curvature = ca.hessian(ca.dot(r[:k], r[:k]), z)[0] + 2.0 * (rest.T @ rest)
+    else:
+        curvature = 2.0 * (J.T @ J)
     gnorm = ca.mmax(ca.fabs(grad))
     reached = problem.done != 0
     stalled = delta > STALL_DAMPING
@@ -153,21 +173,33 @@ def _iteration(problem: LeastSquaresProblem, exact: bool) -> ca.Function:
         stop,
         ca.if_else(reached, REACHED, ca.if_else(stationary, STATIONARY, ca.if_else(stalled, STALLED, RUNNING))),
     )
-    # the first of alpha, alpha / 2, ... that keeps every slack positive and lowers phi (Armijo), alpha the
-    # fraction-to-boundary step length
     dz = -ca.solve(curvature + barrier, grad)
     shrink = Jc @ dz
     alpha = ca.SX(1.0)
     for i in range(c.shape[0]):
         alpha = ca.fmin(alpha, ca.if_else(shrink[i] < 0, -0.99 * c[i] / shrink[i], 1.0))
-    slope = ca.dot(grad, dz)
-    z_new, taken, first = z, ca.SX(0), ca.SX(0)
+    state = ca.vertcat(z, mu, delta, stop)
+    name = "fast_direction_exact" if exact else "fast_direction_gauss_newton"
+    return ca.Function(name, [state, p], [dz, alpha, ca.dot(grad, dz), phi, gnorm, new_stop])
+
+
+def _iteration(problem: LeastSquaresProblem, exact: bool, merit: ca.Function) -> ca.Function:
+    """One iteration ``(state, p) -> state``; ``exact``: with the residuals' curvature in the Hessian.
+
+    Written in MX over two SX functions (the step, and the merit at a trial point), so the generated code
+    holds each once."""
+    nz = problem.variables.z.shape[0]
+    state, p = ca.MX.sym("state", nz + 3), ca.MX.sym("p", problem.parameters.shape[0])
+    z, mu, delta = state[:nz], state[nz], state[nz + 1]
+    dz, alpha, slope, phi, gnorm, new_stop = _direction(problem, exact)(state, p)
+    # the first of alpha, alpha / 2, ... that keeps every slack positive and lowers phi (Armijo), alpha the
+    # fraction-to-boundary step length
+    z_new, taken, first = z, ca.MX(0), ca.MX(0)
     for k in reversed(range(BACKTRACKS)):
         trial = alpha * 0.5**k
         zt = z + trial * dz
-        rt, ct = rc(zt, p)
-        phit = ca.dot(rt, rt) - mu * ca.sum1(ca.log(ca.fmax(ct, 1e-300)))
-        ok = ca.logic_and(ca.logic_and(ca.mmin(ct) > 0, phit <= phi + 1e-4 * trial * slope), slope < 0)
+        phit, least = merit(zt, p, mu)
+        ok = ca.logic_and(ca.logic_and(least > 0, phit <= phi + 1e-4 * trial * slope), slope < 0)
         z_new = ca.if_else(ok, zt, z_new)
         taken = ca.logic_or(taken, ok)
         first = ok if k == 0 else first
@@ -177,10 +209,13 @@ def _iteration(problem: LeastSquaresProblem, exact: bool) -> ca.Function:
     delta_new = ca.if_else(new_stop != RUNNING, delta, ca.if_else(accept, shrink_delta, delta * 4.0))
     mu_new = ca.if_else(gnorm <= MU_GAP * mu, ca.fmax(MU_MIN, ca.fmin(MU_FACTOR * mu, mu**1.5)), mu)
     mu_new = ca.if_else(new_stop != RUNNING, mu, mu_new)
-    state = ca.vertcat(z, mu, delta, stop)
     name = "fast_exact" if exact else "fast_gauss_newton"
     return ca.Function(name, [state, p], [ca.vertcat(z_new, mu_new, delta_new, new_stop)])
 
+
+_NEWTON_DECLARATION = """
+int fast_exact(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+"""
 
 _DRIVER = """
 int fast_solve(const casadi_real* state0, const casadi_real* p, casadi_real* state, int max_iter, int exact) {
@@ -224,7 +259,8 @@ class FastSolver:
 
     Notes
     -----
-    Thread-safe: the compiled solve keeps its work arrays on the C stack.
+    The compiler runs in the background from the constructor on (about 1-2 s); :meth:`wait`, or the first
+    solve, finishes it. Thread-safe once compiled: the compiled solve keeps its work arrays on the C stack.
     """
 
     def __init__(self, problem: LeastSquaresProblem, *, max_iter: int = 60, jit: bool | None = None, name="fast"):
@@ -232,14 +268,32 @@ class FastSolver:
         self.max_iter = int(max_iter)
         self._nz = problem.variables.z.shape[0]
         *self._steps, self._slack = _functions(problem)
-        self._lib = None
+        self._name = name
+        self._lib = self._build = None
         use_jit = find_compiler() is not None if jit is None else jit
         if use_jit:
             try:
-                self._lib = _compile([*self._steps, self._slack], name)
+                self._build = _Build([*self._steps, self._slack], name)
             except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
-                log.warning("%s: could not compile the fast solver (%s); using the CasADi virtual machine", name, exc)
-        self.compiled = self._lib is not None
+                self._fell_back(exc)
+
+    def _fell_back(self, exc) -> None:
+        log.warning("%s: could not compile the fast solver (%s); using the CasADi virtual machine", self._name, exc)
+
+    def wait(self) -> None:
+        """Finish the compilation the constructor started (the first solve does it otherwise)."""
+        build, self._build = self._build, None
+        if build is not None:
+            try:
+                self._lib = build.finish()
+            except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
+                self._fell_back(exc)
+
+    @property
+    def compiled(self) -> bool:
+        """The iteration runs as compiled C (after :meth:`wait`)."""
+        self.wait()
+        return self._lib is not None
 
     def solve(
         self, z0: np.ndarray, params: np.ndarray, mu: float = MU_COLD, *, exact: bool = False, max_iter=None
@@ -262,6 +316,8 @@ class FastSolver:
         state0[:nz] = z0
         state0[nz:] = (mu, DELTA_INIT, RUNNING)
         params = np.ascontiguousarray(params, dtype=float)
+        if self._build is not None:
+            self.wait()
         if self._lib is not None:
             state = np.empty(nz + 3)
             dp = ctypes.POINTER(ctypes.c_double)
@@ -289,35 +345,70 @@ class FastSolver:
         return state, max_iter
 
 
-def _compile(functions: list[ca.Function], name: str):
-    compiler = find_compiler()
-    if compiler is None:
-        raise OSError("no C compiler found (set CC)")
-    sizes = {
-        "arg": max(f.sz_arg() for f in functions),
-        "res": max(f.sz_res() for f in functions),
-        "iw": max(max(f.sz_iw() for f in functions), 1),
-        "w": max(max(f.sz_w() for f in functions), 1),
-        "ns": functions[0].size1_out(0),
-        "slack_ref": SLACK_REFERENCE,
-    }
-    with tempfile.TemporaryDirectory(prefix="continuum-fast-") as tmp:
-        gen = ca.CodeGenerator("fast.c", {"with_header": False})
-        for function in functions:
-            gen.add(function)
-        gen.generate(tmp + os.sep)
-        source = os.path.join(tmp, "fast.c")
-        with open(source, "a", encoding="utf-8") as fh:
-            fh.write(_DRIVER % sizes)
-        lib_path = os.path.join(tmp, f"{name}.so")
-        subprocess.run(
-            [compiler, _FAST_FLAGS, "-shared", "-fPIC", source, "-o", lib_path, "-lm"],
-            check=True,
-            capture_output=True,
-            timeout=300,
-        )
-        lib = ctypes.CDLL(lib_path)  # loaded now, so the directory can go
-    lib.fast_solve.restype = ctypes.c_int
-    dp = ctypes.POINTER(ctypes.c_double)
-    lib.fast_solve.argtypes = [dp, dp, dp, ctypes.c_int, ctypes.c_int]
-    return lib
+class _Build:
+    """The C compilation of a fast solver, started at once and finished by :meth:`finish`, so that the caller
+    can build other things (the IPOPT solver) while the compiler runs.
+
+    ``(Gauss-Newton iteration, Newton iteration, start test)`` and the driver go into one library; the
+    Newton iteration (about twice the code, used only for goals out of reach) is its own translation unit,
+    compiled in parallel with the rest."""
+
+    def __init__(self, functions: list[ca.Function], name: str):
+        compiler = find_compiler()
+        if compiler is None:
+            raise OSError("no C compiler found (set CC)")
+        sizes = {
+            "arg": max(f.sz_arg() for f in functions),
+            "res": max(f.sz_res() for f in functions),
+            "iw": max(max(f.sz_iw() for f in functions), 1),
+            "w": max(max(f.sz_w() for f in functions), 1),
+            "ns": functions[0].size1_out(0),
+            "slack_ref": SLACK_REFERENCE,
+        }
+        gauss_newton, newton, start_test = functions
+        self._compiler, self._name = compiler, name
+        self._tmp = tempfile.TemporaryDirectory(prefix="continuum-fast-")
+        tmp = self._tmp.name
+        units = []
+        for unit, members in (("fast_main", [gauss_newton, start_test]), ("fast_newton", [newton])):
+            gen = ca.CodeGenerator(f"{unit}.c", {"with_header": False})
+            for function in members:
+                gen.add(function)
+            gen.generate(tmp + os.sep)
+            units.append(os.path.join(tmp, f"{unit}.c"))
+        with open(units[0], "a", encoding="utf-8") as fh:
+            fh.write(_NEWTON_DECLARATION + _DRIVER % sizes)
+        self._objects = [source[:-2] + ".o" for source in units]
+        self._jobs = [
+            subprocess.Popen(
+                [compiler, _FAST_FLAGS, "-fPIC", "-c", source, "-o", obj],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+            )
+            for source, obj in zip(units, self._objects)
+        ]
+
+    def finish(self):
+        """Wait for the compiler, link and load the library (the sources go)."""
+        try:
+            for job in self._jobs:
+                _, err = job.communicate(timeout=300)
+                if job.returncode:
+                    raise subprocess.CalledProcessError(job.returncode, job.args, stderr=err)
+            lib_path = os.path.join(self._tmp.name, f"{self._name}.so")
+            subprocess.run(
+                [self._compiler, "-shared", *self._objects, "-o", lib_path, "-lm"],
+                check=True,
+                capture_output=True,
+                timeout=300,
+            )
+            lib = ctypes.CDLL(lib_path)  # loaded now, so the directory can go
+        finally:
+            for job in self._jobs:
+                if job.poll() is None:
+                    job.kill()
+            self._tmp.cleanup()
+        lib.fast_solve.restype = ctypes.c_int
+        dp = ctypes.POINTER(ctypes.c_double)
+        lib.fast_solve.argtypes = [dp, dp, dp, ctypes.c_int, ctypes.c_int]
+        return lib

@@ -112,18 +112,18 @@ class ReachPlanner:
         # the solvers by obstacle slots: None (no environment rows, compiled) now, and the default
         # environment's (not compiled: its rows make compilation take minutes) now too; others on first need
         self._solvers: dict = {}
-        problem = reach_problem(robot, self.options)
-        self._v = problem.variables
-        self._solvers[None] = self._build_solver(problem, self.options.jit, None)
-        self.solver_for(near_environment(robot, self.environment))
         self._fast = None
-        if self.options.fast:
+        if self.options.fast:  # its compiler runs while the IPOPT solvers are built
             self._fast = FastSolver(
                 reach_least_squares(robot, self.options),
                 max_iter=self.options.fast_max_iter,
                 jit=self.options.jit,
                 name=f"fast_{robot.name.replace('-', '_').replace('.', '_')}",
             )
+        problem = reach_problem(robot, self.options)
+        self._v = problem.variables
+        self._solvers[None] = self._build_solver(problem, self.options.jit, None)
+        self.solver_for(near_environment(robot, self.environment))
         self._anchor = self._v.to_z(robot.straight_config)
         self._table = SeedTable.sample(self._v, self.options.table_size)
         self._straight_lengths = robot.straight_lengths
@@ -132,6 +132,8 @@ class ReachPlanner:
         self._straight_tip = (straight_T[:3, 3], straight_T[:3, 2])
         self._last: ReachResult | None = None  # the answer returned last (track() takes its checked data)
         self._reach_map = ReachabilityMap.build(robot) if self.options.reachability else None
+        if self._fast is not None:
+            self._fast.wait()
         log.info(
             "built the %s reach planner (%d variables, %d constraints%s%s) in %.2f s",
             robot.name,

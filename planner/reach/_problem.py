@@ -76,7 +76,9 @@ def reach_least_squares(robot: Robot, options: ReachOptions) -> LeastSquaresProb
     near_position = ca.sumsqr(pos - goal_position) <= p[base]
     near_direction = ca.logic_or(weight == 0, ca.sumsqr(tangent - goal_direction) <= p[base + 1])
     done = ca.logic_and(near_position, near_direction)
-    return LeastSquaresProblem(v, p, ca.vertcat(*residuals), limits(v, options.margin), done)
+    # the Newton step (goals out of reach) takes the pose residuals' curvature; the least-motion ones are
+    # weighted 1e-3 and get Gauss-Newton's
+    return LeastSquaresProblem(v, p, ca.vertcat(*residuals), limits(v, options.margin), done, curved=6)
 
 
 def fast_parameters(goal: TipGoal, start_lengths: np.ndarray) -> np.ndarray:
