@@ -177,9 +177,10 @@ class Teleop:
         robot = self.robot
         if not isinstance(command, TeleopCommand):
             raise InvalidInputError(f"command: expected a planner.TeleopCommand, got {type(command).__name__}")
-        if command.mode == "tip":
-            return self._tip(command, current, dt)
-        if command.section >= robot.n_sections:
+        tip = command.mode == "tip"
+        if tip and self.reach is None:
+            raise InvalidInputError("mode: tip mode needs a reach planner (Teleop(robot, reach=ReachPlanner(...)))")
+        if not tip and command.section >= robot.n_sections:
             raise InvalidInputError(
                 f"section: {robot.name} has sections 0..{robot.n_sections - 1} (1..{robot.n_sections} on the wire), "
                 f"got {command.section}"
@@ -188,6 +189,8 @@ class Teleop:
         if current.ndim != 2:
             raise InvalidInputError(f"current: expected shape ({robot.n_sections}, 3), got {current.shape}")
         dt = min(check_number(dt, "dt", low=0.0, strict=False, unit="s"), MAX_STEP)
+        if tip:
+            return self._tip(command, current, dt)
         j = command.section
         section = robot.sections[j]
         s0, k0, phi0 = (float(v) for v in current[j])
@@ -215,14 +218,8 @@ class Teleop:
         target = wanted_s if wanted_s is not None else s0
         return self._feasible(current, j, target, kappa * (1.0 - INSET), phi)
 
-    def _tip(self, command: TeleopCommand, current, dt: float) -> tuple[np.ndarray, bool]:
-        """Tip mode: the tip of ``current`` moved by the commanded velocity times ``dt``, reached warm."""
-        if self.reach is None:
-            raise InvalidInputError("mode: tip mode needs a reach planner (Teleop(robot, reach=ReachPlanner(...)))")
-        current = check_config(current, self.robot.n_sections, "current")
-        if current.ndim != 2:
-            raise InvalidInputError(f"current: expected shape ({self.robot.n_sections}, 3), got {current.shape}")
-        dt = min(check_number(dt, "dt", low=0.0, strict=False, unit="s"), MAX_STEP)
+    def _tip(self, command: TeleopCommand, current: np.ndarray, dt: float) -> tuple[np.ndarray, bool]:
+        """Tip mode: the tip of ``current`` (checked) moved by the commanded velocity times ``dt``, reached warm."""
         tip = tip_position(self.robot, current)
         velocity = TIP_SPEED * np.array([command.x, command.y, command.z])
         result = self.reach.track(TipGoal(tip + velocity * dt, position_tolerance=TIP_TOLERANCE), current)
