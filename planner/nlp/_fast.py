@@ -31,6 +31,7 @@ import logging
 import os
 import subprocess
 import tempfile
+import threading
 from dataclasses import dataclass
 
 import casadi as ca
@@ -270,6 +271,7 @@ class FastSolver:
         *self._steps, self._slack = _functions(problem)
         self._name = name
         self._lib = self._build = None
+        self._build_lock = threading.Lock()
         use_jit = find_compiler() is not None if jit is None else jit
         if use_jit:
             try:
@@ -282,12 +284,13 @@ class FastSolver:
 
     def wait(self) -> None:
         """Finish the compilation the constructor started (the first solve does it otherwise)."""
-        build, self._build = self._build, None
-        if build is not None:
-            try:
-                self._lib = build.finish()
-            except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
-                self._fell_back(exc)
+        with self._build_lock:
+            build, self._build = self._build, None
+            if build is not None:
+                try:
+                    self._lib = build.finish()
+                except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
+                    self._fell_back(exc)
 
     @property
     def compiled(self) -> bool:

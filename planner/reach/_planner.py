@@ -238,7 +238,8 @@ class ReachPlanner:
             )
         if self._fast is None:
             return self.solve(goal, previous, environment=environment)
-        call = self._prepare(goal, previous, None, environment, mine=previous_result is self._last)
+        mine = previous_result if previous_result is self._last else None  # (read once: other threads solve too)
+        call = self._prepare(goal, previous, None, environment, mine=mine)
         if call.start_reached and call.start.done:
             return self._verdict(call, call.start, t_begin)
         best = self._attempt(call, None, call.start_z, fast=True, mu=call.start_mu)
@@ -248,11 +249,11 @@ class ReachPlanner:
 
     # -- internals ----------------------------------------------------------
 
-    def _prepare(self, goal, start, start_lengths, environment, mine: bool = False) -> _Call:
+    def _prepare(self, goal, start, start_lengths, environment, mine: ReachResult | None = None) -> _Call:
         """Check the inputs of a solve and set up its :class:`_Call` (the start checked as a candidate).
 
-        ``mine``: the start is the configuration of the answer this planner returned last (checked then:
-        its lengths, cable lengths and tip are taken from it)."""
+        ``mine``: an answer this planner returned, whose configuration is the start (checked then: its
+        lengths, cable lengths and tip are taken from it)."""
         if not isinstance(goal, TipGoal):
             raise InvalidInputError(f"goal: expected a planner.TipGoal, got {type(goal).__name__}")
         robot, v = self.robot, self._v
@@ -260,12 +261,12 @@ class ReachPlanner:
         env = self.environment if environment is None else check_environment(environment)
         env = near_environment(robot, env)
         check_base_clear(robot, env)
-        last, clearance = self._last, None
-        if mine and last is not None:
-            start_config, start_lengths_arr, start_cables = last.config, last.section_lengths, last.cable_lengths
-            tip = (last.tip_position, last.tip_direction)
+        clearance = None
+        if mine is not None:
+            start_config, start_lengths_arr, start_cables = mine.config, mine.section_lengths, mine.cable_lengths
+            tip = (mine.tip_position, mine.tip_direction)
             if environment is None:  # checked against the same environment then
-                clearance = last.clearance
+                clearance = mine.clearance
         else:
             start_config, start_lengths_arr, start_cables = self._check_start(start, start_lengths)
             if start is None and start_lengths is None:
