@@ -92,10 +92,12 @@ class ReachPlanner:
 
     Notes
     -----
-    The planner owns its compiled CasADi/IPOPT solver (built in the constructor:
-    about 1-2.5 s with C compilation, 0.1-0.3 s without) and its seed table.
-    Calls are serialised with a lock, so one planner may be used from several
-    threads; it stays usable after any exception.
+    The planner owns its compiled CasADi/IPOPT solver and its compiled fast path
+    (built in the constructor, the two compilers side by side: about 1.7-3 s for
+    the shipped models, 0.2-0.5 s without compilation) and its seed table. IPOPT
+    calls are serialised with a lock and the fast path keeps its work on the C
+    stack, so one planner may be used from several threads; it stays usable after
+    any exception.
     """
 
     def __init__(self, robot, environment: Environment | None = None, **options):
