@@ -52,7 +52,7 @@ def tangle(robot, section_lengths) -> np.ndarray:
     out = own.copy()
     for table in robot.through:
         s, kappa, phi = arc_from_lengths(table.section, own[table.index])
-        out[table.index + 1 :] += _through(table, s, kappa, phi)
+        out[table.index + 1 :] += through_lengths(table, s, kappa, phi)
     return sections_last(out)
 
 
@@ -98,7 +98,7 @@ def untangle_sections_first(robot: Robot, lengths: np.ndarray) -> np.ndarray:
                 "take more cable than was measured"
             )
         s, kappa, phi = arc_from_lengths(table.section, own)
-        lengths[table.index + 1 :] -= _through(table, s, kappa, phi)
+        lengths[table.index + 1 :] -= through_lengths(table, s, kappa, phi)
     if any_true(lengths[-1] <= 0):
         raise InvalidInputError(
             f"cable_lengths: untangled lengths of section {robot.n_sections} are <= 0: the proximal "
@@ -107,7 +107,7 @@ def untangle_sections_first(robot: Robot, lengths: np.ndarray) -> np.ndarray:
     return lengths
 
 
-def _through(table: ThroughTable, s, kappa, phi) -> np.ndarray:
+def through_lengths(table: ThroughTable, s, kappa, phi) -> np.ndarray:
     """Lengths (distal, N, ...) the cables of every section k > j spend in section j and its connector."""
     through = lengths_through(table.section, s, kappa, phi, table.cos_psi, table.sin_psi) + table.section.connector
     return through.reshape(table.distal, table.section.n_cables, *through.shape[1:])

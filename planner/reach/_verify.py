@@ -11,6 +11,7 @@ from planner.feasibility import limit_report
 from planner.kinematics import tip_transform
 from planner.reach._types import TipGoal
 from planner.robot import Robot
+from planner.tangle import through_lengths
 
 # A converged answer between these many tolerances from the goal is polished.
 POLISH_WITHIN = 20.0
@@ -129,6 +130,5 @@ def lengths_and_cables(robot: Robot, config: np.ndarray):
     cables = own.copy()
     for table in robot.through:
         s, kappa, phi = config[table.index]
-        through = lengths_through(table.section, s, kappa, phi, table.cos_psi, table.sin_psi) + table.section.connector
-        cables[table.index + 1 :] += through.reshape(table.distal, table.section.n_cables)
+        cables[table.index + 1 :] += through_lengths(table, s, kappa, phi)
     return own, cables
