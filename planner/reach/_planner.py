@@ -486,7 +486,7 @@ class _Call:
         self.planner, self.environment, self.goal, self.start_z = planner, environment, goal, start_z
         self.env_solver, self.slots = planner.solver_for(environment)
         self.params = reach_parameters(goal, start_lengths)
-        self.fast_params = fast_parameters(goal, start_lengths) if planner._fast is not None else None
+        self.fast_params = None if planner._fast is None else fast_parameters(goal, start_lengths, self.params)
         self._start = None
         self._start_pending = False
         self.start_reached = False

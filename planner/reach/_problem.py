@@ -81,11 +81,13 @@ def reach_least_squares(robot: Robot, options: ReachOptions) -> LeastSquaresProb
     return LeastSquaresProblem(v, p, ca.vertcat(*residuals), limits(v, options.margin), done, curved=6)
 
 
-def fast_parameters(goal: TipGoal, start_lengths: np.ndarray) -> np.ndarray:
-    """The parameter vector of :func:`reach_least_squares`: :func:`reach_parameters` and the stop thresholds."""
+def fast_parameters(goal: TipGoal, start_lengths: np.ndarray, reach_params: np.ndarray | None = None) -> np.ndarray:
+    """The parameter vector of :func:`reach_least_squares`: :func:`reach_parameters` (pass them as
+    ``reach_params`` when already built) and the stop thresholds."""
     position = FAST_REACHED * goal.position_tolerance
     chord = 2.0 * np.sin(0.5 * FAST_REACHED * goal.direction_tolerance)
-    return np.concatenate([reach_parameters(goal, start_lengths), [position**2, chord**2]])
+    base = reach_parameters(goal, start_lengths) if reach_params is None else reach_params
+    return np.concatenate([base, [position**2, chord**2]])
 
 
 def reach_parameters(goal: TipGoal, start_lengths: np.ndarray) -> np.ndarray:
