@@ -314,7 +314,7 @@ def plan_motion(robot, start: MotionState | None, goals: Sequence[Goal | TipGoal
     return MotionPlanner(robot, **options).plan(start, goals, **plan_options)
 
 
-def start_from_measured(robot, cable_lengths) -> MotionState:
+def start_from_measured(robot, cable_lengths, *, tolerance: float | None = None) -> MotionState:
     """A rest state from measured tangled cable lengths, projected into the limits.
 
     Untangles the measurement, clips every section length into its box and, with
@@ -327,6 +327,10 @@ def start_from_measured(robot, cable_lengths) -> MotionState:
     robot : Robot or RobotModel
     cable_lengths : array_like, shape (n_sections, N)
         Measured tangled lengths (m).
+    tolerance : float, optional
+        Farthest (m) the projection may move any tangled cable length: a state farther outside the
+        limits is refused, so that a motion started from the projection starts within ``tolerance``
+        of where the robot is. ``None``: any distance.
 
     Returns
     -------
@@ -336,18 +340,28 @@ def start_from_measured(robot, cable_lengths) -> MotionState:
     Raises
     ------
     InvalidInputError
-        If the lengths do not untangle, or the projected shape breaks a limit.
+        If the lengths do not untangle, the projected shape breaks a limit, or the projection moved
+        a cable farther than ``tolerance``.
     """
     robot = as_robot(robot)
     measured = check_array(cable_lengths, "cable_lengths", last_dims=(robot.n_sections, robot.n_cables))
     lengths = untangle(robot, measured)
     lengths = np.clip(lengths, robot.length_min[:, None], robot.length_max[:, None])
     lengths = robot.actuators.project(lengths)
-    report = limit_report(robot, lengths, tangle(robot, lengths))
+    cables = tangle(robot, lengths)
+    report = limit_report(robot, lengths, cables)
     if not report.ok:
         raise InvalidInputError(
             f"measured state: outside the limits after projection: {'; '.join(report.messages(robot))}"
         )
+    if tolerance is not None:
+        moved = np.abs(cables - measured)
+        j, i = np.unravel_index(int(np.argmax(moved)), moved.shape)
+        if moved[j, i] > check_number(tolerance, "tolerance", low=0.0, strict=False, unit="m"):
+            raise InvalidInputError(
+                f"measured state: {moved[j, i] * 1e3:.2f} mm outside the limits (cable {i + 1} of section {j + 1}); "
+                f"at most {tolerance * 1e3:g} mm is absorbed: bring the robot inside its limits"
+            )
     return MotionState.at_rest(lengths)
 
 

@@ -32,7 +32,10 @@ class ReplyStatus(enum.StrEnum):
     """``status`` of a plan reply: the planner's outcome, or why the request was not planned.
 
     For a grasp: ``solved`` (grasped), ``partial`` (wraps less than a grasp) or ``unreachable``
-    (infeasible: the reply's message says why).
+    (infeasible: the reply's message says why). ``timeout``: the planning budget ran out before an
+    answer was found; the work was abandoned (the best shape seen is returned, nothing is executed).
+    ``stopped``: the answer to a stop, or an execute request whose plan a stop (or the loss of the
+    controller) overtook before it could execute.
     """
 
     SOLVED = "solved"
@@ -42,6 +45,7 @@ class ReplyStatus(enum.StrEnum):
     REJECTED = "rejected"
     UNAVAILABLE = "unavailable"
     STOPPED = "stopped"
+    TIMEOUT = "timeout"
 
 
 #: Longest deadline a request may ask for (s).
@@ -50,7 +54,7 @@ MAX_TIMEOUT = 600.0
 _PLAN_KEYS = {"id", "kind", "goal", "object", "execute", "timeout", "environment"}
 _GOAL_KEYS = {"position", "direction"}
 _OBJECT_KEYS = {"center", "axis", "radius", "height", "clearance", "max_wrap", "min_wrap"}
-_STATE_KEYS = {"t", "cable_lengths"}
+_STATE_KEYS = {"controller", "t", "cable_lengths"}
 _TELEOP_KEYS = {"mode", "section", "x", "y", "z", "s", "scale"}
 
 
@@ -88,10 +92,22 @@ class PlanRequest:
 
 @dataclass(frozen=True)
 class StateMessage:
-    """A parsed ``<prefix>/state`` message: measured tangled cable lengths."""
+    """A parsed ``<prefix>/state`` message: measured tangled cable lengths.
 
+    Attributes
+    ----------
+    controller : str
+        The id of the controller that measured it (the last chunk of its liveliness token
+        ``<prefix>/controller/alive/<id>``).
+    t : float
+        The controller's own clock (s); strictly increasing from one message to the next.
+    cable_lengths : ndarray, shape (n_sections, N)
+        Measured tangled cable lengths (m).
+    """
+
+    controller: str
     t: float
-    cable_lengths: np.ndarray  # (n_sections, N), m
+    cable_lengths: np.ndarray
 
 
 def _load_json(payload: bytes, what: str):
@@ -104,7 +120,9 @@ def _load_json(payload: bytes, what: str):
     except UnicodeDecodeError as exc:
         raise InvalidInputError(f"{what}: payload is not UTF-8 text: {exc.reason}") from None
     try:
-        value = json.loads(text, parse_constant=_reject_constant)
+        value = json.loads(text, parse_constant=_reject_constant, object_pairs_hook=_unique_keys)
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"{what}: {exc}") from None
     except json.JSONDecodeError as exc:
         raise InvalidInputError(f"{what}: not valid JSON ({exc.msg} at line {exc.lineno} column {exc.colno})") from None
     except RecursionError:
@@ -122,6 +140,16 @@ def check_id(value) -> str:
         raise InvalidInputError(f"id: expected a non-empty string of at most {MAX_ID_LENGTH} characters")
     if not value.isprintable() or any("\ud800" <= c <= "\udfff" for c in value):
         raise InvalidInputError("id: only printable characters are allowed (no control characters or lone surrogates)")
+    return value
+
+
+def _unique_keys(pairs: list[tuple[str, object]]) -> dict:
+    """A JSON object from its pairs, refusing a key given twice (which value was meant cannot be told)."""
+    value = {}
+    for key, item in pairs:
+        if key in value:
+            raise InvalidInputError(f"the key {key!r} is given twice in one object; give every key once")
+        value[key] = item
     return value
 
 
@@ -332,7 +360,8 @@ def parse_state(payload: bytes, model: Robot) -> StateMessage:
     Parameters
     ----------
     payload : bytes
-        ``{"t": float, "cable_lengths": [[...N...] * n_sections]}`` (s, m).
+        ``{"controller": str, "t": float, "cable_lengths": [[...N...] * n_sections]}`` (the id of the
+        controller's liveliness token, s, m).
 
     Raises
     ------
@@ -343,6 +372,15 @@ def parse_state(payload: bytes, model: Robot) -> StateMessage:
     unknown = sorted(set(data) - _STATE_KEYS)
     if unknown:
         raise InvalidInputError(f"state: unknown field {unknown[0]!r}; allowed: {', '.join(sorted(_STATE_KEYS))}")
+    if "controller" not in data:
+        raise InvalidInputError(
+            "state.controller: missing; a state names its controller (the id in its token "
+            "<prefix>/controller/alive/<id>)"
+        )
+    try:
+        controller = check_id(data["controller"])
+    except InvalidInputError as exc:
+        raise InvalidInputError(f"state.controller: {str(exc).removeprefix('id: ')}") from None
     t = data.get("t")
     if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
         raise InvalidInputError(f"state.t: expected a finite number (s), got {_describe(t)}")
@@ -359,7 +397,7 @@ def parse_state(payload: bytes, model: Robot) -> StateMessage:
     arr = np.array(rows, dtype=float)
     if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
         raise InvalidInputError("state.cable_lengths: every length must be finite and > 0 m")
-    return StateMessage(t=float(t), cable_lengths=arr)
+    return StateMessage(controller=controller, t=float(t), cable_lengths=arr)
 
 
 def encode(message: dict) -> bytes:
@@ -381,12 +419,20 @@ def _to_json(value):
 
 
 def setpoint_message(
-    trajectory_id: str, seq: int, t: float, cable_lengths: np.ndarray, final: bool, *, session: str = ""
+    trajectory_id: str,
+    seq: int,
+    t: float,
+    cable_lengths: np.ndarray,
+    final: bool,
+    *,
+    session: str = "",
+    controller: str | None = None,
 ) -> bytes:
-    """Encode one ``<prefix>/setpoints`` message."""
+    """Encode one ``<prefix>/setpoints`` message (``controller``: the id of the controller it is for)."""
     return encode(
         {
             "session": session,
+            "controller": controller,
             "trajectory": trajectory_id,
             "seq": int(seq),
             "t": float(t),
@@ -396,6 +442,6 @@ def setpoint_message(
     )
 
 
-def state_message(t: float, cable_lengths: np.ndarray) -> bytes:
-    """Encode one ``<prefix>/state`` message."""
-    return encode({"t": float(t), "cable_lengths": cable_lengths})
+def state_message(controller: str, t: float, cable_lengths: np.ndarray) -> bytes:
+    """Encode one ``<prefix>/state`` message of the controller ``controller`` (its token's id)."""
+    return encode({"controller": controller, "t": float(t), "cable_lengths": cable_lengths})

@@ -34,9 +34,23 @@ def environment_token(prefix: str) -> str:
     return f"{prefix}/environment/alive"
 
 
-def controller_token(prefix: str) -> str:
-    """The liveliness token a controller declares: ``<prefix>/controller/alive``."""
-    return f"{prefix}/controller/alive"
+def controller_token(prefix: str, controller_id: str) -> str:
+    """The liveliness token a controller declares: ``<prefix>/controller/alive/<controller id>``.
+
+    The id (its zenoh session id, say) names the controller in its state messages and the service
+    names it in every setpoint it streams to it.
+    """
+    return f"{prefix}/controller/alive/{controller_id}"
+
+
+def controller_tokens(prefix: str) -> str:
+    """The key expression of every controller's liveliness token: ``<prefix>/controller/alive/*``."""
+    return f"{prefix}/controller/alive/*"
+
+
+def last_chunk(key: str) -> str:
+    """The last chunk of a key: the session or controller id of a liveliness token."""
+    return key.rsplit("/", 1)[-1]
 
 
 def make_config(
