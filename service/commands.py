@@ -23,6 +23,7 @@ from service.cli import (
     environment_arg,
     load_robot_arg,
 )
+from service.plan_worker import GRASP_BUDGET, REACH_BUDGET
 from service.transport import DEFAULT_ENDPOINT, MODES, default_prefix, make_config, open_session
 
 log = logging.getLogger("continuum")
@@ -69,8 +70,9 @@ def session_from(args):
     return open_session(make_config(listen=listen, connect=connect, config_file=args.zenoh_config, mode=args.mode))
 
 
-def wait_for_interrupt() -> None:
-    stop = threading.Event()
+def wait_for_interrupt(also: threading.Event | None = None) -> None:
+    """Until Ctrl-C, SIGTERM or (when given) ``also`` is set."""
+    stop = also or threading.Event()
     previous = signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     try:
@@ -113,6 +115,8 @@ def cmd_serve(args) -> int:
             recorder=recorder,
             motion=motion,
             deadman=args.deadman,
+            reach_budget=args.reach_budget,
+            grasp_budget=args.grasp_budget,
         )
         try:
             service.start()
@@ -123,7 +127,10 @@ def cmd_serve(args) -> int:
             log.info(
                 "ready: planner service for %s on %s/* (%s; Ctrl-C to stop)", robot.name, service.prefix, where(args)
             )
-            wait_for_interrupt()
+            wait_for_interrupt(service.lost_event)
+            if service.lost is not None:
+                print(f"continuum serve: error: {service.lost}", file=sys.stderr)
+                return 1
             log.info("stopped the planner service for %s", robot.name)
         finally:
             service.close()
@@ -234,7 +241,9 @@ def _status_text(status: dict) -> str:
         f"{status.get('robot')}: {status.get('state')}"
         + (f" (trajectory {status['trajectory']})" if status.get("trajectory") else ""),
         f"  session {status.get('session')}, next seq {status.get('seq')}",
-        f"  measured state: {'none yet' if age is None else f'{age:.3f} s old'}",
+        f"  controller: {status.get('controller') or 'none followed'} ({status.get('controllers')} alive)",
+        f"  measured state: {'none yet' if age is None else f'{age:.3f} s old'}"
+        + (f"; fault: {status['state_fault']}" if status.get("state_fault") else ""),
         f"  last error: {status.get('last_error') or 'none'}",
         f"  counters: {counters}",
     ]
@@ -268,6 +277,18 @@ def register(sub) -> None:
         type=float,
         default=0.5,
         help="teleop: seconds without an operator command before a moving trunk brakes to rest (default: 0.5)",
+    )
+    p.add_argument(
+        "--reach-budget",
+        type=float,
+        default=REACH_BUDGET,
+        help=f"longest a reach request may plan, in s, before it is abandoned (default: {REACH_BUDGET:g})",
+    )
+    p.add_argument(
+        "--grasp-budget",
+        type=float,
+        default=GRASP_BUDGET,
+        help=f"longest a grasp request may plan, in s, before it is abandoned (default: {GRASP_BUDGET:g})",
     )
     add_environment_option(p)
     add_rerun_options(p)

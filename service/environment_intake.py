@@ -1,10 +1,13 @@
 """Environment intake: the map of the robot's surroundings in force, and whether it can be trusted.
 
 The model's environment (or the base plane) is in force until a map arrives on ``<prefix>/environment``.
-A map from the topic is in force only while its publisher's liveliness token ``<prefix>/environment/alive``
-is alive: when the publisher goes, the map is stale and plans that do not bring their own environment are
-refused (a stale map is never used silently). A malformed map is counted and logged and never replaces the
-one in force. Runs in zenoh's callbacks, so it never raises.
+A map is taken only while a publisher's liveliness token ``<prefix>/environment/alive`` is alive: a map
+put with no live token is refused and counted, and the map in force stays (the service fetches the map
+when a token appears, so a map put just before its token is not lost). A map from the topic stays in
+force while its publisher's token lives: when it goes, the map is stale and plans that do not bring their
+own environment are refused (a stale map is never used silently) until a publisher is back. A malformed
+map is counted and logged and never replaces the one in force. Runs in zenoh's callbacks, so it never
+raises.
 """
 
 from __future__ import annotations
@@ -47,6 +50,7 @@ class EnvironmentIntake:
         self._stale_since: float | None = None
         self._received = 0
         self._bad = 0
+        self._unannounced = 0
 
     def on_payload(self, payload: bytes) -> None:
         """Take one ``<prefix>/environment`` payload (never raises)."""
@@ -61,8 +65,21 @@ class EnvironmentIntake:
                 log.warning("dropped environment message #%d (the map in force stays): %s", count, exc)
             return
         with self._lock:
-            self._received += 1
-            self._map = (self._clock(), environment)
+            if not self._publishers:
+                self._unannounced += 1
+                count = self._unannounced
+            else:
+                count = 0
+                self._received += 1
+                self._map = (self._clock(), environment)
+        if count:
+            if count <= 10 or count % 1000 == 0:
+                log.warning(
+                    "refused environment message #%d: no publisher's liveliness token is alive on "
+                    "<prefix>/environment/alive (the map in force stays)",
+                    count,
+                )
+            return
         log.info("environment map in force: %s", describe(environment))
 
     def on_liveliness(self, key: str, alive: bool) -> None:
@@ -92,9 +109,6 @@ class EnvironmentIntake:
                 since = "" if self._stale_since is None else f" {self._clock() - self._stale_since:.1f} s ago"
                 raise StaleEnvironmentError(
                     f"the environment map from the topic is stale: its publisher's liveliness token went{since}"
-                    if self._stale_since is not None
-                    else "the environment map from the topic has no live publisher (no liveliness token on "
-                    "<prefix>/environment/alive)"
                 )
             return self._map[1]
 
@@ -115,9 +129,14 @@ class EnvironmentIntake:
         }
 
     def counters(self) -> dict:
-        """``environment`` (maps taken) and ``bad_environment`` (dropped ones)."""
+        """``environment`` (maps taken), ``bad_environment`` (malformed ones) and ``unannounced_environment``
+        (refused: no publisher's token was alive)."""
         with self._lock:
-            return {"environment": self._received, "bad_environment": self._bad}
+            return {
+                "environment": self._received,
+                "bad_environment": self._bad,
+                "unannounced_environment": self._unannounced,
+            }
 
 
 def describe(environment: Environment) -> str:

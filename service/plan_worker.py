@@ -1,11 +1,16 @@
 """The plan worker: plan requests from a bounded queue, one at a time, through the motion API.
 
-Zenoh's own threads only enqueue (or answer "busy" at once when the queue is
-full), so they never block on a solve. The worker parses the request, picks the
-start (the stream's commanded state a little ahead when executing, else the
-fresh measured state, else the last commanded one), calls
-:meth:`planner.MotionPlanner.plan`, and hands an executed trajectory to the
-streamer, replanning if the stream moved past the splice point meanwhile.
+Zenoh's own threads parse every request as it arrives and answer at once what needs no planning: bad
+requests, a full queue ("busy"), an execute sent to a key expression other than the robot's own plan key,
+and stops (braked there and then: a stop never waits behind a solve). Reach and grasp requests wait in
+the queue; the worker takes them one at a time, each with a planning budget (its caller's deadline,
+capped by :attr:`PlanWorker.reach_budget` or :attr:`PlanWorker.grasp_budget`) after which the planner
+abandons it ("timeout").
+
+One start rule (:meth:`PlanWorker.start_for`): while the stream runs, a plan starts from its commanded
+state a little ahead (and is spliced in there); from rest it starts from the followed controller's
+fresh, trusted measured state, which an execute request requires (a plan-only request starts from the
+last commanded state without one). A plan made from a point a stop has voided is never executed.
 """
 
 from __future__ import annotations
@@ -16,20 +21,13 @@ import threading
 import time
 from collections.abc import Callable
 
-from planner import (
-    GraspPlanner,
-    GraspStatus,
-    InvalidInputError,
-    MotionPlanner,
-    ReachStatus,
-    TrajectoryError,
-    plan_stop,
-)
+from planner import GraspPlanner, InvalidInputError, MotionPlanner, MotionState, ReachStatus
 from service import messages
+from service.brake import Brake, BrakeStatus
 from service.environment_intake import EnvironmentIntake, StaleEnvironmentError
 from service.messages import ReplyStatus
 from service.state_intake import StateIntake
-from service.streamer import SetpointStreamer
+from service.streamer import SetpointStreamer, StreamPoint
 
 log = logging.getLogger(__name__)
 
@@ -37,15 +35,26 @@ log = logging.getLogger(__name__)
 QUEUE_LENGTH = 64
 #: Attempts to splice a new trajectory into a running stream before giving up.
 SPLICE_ATTEMPTS = 4
-#: Reply status of each grasp outcome.
+#: Longest a reach request may plan (s), whatever its deadline.
+REACH_BUDGET = 1.0
+#: Longest a grasp request may plan (s), whatever its deadline.
+GRASP_BUDGET = 10.0
+#: Reply status of each grasp outcome (keyed by the status's value).
 _GRASP_REPLY = {
-    GraspStatus.GRASPED: ReplyStatus.SOLVED,
-    GraspStatus.PARTIAL: ReplyStatus.PARTIAL,
-    GraspStatus.INFEASIBLE: ReplyStatus.UNREACHABLE,
-    GraspStatus.FAILED: ReplyStatus.FAILED,
+    "grasped": ReplyStatus.SOLVED,
+    "partial": ReplyStatus.PARTIAL,
+    "infeasible": ReplyStatus.UNREACHABLE,
+    "failed": ReplyStatus.FAILED,
+    "timeout": ReplyStatus.TIMEOUT,
 }
-#: How far ahead of the stream (s) a stop is spliced in: a braking profile takes about a millisecond to plan.
-STOP_LEAD = 0.01
+#: The counter each reply status adds to (the others count only as requests).
+_COUNTED = {
+    ReplyStatus.REJECTED: "rejected",
+    ReplyStatus.FAILED: "failed",
+    ReplyStatus.UNAVAILABLE: "unavailable",
+    ReplyStatus.TIMEOUT: "timeout",
+    ReplyStatus.STOPPED: "stopped",
+}
 
 
 class PlanWorker:
@@ -56,14 +65,18 @@ class PlanWorker:
     motion : MotionPlanner
     streamer : SetpointStreamer
     intake : StateIntake
+        The followed controller and its measured state.
+    brake : Brake, optional
+        Brakes the stream for a stop request (default: a new one).
+    plan_key : str
+        The robot's own plan key (``<prefix>/plan``): only a query on exactly this key executes or stops.
     on_change : callable, optional
         Called after a trajectory was handed to the streamer (status update).
-    controller_present : callable, optional
-        Whether a controller is there to execute (default: always); an execute request
-        without one is answered "unavailable" and nothing is streamed.
     deadline : float
         Requests that waited longer than this (s), or than their own ``timeout``, before the
         planner took them are dropped unsolved: their caller has given up.
+    reach_budget, grasp_budget : float
+        Longest (s) one reach or grasp request may plan before it is abandoned (``"timeout"``).
     clock : callable
         ``time.monotonic`` by default.
     recorder : optional
@@ -80,26 +93,37 @@ class PlanWorker:
         streamer: SetpointStreamer,
         intake: StateIntake,
         *,
+        brake: Brake | None = None,
+        plan_key: str = "",
         on_change: Callable[[], None] | None = None,
-        controller_present: Callable[[], bool] | None = None,
         deadline: float = 10.0,
+        reach_budget: float = REACH_BUDGET,
+        grasp_budget: float = GRASP_BUDGET,
         clock: Callable[[], float] = time.monotonic,
         recorder=None,
         environment: EnvironmentIntake | None = None,
     ):
+        for name, value in (("deadline", deadline), ("reach_budget", reach_budget), ("grasp_budget", grasp_budget)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < value <= 600.0:
+                raise InvalidInputError(f"{name}: must be in (0, 600] s, got {value!r}")
         self.motion = motion
         self.environment = environment or EnvironmentIntake(motion.robot, motion.reach.environment, clock=clock)
         self._recorder = recorder
         self.streamer = streamer
         self.intake = intake
+        self.brake = brake or Brake(motion, streamer, on_change=on_change, recorder=recorder)
+        self.plan_key = plan_key
         self.deadline = float(deadline)
+        self.reach_budget = float(reach_budget)
+        self.grasp_budget = float(grasp_budget)
         self._on_change = on_change
-        self._controller_present = controller_present or (lambda: True)
         self._clock = clock
         self.queue: queue.Queue = queue.Queue(maxsize=QUEUE_LENGTH)
         self.busy = threading.Lock()  # held while a request is being planned
         self._lock = threading.Lock()
-        self._counters = {"requests": 0, "rejected": 0, "busy": 0, "dropped": 0, "unavailable": 0, "failed": 0}
+        self._counters = dict.fromkeys(
+            ("requests", "rejected", "busy", "dropped", "unavailable", "failed", "timeout", "stopped", "stops"), 0
+        )
         self._last_plan_seconds = 0.01
         self._last_grasp_seconds = 1.0
         self._grasp_planner: GraspPlanner | None = None  # built at the first grasp request
@@ -107,7 +131,8 @@ class PlanWorker:
         self.on_execute: Callable[[], None] | None = None
 
     def counters(self) -> dict:
-        """``requests``, ``rejected``, ``busy``, ``dropped``, ``unavailable`` and ``failed`` so far."""
+        """``requests``, ``rejected``, ``busy``, ``dropped``, ``unavailable``, ``failed``, ``timeout``,
+        ``stopped`` (execute requests a stop overtook) and ``stops`` (stop requests) so far."""
         with self._lock:
             return dict(self._counters)
 
@@ -115,108 +140,139 @@ class PlanWorker:
         with self._lock:
             self._counters[key] += 1
 
-    # ------------------------------------------------------------------ queue
+    def _tally(self, reply: dict) -> dict:
+        """Count a reply by its status; returns it."""
+        counter = _COUNTED.get(reply["status"])
+        if counter is not None:
+            self._count(counter)
+        return reply
+
+    # ------------------------------------------------------------------ zenoh side
 
     def submit(self, query, reply: Callable[[object, dict], None]) -> None:
-        """Queue a zenoh query (called on zenoh's thread); a full queue is answered busy at once."""
+        """Take a zenoh query (on zenoh's thread): answer at once what needs no planning, queue the rest."""
+        received, epoch = self._clock(), self.streamer.epoch()
+        payload = b"" if query.payload is None else query.payload.to_bytes()
+        answer, request = self.triage(payload, str(query.key_expr))
+        if answer is None:
+            try:
+                self.queue.put_nowait((query, request, received, epoch))
+                return
+            except queue.Full:
+                self._count("busy")
+                answer = rejected(messages.request_id_of(payload), f"busy: {QUEUE_LENGTH} requests are waiting")
+        with query:
+            reply(query, answer)
+
+    def triage(self, payload: bytes, key: str) -> tuple[dict | None, messages.PlanRequest | None]:
+        """``(answer, request)``: the immediate answer to a request payload sent to ``key``, or ``(None,
+        request)`` when the parsed request is to be planned.
+
+        Counts the request. Bad requests are rejected, a stop is braked here, and an execute request on
+        any key expression other than :attr:`plan_key` is rejected (a query that may reach several robots
+        is planned, never executed).
+        """
+        self._count("requests")
         try:
-            self.queue.put_nowait((query, self._clock()))
-        except queue.Full:
-            self._count("requests")
-            self._count("busy")
-            with query:
-                reply(query, rejected(_request_id(query), f"busy: {QUEUE_LENGTH} requests are waiting"))
+            request = messages.parse_plan_request(payload)
+        except InvalidInputError as exc:
+            return self._tally(rejected(messages.request_id_of(payload), str(exc))), None
+        own = not self.plan_key or key == self.plan_key
+        if request.kind == "stop":
+            self._count("stops")
+            if not own:
+                why = f"stop: sent to {key!r}; a stop is taken only on the robot's own key {self.plan_key!r}"
+                return self._tally(rejected(request.id, why)), request
+            return self.stop(request), request
+        if request.execute and not own:
+            why = (
+                f"execute: the query's key expression {key!r} is not the robot's own key {self.plan_key!r}; "
+                "a query that may reach several robots is planned only without execute"
+            )
+            return self._tally(rejected(request.id, why)), request
+        return None, request
+
+    def respond(self, payload: bytes, key: str | None = None) -> dict:
+        """The reply to one request payload sent to ``key`` (default: the robot's own plan key), planned on
+        the caller's thread: what :meth:`submit` and :meth:`run` do together, without zenoh."""
+        received, epoch = self._clock(), self.streamer.epoch()
+        answer, request = self.triage(payload, self.plan_key if key is None else key)
+        return answer if answer is not None else self.answer(request, received, epoch)
 
     def run(self, stop: threading.Event, reply: Callable[[object, dict], None]) -> None:
         """Answer queued queries until ``stop`` is set, then refuse what is still waiting."""
         while not stop.is_set():
             try:
-                query, queued = self.queue.get(timeout=0.1)
+                query, request, received, epoch = self.queue.get(timeout=0.1)
             except queue.Empty:
                 continue
             with query:
-                reply(query, self.answer(query, self._clock() - queued))
+                reply(query, self.answer(request, received, epoch))
         while True:
             try:
-                query, _ = self.queue.get_nowait()
+                query, request, _, _ = self.queue.get_nowait()
             except queue.Empty:
                 return
             with query:
-                reply(query, rejected(_request_id(query), "the service is shutting down"))
+                reply(query, self._tally(rejected(request.id, "the service is shutting down")))
 
-    def answer(self, query, waited: float = 0.0) -> dict:
-        """The reply to one query that waited ``waited`` s in the queue; a bug never takes the service down."""
-        payload = b"" if query.payload is None else query.payload.to_bytes()
+    def answer(self, request: messages.PlanRequest, received: float, epoch: int) -> dict:
+        """The reply to one queued request received at ``received`` (the worker's clock) in the stream's
+        ``epoch``; a bug never takes the service down."""
         try:
-            return self.handle(payload, waited)
+            reply = self.handle(request, received, epoch)
         except Exception as exc:
             log.exception("plan request failed")
-            self._count("failed")
-            return {
-                **rejected(messages.request_id_of(payload), f"internal error: {type(exc).__name__}: {exc}"),
+            reply = {
+                **rejected(request.id, f"internal error: {type(exc).__name__}: {exc}"),
                 "status": ReplyStatus.FAILED,
             }
+        return self._tally(reply)
 
     # ------------------------------------------------------------------ planning
 
-    def handle(self, payload: bytes, waited: float = 0.0) -> dict:
-        """Answer one plan request payload (bytes) that waited ``waited`` s with a reply message (dict)."""
-        self._count("requests")
-        try:
-            request = messages.parse_plan_request(payload)
-        except InvalidInputError as exc:
-            self._count("rejected")
-            return rejected(messages.request_id_of(payload), str(exc))
+    def handle(self, request: messages.PlanRequest, received: float, epoch: int) -> dict:
+        """Plan one parsed reach or grasp request received at ``received`` in the stream's ``epoch`` (a stop
+        since voids its execution); the reply message (dict)."""
+        now = self._clock()
+        waited = now - received
         deadline = self.deadline if request.timeout is None else min(self.deadline, request.timeout)
         if waited > deadline:
             self._count("dropped")
             return rejected(request.id, f"dropped: it waited {waited:.3f} s, longer than its deadline {deadline:g} s")
-        if request.execute and request.kind != "stop" and not self._controller_present():
-            self._count("unavailable")
-            return {
-                **rejected(
-                    request.id,
-                    "unavailable: no controller (no live token at <prefix>/controller/alive and "
-                    "no fresh measured state); nothing was executed; plan-only requests still work",
-                ),
-                "status": ReplyStatus.UNAVAILABLE,
-            }
-        environment = None
-        if request.kind != "stop":
-            try:
-                environment = request.environment or self.environment.current()
-            except StaleEnvironmentError as exc:
-                self._count("unavailable")
-                return {
-                    **rejected(
-                        request.id,
-                        f"unavailable: {exc}; nothing was planned; publish the map again or send an "
-                        "'environment' with the request",
-                    ),
-                    "status": ReplyStatus.UNAVAILABLE,
-                }
+        budget = min(deadline - waited, self.grasp_budget if request.kind == "grasp" else self.reach_budget)
+        until = time.monotonic() + budget  # the planner's deadline (time.monotonic)
+        try:
+            environment = request.environment or self.environment.current()
+        except StaleEnvironmentError as exc:
+            return unavailable(
+                request.id,
+                f"{exc}; nothing was planned; publish the map again or send an 'environment' with the request",
+            )
         with self.busy:
             try:
-                if request.kind == "stop":
-                    return self._stop(request)
                 if request.kind == "grasp":
-                    return self._grasp(request, environment)
-                return self._plan(request, environment)
+                    return self._grasp(request, environment, until, budget, epoch)
+                return self._plan(request, environment, until, budget, epoch)
             except InvalidInputError as exc:
-                self._count("rejected")
                 return rejected(request.id, str(exc))
 
-    def _plan(self, request: messages.PlanRequest, environment) -> dict:
+    def start_for(self, point: StreamPoint, execute: bool) -> tuple[MotionState | None, str | None, str]:
+        """The one start rule (:func:`start_for`) with this worker's intake and stream."""
+        return start_for(point, self.intake, self.streamer, execute)
+
+    def _plan(self, request: messages.PlanRequest, environment, until: float, budget: float, epoch: int) -> dict:
         for attempt in range(SPLICE_ATTEMPTS):
             t0 = time.perf_counter()
             # each attempt the stream outran splices twice as far ahead as the one before
             lead = max(0.02, 3.0 * self._last_plan_seconds) * 2.0**attempt
-            splice = self.streamer.splice_point(lead)
-            if splice is not None:
-                index, start = splice
-            else:
-                index, start = None, self.intake.fresh() or self.streamer.commanded()
-            plan = self.motion.plan(start, [request.goal], reach_only=not request.execute, environment=environment)
+            point = self.streamer.point(lead)
+            start, controller, why = self.start_for(point, request.execute)
+            if start is None:
+                return unavailable(request.id, f"{why}; nothing was executed; plan-only requests still work")
+            plan = self.motion.plan(
+                start, [request.goal], reach_only=not request.execute, environment=environment, deadline=until
+            )
             reach = plan.reaches[0]
             reply = {
                 "id": request.id,
@@ -234,42 +290,40 @@ class PlanWorker:
                 "via": plan.via,
                 "trajectory": None,
             }
+            if plan.status == ReplyStatus.TIMEOUT:
+                reply["message"] = f"abandoned: the planning budget of {budget:.3g} s ran out ({plan.message})"
+                return reply
             if not request.execute:
                 return reply
+            if point.epoch != epoch:
+                return self._overtaken(reply, epoch)
             if plan.status != ReachStatus.SOLVED:
                 if reach.status == ReachStatus.SOLVED:  # the trajectory failed
                     return reply
                 reply["message"] = f"{plan.message}; not executed (only solved plans are executed)"
                 return reply
             self._last_plan_seconds = time.perf_counter() - t0
-            traj = plan.trajectory
-            if self._install(request.id, traj, index):
-                if self._recorder is not None:
-                    self._recorder.on_plan(request.id, traj, request.goal.position, request.goal.direction)
-                reply["trajectory"] = {"id": request.id, "duration": traj.duration, "samples": traj.n_samples}
-                if self._on_change is not None:
-                    self._on_change()
-                return reply
-            log.info("stream moved past the splice point while planning; replanning")
+            outcome = self._install(request.id, plan.trajectory, point, controller, reply, request.goal)
+            if outcome is not None:
+                return outcome
         return {
             **rejected(request.id, "could not splice the new trajectory into the running stream; try again"),
             "status": ReplyStatus.FAILED,
         }
 
-    def _grasp(self, request: messages.PlanRequest, environment) -> dict:
+    def _grasp(self, request: messages.PlanRequest, environment, until: float, budget: float, epoch: int) -> dict:
         """Plan a whole-arm grasp from where the robot will be, and stream its approach when grasped."""
         if self._grasp_planner is None:
             self._grasp_planner = GraspPlanner(
                 self.motion.robot, rate_hz=self.motion.rate_hz, limits=self.motion.limits
             )
-        for _attempt in range(SPLICE_ATTEMPTS):
+        for attempt in range(SPLICE_ATTEMPTS):
             t0 = time.perf_counter()
-            splice = self.streamer.splice_point(max(0.05, 3.0 * self._last_grasp_seconds))
-            if splice is not None:
-                index, start = splice
-            else:
-                index, start = None, self.intake.fresh() or self.streamer.commanded()
-            result = self._grasp_planner.solve(request.grasp, start, environment=environment)
+            point = self.streamer.point(max(0.05, 3.0 * self._last_grasp_seconds) * 2.0**attempt)
+            start, controller, why = self.start_for(point, request.execute)
+            if start is None:
+                return unavailable(request.id, f"{why}; nothing was executed; plan-only requests still work")
+            result = self._grasp_planner.solve(request.grasp, start, environment=environment, deadline=until)
             self._last_grasp_seconds = time.perf_counter() - t0
             reply = {
                 **rejected(request.id, result.reason),
@@ -282,72 +336,90 @@ class PlanWorker:
                 "environment_clearance": _finite(result.environment_clearance),
                 "solve_time": result.solve_time,
             }
+            if reply["status"] == ReplyStatus.TIMEOUT:
+                reply["message"] = f"abandoned: the planning budget of {budget:.3g} s ran out ({result.reason})"
+                return reply
             if not request.execute:
                 return reply
-            if result.status != GraspStatus.GRASPED or result.approach is None:
+            if point.epoch != epoch:
+                return self._overtaken(reply, epoch)
+            if reply["status"] != ReplyStatus.SOLVED or result.approach is None:
                 reply["message"] = f"{result.reason}; not executed (only grasps with an approach are executed)"
                 return reply
             traj = result.approach
-            if self._install(request.id, traj, index):
-                if self._recorder is not None:
-                    self._recorder.on_plan(request.id, traj, traj.tip_position[-1])
-                reply["trajectory"] = {"id": request.id, "duration": traj.duration, "samples": traj.n_samples}
-                if self._on_change is not None:
-                    self._on_change()
-                return reply
-            log.info("stream moved past the splice point while planning the grasp; replanning")
+            outcome = self._install(request.id, traj, point, controller, reply, None)
+            if outcome is not None:
+                return outcome
         return {
             **rejected(request.id, "could not splice the grasp's approach into the running stream; try again"),
             "status": ReplyStatus.FAILED,
         }
 
-    def _install(self, request_id: str, traj, index) -> bool:
-        """Hand a trajectory to the stream; on success whoever else drives it (teleop) is told it lost it."""
-        if not self.streamer.install(request_id, traj, index):
-            return False
-        if self.on_execute is not None:
-            self.on_execute()
-        return True
+    def _install(self, request_id: str, traj, point: StreamPoint, controller, reply: dict, goal) -> dict | None:
+        """Hand a trajectory to the stream: the executed reply, the reply saying a stop overtook it, or None when
+        the stream moved past the point meanwhile (plan again)."""
+        if self.streamer.install(request_id, traj, point, controller):
+            if self.on_execute is not None:
+                self.on_execute()  # whoever else drove the stream (teleop) lost it
+            if self._recorder is not None:
+                if goal is None:
+                    self._recorder.on_plan(request_id, traj, traj.tip_position[-1])
+                else:
+                    self._recorder.on_plan(request_id, traj, goal.position, goal.direction)
+            reply["trajectory"] = {"id": request_id, "duration": traj.duration, "samples": traj.n_samples}
+            if self._on_change is not None:
+                self._on_change()
+            return reply
+        if self.streamer.cancelled(point) is not None:
+            return self._overtaken(reply, point)
+        log.info("stream moved past the splice point while planning %s; planning again", request_id)
+        return None
 
-    def _stop(self, request: messages.PlanRequest) -> dict:
-        """Brake the running motion to rest within the limits, spliced in a few ticks ahead."""
-        reply = {**rejected(request.id, ""), "status": ReplyStatus.STOPPED}
-        for _attempt in range(SPLICE_ATTEMPTS):
-            splice = self.streamer.splice_point(STOP_LEAD)
-            if splice is None:
-                reply["message"] = "already at rest: nothing was executing"
-                return reply
-            index, state = splice
-            try:
-                traj = plan_stop(self.motion.robot, state, rate_hz=self.motion.rate_hz, limits=self.motion.limits)
-            except TrajectoryError as exc:
-                self.streamer.stop(f"stop request {request.id}: no braking within the limits ({exc}); halted")
-                return {
-                    **reply,
-                    "status": ReplyStatus.FAILED,
-                    "message": f"no braking stays inside the limits ({exc}); the stream was halted",
-                }
-            if self._install(request.id, traj, index):
-                if self._recorder is not None:
-                    self._recorder.on_plan(request.id, traj, traj.tip_position[-1])
-                reply["message"] = f"braking to rest in {traj.duration:.3f} s"
-                reply["trajectory"] = {"id": request.id, "duration": traj.duration, "samples": traj.n_samples}
-                if self._on_change is not None:
-                    self._on_change()
-                return reply
+    def _overtaken(self, reply: dict, since: StreamPoint | int) -> dict:
+        """The reply to an execute request that a stop (or the controller's loss) overtook: planned, not executed."""
+        why = self.streamer.cancelled(since) or "a stop"
         return {
-            **rejected(request.id, "could not splice the stop into the running stream; try again"),
-            "status": ReplyStatus.FAILED,
+            **reply,
+            "status": ReplyStatus.STOPPED,
+            "message": f"planned ({reply['message']}), but not executed: overtaken by {why}",
+            "trajectory": None,
         }
+
+    def stop(self, request: messages.PlanRequest) -> dict:
+        """Brake the running motion to rest within the limits (on the caller's thread: never queued)."""
+        outcome = self.brake(request.id, f"a stop request ({request.id})")
+        reply = {**rejected(request.id, outcome.message), "status": ReplyStatus.STOPPED}
+        if outcome.status == BrakeStatus.HALTED:
+            reply["status"] = ReplyStatus.FAILED
+        elif outcome.trajectory is not None:
+            traj = outcome.trajectory
+            reply["trajectory"] = {"id": request.id, "duration": traj.duration, "samples": traj.n_samples}
+        return self._tally(reply) if reply["status"] == ReplyStatus.FAILED else reply
+
+
+def start_for(
+    point: StreamPoint, intake: StateIntake, streamer: SetpointStreamer, execute: bool
+) -> tuple[MotionState | None, str | None, str]:
+    """The one start rule of every plan for the stream: ``(start, controller, why)`` for a plan from ``point``.
+
+    While the stream runs: the point's commanded state, for the controller it streams to. From rest:
+    the followed controller's fresh, trusted measured state; without one, a plan that is to execute
+    has no start (``start`` None, ``why`` says what is missing) and a plan-only one starts from the
+    last commanded state.
+    """
+    if point.index is not None:
+        return point.state, point.controller, ""
+    controller, measured, why = intake.start()
+    if measured is not None:
+        return measured, controller, ""
+    if execute:
+        return None, None, why
+    return streamer.commanded(), None, ""
 
 
 def _finite(value: float) -> float | None:
     """A clearance for a reply: None for inf (nothing to keep clear of)."""
     return float(value) if value is not None and value < float("inf") else None
-
-
-def _request_id(query) -> str | None:
-    return None if query.payload is None else messages.request_id_of(query.payload.to_bytes())
 
 
 def rejected(request_id: str | None, message: str) -> dict:
@@ -368,3 +440,8 @@ def rejected(request_id: str | None, message: str) -> dict:
         "via": 0,
         "trajectory": None,
     }
+
+
+def unavailable(request_id: str | None, why: str) -> dict:
+    """A reply for a request the service cannot serve now (status "unavailable")."""
+    return {**rejected(request_id, f"unavailable: {why}"), "status": ReplyStatus.UNAVAILABLE}

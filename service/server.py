@@ -9,16 +9,19 @@ Keys under the prefix (``continuum/<robot>`` by default; see the README):
 ``<prefix>/environment``          subscriber (and queried at start): the map of obstacles and mount
 ``<prefix>/environment/alive``    liveliness token of the map's publisher (watched: no token, stale map)
 ``<prefix>/teleop``               subscriber: operator commands (joystick modes)
-``<prefix>/alive/<session>``      liveliness token of this service session
-``<prefix>/controller/alive``     liveliness token of the robot's controller (watched)
+``<prefix>/alive/<session>``      liveliness token of this service session (others watched: one owner)
+``<prefix>/controller/alive/<id>``  liveliness token of the robot's controller (watched: it is followed)
 
 :class:`PlannerService` only wires its roles to zenoh: the
 :class:`~service.plan_worker.PlanWorker` (requests -> :class:`planner.MotionPlanner`),
 the :class:`~service.streamer.SetpointStreamer` (trajectories -> setpoints, with
-the safety gate), the :class:`~service.state_intake.StateIntake` (measured
+the safety gate), the :class:`~service.brake.Brake` (stop requests, the controller's loss),
+the :class:`~service.state_intake.StateIntake` (the followed controller and its measured
 state) and the :class:`~service.environment_intake.EnvironmentIntake` (the map in
-force). It holds no kinematics and no planning policy. One service owns a prefix:
-a second one on the same prefix refuses to start.
+force). It holds no kinematics. One service owns a prefix, for its whole life: a second one on
+the same prefix refuses to start, and when two owners meet later (two services started apart,
+then linked), the one with the smaller session id keeps the prefix and the other halts its
+stream at once and reports it (:attr:`PlannerService.lost`).
 """
 
 from __future__ import annotations
@@ -32,12 +35,21 @@ import zenoh
 from planner import InvalidInputError, MotionPlanner
 from planner.robot import as_robot
 from service import messages
+from service.brake import Brake
 from service.environment_intake import EnvironmentIntake
-from service.plan_worker import PlanWorker
+from service.plan_worker import GRASP_BUDGET, REACH_BUDGET, PlanWorker
 from service.state_intake import StateIntake
 from service.streamer import SetpointStreamer
 from service.teleop_worker import DEADMAN, TeleopWorker
-from service.transport import JSON, controller_token, default_prefix, environment_token, live_tokens, service_token
+from service.transport import (
+    JSON,
+    controller_tokens,
+    default_prefix,
+    environment_token,
+    last_chunk,
+    live_tokens,
+    service_token,
+)
 
 log = logging.getLogger(__name__)
 
@@ -65,8 +77,8 @@ class PlannerService:
     rate_hz : float
         Control rate of the setpoint stream (Hz), 1 to 10000.
     state_timeout : float
-        A measured state older than this (s) is stale: plans then start from the
-        last commanded setpoint, and an execute request needs a live controller token.
+        A measured state older than this (s) is stale: an execute request from rest is then
+        unavailable, and a plan-only one starts from the last commanded setpoint.
     status_period : float
         Period of the periodic status message (s).
     deadline : float
@@ -75,6 +87,8 @@ class PlannerService:
         zenoh's default query timeout is 10 s).
     deadman : float
         Teleop: seconds without an operator command after which a moving trunk brakes to rest.
+    reach_budget, grasp_budget : float
+        Longest (s) one reach or grasp request may plan before it is abandoned (``"timeout"``).
     motion : MotionPlanner, optional
         The motion planner to use (default: a new one for ``robot`` at ``rate_hz``).
     recorder : planner.view.ServiceRecorder, optional
@@ -95,6 +109,8 @@ class PlannerService:
         motion: MotionPlanner | None = None,
         recorder=None,
         deadman: float = DEADMAN,
+        reach_budget: float = REACH_BUDGET,
+        grasp_budget: float = GRASP_BUDGET,
     ):
         if not (isinstance(rate_hz, (int, float)) and 1.0 <= rate_hz <= 10_000.0):
             raise InvalidInputError(f"rate_hz: must be between 1 and 10000 Hz, got {rate_hz!r}")
@@ -117,22 +133,37 @@ class PlannerService:
         )
         self.intake = StateIntake(self.robot, state_timeout=state_timeout, recorder=recorder)
         self.environment = EnvironmentIntake(self.robot, self.motion.reach.environment)
+        self.brake = Brake(
+            self.motion,
+            self.streamer,
+            on_brake=lambda _label: self.teleop.preempt(),
+            on_change=self._publish_status,
+            recorder=recorder,
+        )
         self.worker = PlanWorker(
             self.motion,
             self.streamer,
             self.intake,
+            brake=self.brake,
+            plan_key=f"{self.prefix}/plan",
             on_change=self._publish_status,
-            controller_present=self._controller_present,
             deadline=deadline,
+            reach_budget=reach_budget,
+            grasp_budget=grasp_budget,
             recorder=recorder,
             environment=self.environment,
         )
-        self.teleop = TeleopWorker(self.motion, self.streamer, self.environment, self.worker.busy, deadman=deadman)
+        self.teleop = TeleopWorker(
+            self.motion, self.streamer, self.environment, self.intake, self.brake, deadman=deadman
+        )
         self.worker.on_execute = self.teleop.preempt
-        self._controllers: set[str] = set()
-        self._controllers_lock = threading.Lock()
+        #: Why this service gave its prefix up (another owner with a smaller session id appeared); None while
+        #: it owns it. :attr:`lost_event` is set at the same time.
+        self.lost: str | None = None
+        self.lost_event = threading.Event()
         self._stop = threading.Event()
         self._entities = []
+        self._withdrawable = []  # what a service that lost its prefix undeclares at once
         self._threads: list[threading.Thread] = []
         self._pub = None
         self._status_pub = None
@@ -162,15 +193,16 @@ class PlannerService:
             express=True,
         )
         self._status_pub = s.declare_publisher(f"{self.prefix}/status", encoding=JSON)
+        plan = s.declare_queryable(f"{self.prefix}/plan", lambda q: self.worker.submit(q, self._reply_plan))
         self._entities = [
             self._pub,
             self._status_pub,
-            s.declare_queryable(f"{self.prefix}/plan", lambda q: self.worker.submit(q, self._reply_plan)),
+            plan,
             s.declare_queryable(f"{self.prefix}/status", self._on_status_query),
             s.declare_subscriber(
                 f"{self.prefix}/state", lambda sample: self.intake.on_payload(sample.payload.to_bytes())
             ),
-            s.liveliness().declare_subscriber(controller_token(self.prefix), self._on_controller, history=True),
+            s.liveliness().declare_subscriber(controller_tokens(self.prefix), self._on_controller, history=True),
             s.declare_subscriber(f"{self.prefix}/environment", self._on_environment),
             s.declare_subscriber(
                 f"{self.prefix}/teleop", lambda sample: self.teleop.on_payload(sample.payload.to_bytes())
@@ -178,15 +210,19 @@ class PlannerService:
             s.liveliness().declare_subscriber(
                 environment_token(self.prefix), self._on_environment_publisher, history=True
             ),
+            # every other owner that appears from now on, for the life of the service
+            s.liveliness().declare_subscriber(f"{self.prefix}/alive/*", self._on_owner),
         ]
         self._fetch_environment()
         # The token last: once a client sees it, the service answers. Two services starting at once both
         # see each other's tokens now, and the one with the larger session id gives way.
-        self._entities.append(s.liveliness().declare_token(service_token(self.prefix, self.session_id)))
+        token = s.liveliness().declare_token(service_token(self.prefix, self.session_id))
+        self._entities.append(token)
+        self._withdrawable = [token, plan]
         time.sleep(0.1)
         mine = service_token(self.prefix, self.session_id)
         rivals = [k for k in live_tokens(s, f"{self.prefix}/alive/*", timeout=OWNER_SEARCH) if k != mine]
-        if any(k.rsplit("/", 1)[-1] < self.session_id for k in rivals):
+        if any(last_chunk(k) < self.session_id for k in rivals):
             self.close()
             raise PrefixTakenError(_taken(self.prefix, rivals))
         for name, target in (
@@ -222,22 +258,42 @@ class PlannerService:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    # ------------------------------------------------------------------ controller presence
+    # ------------------------------------------------------------------ the controller and other owners
 
     def _on_controller(self, sample: zenoh.Sample) -> None:
-        key = str(sample.key_expr)
-        with self._controllers_lock:
-            if sample.kind == zenoh.SampleKind.DELETE:
-                self._controllers.discard(key)
-            else:
-                self._controllers.add(key)
-        log.info("controller %s: %s", "gone" if sample.kind == zenoh.SampleKind.DELETE else "present", key)
+        """A controller's token came or went: the one followed going brakes the stream at once."""
+        controller = last_chunk(str(sample.key_expr))
+        lost = self.intake.on_token(controller, sample.kind != zenoh.SampleKind.DELETE)
+        if lost is not None:
+            self.brake(f"controller-{lost}-gone", f"the loss of controller {lost}")
+        self._publish_status()
 
-    def _controller_present(self) -> bool:
-        with self._controllers_lock:
-            if self._controllers:
-                return True
-        return self.intake.fresh() is not None
+    def _on_owner(self, sample: zenoh.Sample) -> None:
+        """Another service's token on the prefix: the smaller session id keeps it, the other gives way."""
+        other = last_chunk(str(sample.key_expr))
+        if sample.kind == zenoh.SampleKind.DELETE or other == self.session_id or self.lost is not None:
+            return
+        if other > self.session_id:
+            log.warning("another planner service (session %s) appeared on %s; it gives way", other, self.prefix)
+            return
+        self.lost = (
+            f"another planner service (session {other}) owns {self.prefix} too and keeps it (its session id is "
+            f"the smaller); this one stopped streaming"
+        )
+        self.streamer.halt(self.lost)
+        log.error("%s", self.lost)
+        self.lost_event.set()
+        # undeclared off zenoh's callback thread: the token and the plan queryable go at once
+        threading.Thread(target=self._withdraw, name="withdraw", daemon=True).start()
+
+    def _withdraw(self) -> None:
+        for entity in self._withdrawable:
+            try:
+                entity.undeclare()
+            except zenoh.ZError as exc:
+                log.debug("undeclare: %s", exc)
+        self._entities = [e for e in self._entities if e not in self._withdrawable]
+        self._withdrawable = []
 
     # ------------------------------------------------------------------ environment
 
@@ -247,7 +303,10 @@ class PlannerService:
             self._publish_status()
 
     def _on_environment_publisher(self, sample: zenoh.Sample) -> None:
-        self.environment.on_liveliness(str(sample.key_expr), sample.kind != zenoh.SampleKind.DELETE)
+        alive = sample.kind != zenoh.SampleKind.DELETE
+        self.environment.on_liveliness(str(sample.key_expr), alive)
+        if alive:  # a map put before the token was seen was refused: fetch it (off zenoh's callback thread)
+            threading.Thread(target=self._fetch_environment, name="environment-fetch", daemon=True).start()
         self._publish_status()
 
     def _fetch_environment(self) -> None:
@@ -265,16 +324,16 @@ class PlannerService:
         """The service's current status message (see the README)."""
         stream = self.streamer.snapshot()
         age = self.intake.age()
-        with self._controllers_lock:
-            controllers = len(self._controllers)
         return {
             "robot": self.robot.name,
             "session": self.session_id,
-            "state": "executing" if stream["executing"] else "idle",
+            "state": "executing" if stream["executing"] else ("lost" if self.lost else "idle"),
             "trajectory": stream["trajectory"],
+            "streaming_to": stream["streaming_to"],
             "seq": stream["seq"],
             "last_error": stream["last_error"],
-            "controller": controllers > 0,
+            **self.intake.snapshot(),
+            "lost": self.lost,
             "counters": {
                 **self.worker.counters(),
                 **self.intake.counters(),
@@ -316,7 +375,7 @@ class PlannerService:
 
 
 def _taken(prefix: str, tokens: list[str]) -> str:
-    sessions = ", ".join(sorted(t.rsplit("/", 1)[-1] for t in tokens))
+    sessions = ", ".join(sorted(last_chunk(t) for t in tokens))
     return (
         f"another planner service owns {prefix} (live session {sessions}); stop it first, or give this one "
         "another --prefix"

@@ -5,6 +5,11 @@ published; a violation stops the stream and is reported, it is never published.
 The sample is copied under the lock and published outside it, so a slow or
 stalled transport never blocks the plan worker or the state intake. The clock
 and the sleep are injectable: tests drive :meth:`SetpointStreamer.tick` directly.
+
+A new trajectory is installed at a :class:`StreamPoint` read before it was planned. Every stop
+(:meth:`SetpointStreamer.cancel`) ends an epoch: a point read before it is void, so a motion planned
+before a stop never executes after it. Every stream is addressed to one controller (its id is in
+every setpoint); a splice keeps the controller of the stream it joins.
 """
 
 from __future__ import annotations
@@ -29,8 +34,32 @@ class _Active:
 
     trajectory_id: str
     trajectory: Trajectory
+    controller: str | None
     index: int = 0  # next sample to publish
     pending: tuple[int, _Active] | None = None  # (splice index, replacement)
+
+
+@dataclass(frozen=True)
+class StreamPoint:
+    """Where a new trajectory may start, read from the stream before planning it.
+
+    Attributes
+    ----------
+    index : int or None
+        The sample (of the trajectory the stream will be in then) at which to switch; ``None`` when
+        the stream is idle (the new trajectory starts from rest, from the robot's measured state).
+    state : TrajectoryState or None
+        That sample's commanded state (position, velocity, acceleration); ``None`` when idle.
+    epoch : int
+        The number of stops so far: a stop after this point was read makes it void.
+    controller : str or None
+        The controller the running stream is addressed to (``None`` when idle).
+    """
+
+    index: int | None
+    state: TrajectoryState | None
+    epoch: int
+    controller: str | None = None
 
 
 def _starts_at(new: Trajectory, old: Trajectory, index: int) -> bool:
@@ -89,16 +118,22 @@ class SetpointStreamer:
         self._published = 0
         self._last_error: str | None = None
         self._commanded = MotionState.at_rest(robot.straight_lengths)
+        self._epoch = 0
+        self._cancel_reason = ""
+        self._halted: str | None = None  # why the stream was closed for good
+        self._publish_lock = threading.Lock()
 
     # ------------------------------------------------------------------ state read by the others
 
     def snapshot(self) -> dict:
-        """``executing``, ``trajectory`` (id or None), ``seq`` (next), ``published`` and ``last_error``."""
+        """``executing``, ``trajectory`` (id or None), ``streaming_to`` (the controller), ``seq`` (next),
+        ``published`` and ``last_error``."""
         with self._lock:
             active = self._active
             return {
                 "executing": active is not None,
                 "trajectory": active.trajectory_id if active else None,
+                "streaming_to": active.controller if active else None,
                 "seq": self._seq,
                 "published": self._published,
                 "last_error": self._last_error,
@@ -109,17 +144,17 @@ class SetpointStreamer:
         with self._lock:
             return self._commanded
 
-    def splice_point(self, lead: float) -> tuple[int, TrajectoryState] | None:
-        """Where a replacement can start while executing: a sample ``lead`` s ahead of the stream, and its state.
+    def point(self, lead: float) -> StreamPoint:
+        """Where a replacement can start: a sample ``lead`` s ahead of the stream and its state, or rest.
 
-        ``None`` when idle. The point is on the trajectory the stream will be in then: the one
-        streaming now, or a replacement waiting for its splice if the stream reaches it first (so
-        replacements that arrive faster than they take effect still take effect).
+        The point is on the trajectory the stream will be in then: the one streaming now, or a
+        replacement waiting for its splice if the stream reaches it first (so replacements that arrive
+        faster than they take effect still take effect). Idle: ``index`` and ``state`` are None.
         """
         with self._lock:
             active = self._active
             if active is None:
-                return None
+                return StreamPoint(None, None, self._epoch)
             ahead = int(np.ceil(lead * self.rate_hz))
             at, index = active, active.index + ahead
             # follow the replacements still waiting: the stream will run through them
@@ -127,23 +162,69 @@ class SetpointStreamer:
                 index, at = index - at.pending[0], at.pending[1]
             traj = at.trajectory
             index = min(index, traj.n_samples - 1)
-            return index, traj.state_at_sample(index)
+            return StreamPoint(index, traj.state_at_sample(index), self._epoch, active.controller)
 
-    def install(self, trajectory_id: str, trajectory: Trajectory, splice: int | None) -> bool:
-        """Hand a checked trajectory to the stream; False if the stream moved meanwhile (plan again).
+    def splice_point(self, lead: float) -> tuple[int, TrajectoryState] | None:
+        """``(index, state)`` of :meth:`point` while executing; ``None`` when idle."""
+        point = self.point(lead)
+        return None if point.index is None else (point.index, point.state)
 
-        ``splice`` is ``None`` for a start from rest (only accepted while idle), else the sample index
-        (from :meth:`splice_point`) at which to switch, in the trajectory streaming now or in a
-        replacement still waiting for its splice; refused unless the new trajectory starts exactly at
-        that sample (the stream never jumps).
+    def cancel(self, reason: str) -> int:
+        """End the epoch: every point read before is void (a stop overtakes whatever was being planned).
+
+        Parameters
+        ----------
+        reason : str
+            Why (a stop request, the controller's loss), told to whoever planned from a void point.
+
+        Returns
+        -------
+        int
+            The new epoch (a point read from now on carries it).
         """
-        new = _Active(trajectory_id=trajectory_id, trajectory=trajectory)
         with self._lock:
+            self._epoch += 1
+            self._cancel_reason = reason
+            return self._epoch
+
+    def epoch(self) -> int:
+        """The number of stops so far (see :meth:`cancel`)."""
+        with self._lock:
+            return self._epoch
+
+    def cancelled(self, since: StreamPoint | int) -> str | None:
+        """Why a point (or an epoch) is void: the last stop, loss of the controller or halt since it was read;
+        None while it holds."""
+        epoch = since.epoch if isinstance(since, StreamPoint) else since
+        with self._lock:
+            if self._halted is not None:
+                return self._halted
+            return None if epoch == self._epoch else self._cancel_reason
+
+    def install(
+        self, trajectory_id: str, trajectory: Trajectory, at: StreamPoint | int | None, controller: str | None = None
+    ) -> bool:
+        """Hand a checked trajectory to the stream; False if the stream moved meanwhile (plan again) or the
+        point is void (a stop came after it: :meth:`cancelled`).
+
+        ``at`` is the :class:`StreamPoint` the trajectory was planned from (or, without the epoch check, its
+        sample index, or ``None`` for a start from rest). A start from rest is only accepted while idle and
+        is addressed to ``controller``; a splice switches at the point's sample, in the trajectory streaming
+        now or in a replacement still waiting for its splice, keeps the stream's controller, and is refused
+        unless the new trajectory starts exactly at that sample (the stream never jumps).
+        """
+        if isinstance(at, StreamPoint):
+            epoch, splice = at.epoch, at.index
+        else:
+            epoch, splice = None, at
+        with self._lock:
+            if self._halted is not None or (epoch is not None and epoch != self._epoch):
+                return False
             active = self._active
             if splice is None:
                 if active is not None:
                     return False
-                self._active = new
+                self._active = _Active(trajectory_id, trajectory, controller)
                 started = True
             else:
                 # The index is of the trajectory the stream will be in then: the one streaming now or a
@@ -154,7 +235,7 @@ class SetpointStreamer:
                     first = at.index if at is active else 0
                     traj = at.trajectory
                     if first <= splice < traj.n_samples and _starts_at(trajectory, traj, splice):
-                        at.pending = (splice, new)  # replaces whatever was waiting there
+                        at.pending = (splice, _Active(trajectory_id, trajectory, at.controller))  # replaces any
                         break
                     at = None if at.pending is None else at.pending[1]
                 if at is None:
@@ -175,10 +256,20 @@ class SetpointStreamer:
         return True
 
     def stop(self, reason: str) -> None:
-        """Stop streaming at once (the controller holds its last setpoint)."""
+        """Stop streaming at once (the controller holds its last setpoint); also ends the epoch."""
         with self._lock:
             self._active = None
-            self._last_error = reason
+            self._last_error = self._cancel_reason = reason
+            self._epoch += 1
+
+    def halt(self, reason: str) -> None:
+        """Stop streaming at once and for good: nothing is installed or published any more."""
+        with self._lock:
+            self._active = None
+            self._last_error = self._halted = self._cancel_reason = reason
+            self._epoch += 1
+        with self._publish_lock:  # a put in progress ends before this returns
+            pass
 
     # ------------------------------------------------------------------ streaming
 
@@ -208,9 +299,18 @@ class SetpointStreamer:
                 self._on_change()
             return False
         payload = messages.setpoint_message(
-            active.trajectory_id, seq, float(traj.t[i]), cables, final, session=self.session
+            active.trajectory_id,
+            seq,
+            float(traj.t[i]),
+            cables,
+            final,
+            session=self.session,
+            controller=active.controller,
         )
-        self._publish(payload)
+        with self._publish_lock:  # (halt() waits for a put in progress: none follows it)
+            if self._halted is not None:
+                return False
+            self._publish(payload)
         if self._recorder is not None:  # outside the lock: it only copies onto a queue
             self._recorder.on_setpoint(self._recorder.clock(), seq, cables)
         with self._lock:

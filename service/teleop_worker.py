@@ -8,9 +8,11 @@ of the stream (Ruckig, from that state's velocity and acceleration, so a deflect
 the limits make it) and splices it in. The trajectory passes the same checks as any other (limits,
 rates, every sample against the environment) and the streamer's gate.
 
-A goal or grasp request that executes preempts teleop: commands received before it are dropped, the
-next one takes over again (spliced just the same). When no command arrives for ``deadman`` seconds
-while teleop is moving the trunk, it brakes to rest within the limits and holds there.
+A goal or grasp request that executes, and every brake (a stop request, the controller's loss),
+preempts teleop: commands received before it are dropped, the next one takes over again (spliced just
+the same). When no command arrives for ``deadman`` seconds while teleop is moving the trunk, it brakes to
+rest within the limits and holds there. Teleop never waits for the plan worker: it plans on its own
+thread, from the same start rule (:func:`service.plan_worker.start_for`).
 """
 
 from __future__ import annotations
@@ -23,9 +25,11 @@ from collections.abc import Callable
 from planner import InvalidInputError, MotionPlanner, Teleop, TrajectoryError, Waypoints, plan_trajectory
 from planner.environment import environment_clearance, least_clearances
 from planner.kinematics import configs_from_section_lengths
-from planner.trajectory import plan_stop
 from service import messages
+from service.brake import Brake
 from service.environment_intake import EnvironmentIntake, StaleEnvironmentError
+from service.plan_worker import start_for
+from service.state_intake import StateIntake
 from service.streamer import SetpointStreamer
 
 log = logging.getLogger(__name__)
@@ -50,8 +54,10 @@ class TeleopWorker:
     streamer : SetpointStreamer
     environment : EnvironmentIntake
         The map in force (a stale map stops teleop like any plan).
-    busy : threading.Lock
-        Held while anything plans for the stream (the plan worker's lock).
+    intake : StateIntake
+        The followed controller and its measured state (a motion from rest starts there).
+    brake : Brake
+        Brakes the stream (the dead-man).
     deadman : float
         Seconds without a command after which a moving trunk brakes to rest (> 0).
     clock : callable
@@ -63,7 +69,8 @@ class TeleopWorker:
         motion: MotionPlanner,
         streamer: SetpointStreamer,
         environment: EnvironmentIntake,
-        busy: threading.Lock,
+        intake: StateIntake,
+        brake: Brake,
         *,
         deadman: float = DEADMAN,
         clock: Callable[[], float] = time.monotonic,
@@ -75,7 +82,8 @@ class TeleopWorker:
         self.teleop = Teleop(self.robot, reach=motion.reach)
         self.streamer = streamer
         self.environment = environment
-        self.busy = busy
+        self.intake = intake
+        self.brake = brake
         self.deadman = float(deadman)
         self._clock = clock
         self._lock = threading.Lock()
@@ -162,75 +170,67 @@ class TeleopWorker:
             self._hold()
 
     def _follow(self, command, received_at: float) -> None:
-        if not self.busy.acquire(blocking=False):  # a goal is being planned: it wins; keep the command
-            with self._lock:
-                if self._latest is None:
-                    self._latest = (received_at, command)
+        t0 = time.perf_counter()
+        point = self.streamer.point(LEAD_MARGIN + LEAD_FACTOR * self._plan_seconds)
+        start, controller, why = start_for(point, self.intake, self.streamer, execute=True)
+        with self._lock:
+            base = self._target
+            previous = self._last_command_at
+            dt = 0.0 if previous is None else received_at - previous
+            self._last_command_at = received_at
+            self._mode = command.mode
+        if start is None:
+            self._refuse(f"{why}; teleop moves nothing")
+            return
+        if base is None:
+            base = configs_from_section_lengths(self.robot, start.section_lengths)
+        target, _ = self.teleop.shape(command, base, dt)
+        try:
+            environment = self.environment.current()
+        except StaleEnvironmentError as exc:
+            self._refuse(f"{exc}; teleop waits for a fresh map")
+            return
+        if environment_clearance(self.robot, environment, target) < 0.0:
+            self._refuse("the commanded shape would enter the environment; holding the last one")
             return
         try:
-            t0 = time.perf_counter()
-            splice = self.streamer.splice_point(LEAD_MARGIN + LEAD_FACTOR * self._plan_seconds)
-            index, start = splice if splice is not None else (None, self.streamer.commanded())
+            traj = plan_trajectory(
+                self.robot,
+                Waypoints.from_configs(self.robot, target[None]),
+                start=start,
+                rate_hz=self.motion.rate_hz,
+                limits=self.motion.limits,
+            )
+        except (TrajectoryError, InvalidInputError) as exc:
+            self._refuse(f"no trajectory to the commanded shape: {exc}")
+            return
+        if float(least_clearances(self.robot, environment, traj.config).min()) < 0.0:
+            self._refuse("the motion to the commanded shape would enter the environment; holding")
+            return
+        self._count += 1
+        self._plan_seconds = time.perf_counter() - t0
+        if self.streamer.install(f"teleop-{self._count}", traj, point, controller):
             with self._lock:
-                base = self._target
-                previous = self._last_command_at
-                dt = 0.0 if previous is None else received_at - previous
-                self._last_command_at = received_at
-                self._mode = command.mode
-            if base is None:
-                base = configs_from_section_lengths(self.robot, start.section_lengths)
-            target, _ = self.teleop.shape(command, base, dt)
-            try:
-                environment = self.environment.current()
-            except StaleEnvironmentError as exc:
-                self._refuse(f"{exc}; teleop waits for a fresh map")
-                return
-            if environment_clearance(self.robot, environment, target) < 0.0:
-                self._refuse("the commanded shape would enter the environment; holding the last one")
-                return
-            try:
-                traj = plan_trajectory(
-                    self.robot,
-                    Waypoints.from_configs(self.robot, target[None]),
-                    start=start,
-                    rate_hz=self.motion.rate_hz,
-                    limits=self.motion.limits,
-                )
-            except (TrajectoryError, InvalidInputError) as exc:
-                self._refuse(f"no trajectory to the commanded shape: {exc}")
-                return
-            if float(least_clearances(self.robot, environment, traj.config).min()) < 0.0:
-                self._refuse("the motion to the commanded shape would enter the environment; holding")
-                return
-            self._count += 1
-            self._plan_seconds = time.perf_counter() - t0
-            if self.streamer.install(f"teleop-{self._count}", traj, index):
-                with self._lock:
-                    self._target = target
-                    self._active = True
-                    self._last_refusal = None
-            else:  # the stream passed the splice point while planning: try again unless a newer one came
-                with self._lock:
-                    if self._latest is None:
-                        self._latest = (received_at, command)
-                        self._last_command_at = previous  # (its velocity step is integrated on the retry)
-        finally:
-            self.busy.release()
+                self._target = target
+                self._active = True
+                self._last_refusal = None
+        elif self.streamer.cancelled(point) is None:
+            # the stream passed the splice point while planning: try again unless a newer one came
+            with self._lock:
+                if self._latest is None and received_at > self._preempted_at:
+                    self._latest = (received_at, command)
+                    self._last_command_at = previous  # (its velocity step is integrated on the retry)
 
     def _hold(self) -> None:
         """The dead-man: brake to rest where the trunk is (it holds there)."""
-        with self.busy:
-            splice = self.streamer.splice_point(0.01)
-            with self._lock:
-                self._active = False
-                self._target = None
-                self._counters["teleop_holds"] += 1
-            if splice is None:
-                return
-            index, state = splice
-            log.info("teleop: no command for %.2f s; braking to rest", self.deadman)
-            traj = plan_stop(self.robot, state, rate_hz=self.motion.rate_hz, limits=self.motion.limits)
-            self.streamer.install("teleop-hold", traj, index)
+        with self._lock:
+            self._active = False
+            self._target = None
+            self._counters["teleop_holds"] += 1
+        if self.streamer.point(0.0).index is None:
+            return
+        log.info("teleop: no command for %.2f s; braking to rest", self.deadman)
+        self.brake("teleop-hold", "the teleop dead-man")
 
     def _refuse(self, why: str) -> None:
         with self._lock:

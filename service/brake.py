@@ -1,0 +1,112 @@
+"""Braking the stream to rest: a stop request, the loss of the controller, the teleop dead-man.
+
+A brake first ends the stream's epoch (:meth:`SetpointStreamer.cancel`), so nothing planned before it
+executes after it, then splices :func:`planner.plan_stop` in :data:`BRAKE_TICKS` control ticks ahead of
+the stream (farther on each retry, when planning the stop took longer than that). A brake that cannot
+stay inside the limits, or cannot be spliced in, halts the stream at once: the controller holds its last
+setpoint. It runs on whichever thread asks for it (a zenoh callback, the teleop thread), never behind
+the plan worker.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from planner import MotionPlanner, Trajectory, TrajectoryError, plan_stop
+from service.streamer import SetpointStreamer
+
+log = logging.getLogger(__name__)
+
+#: Control ticks ahead of the stream at which a brake is spliced in (doubled on each retry).
+BRAKE_TICKS = 2
+#: Attempts to splice a brake in before the stream is halted instead.
+BRAKE_ATTEMPTS = 5
+
+
+class BrakeStatus(enum.StrEnum):
+    """Outcome of a brake."""
+
+    BRAKING = "braking"  # a braking trajectory is spliced in
+    AT_REST = "at_rest"  # nothing was executing
+    HALTED = "halted"  # no braking within the limits could be spliced in: the stream stopped at once
+
+
+@dataclass(frozen=True, eq=False)
+class BrakeOutcome:
+    """What a brake did: its status, one line saying so, the braking trajectory and the ticks to its start."""
+
+    status: BrakeStatus
+    message: str
+    trajectory: Trajectory | None = None
+    ticks: int | None = None
+
+
+class Brake:
+    """Brakes the stream to rest within the limits; see the module docstring.
+
+    Parameters
+    ----------
+    motion : MotionPlanner
+        Its robot, rate and limits.
+    streamer : SetpointStreamer
+    on_brake : callable, optional
+        Called with the brake's label before it brakes (the service points it at teleop's preemption).
+    on_change : callable, optional
+        Called after a braking trajectory was spliced in (status update).
+    recorder : optional
+        Told of every braking trajectory (``on_plan(id, trajectory, goal_position)``).
+    """
+
+    def __init__(
+        self,
+        motion: MotionPlanner,
+        streamer: SetpointStreamer,
+        *,
+        on_brake: Callable[[str], None] | None = None,
+        on_change: Callable[[], None] | None = None,
+        recorder=None,
+    ):
+        self.motion = motion
+        self.streamer = streamer
+        self.on_brake = on_brake
+        self._on_change = on_change
+        self._recorder = recorder
+        self._lock = threading.Lock()  # one brake at a time
+
+    def __call__(self, label: str, reason: str) -> BrakeOutcome:
+        """Brake to rest now; ``label`` names the braking trajectory, ``reason`` (logged) voids what was planned."""
+        with self._lock:
+            self.streamer.cancel(reason)
+            if self.on_brake is not None:
+                self.on_brake(label)
+            ticks = BRAKE_TICKS
+            rate = self.motion.rate_hz
+            for _attempt in range(BRAKE_ATTEMPTS):
+                at = self.streamer.point(ticks / rate)
+                if at.index is None:
+                    return BrakeOutcome(BrakeStatus.AT_REST, "already at rest: nothing was executing")
+                try:
+                    traj = plan_stop(self.motion.robot, at.state, rate_hz=rate, limits=self.motion.limits)
+                except TrajectoryError as exc:
+                    message = f"{label}: no braking stays inside the limits ({exc}); the stream was halted"
+                    self.streamer.stop(message)
+                    log.error("%s", message)
+                    return BrakeOutcome(BrakeStatus.HALTED, message)
+                if self.streamer.install(label, traj, at):
+                    log.info("%s: braking to rest in %.3f s (%s)", label, traj.duration, reason)
+                    if self._recorder is not None:
+                        self._recorder.on_plan(label, traj, traj.tip_position[-1])
+                    if self._on_change is not None:
+                        self._on_change()
+                    return BrakeOutcome(
+                        BrakeStatus.BRAKING, f"braking to rest in {traj.duration:.3f} s", traj, ticks=ticks
+                    )
+                ticks *= 2
+            message = f"{label}: the brake could not be spliced into the stream; the stream was halted"
+            self.streamer.stop(message)
+            log.error("%s", message)
+            return BrakeOutcome(BrakeStatus.HALTED, message)
