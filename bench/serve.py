@@ -16,11 +16,15 @@ peers on 127.0.0.1.
    by side with a bare zenoh publisher in a Python sleep loop (same rate,
    same message size): the floor this machine and transport give.
 3. Load: plan-only requests at ``--load-rate`` per second for ``--load-duration`` s, each with a
-   ``--load-timeout`` s deadline (the client's own timeout, sent as the request's ``timeout``):
-   how many are solved, answered busy, dropped unsolved because they outlived their deadline, or
-   never answered; the service's resident memory before and after.
-4. Faults: the controller is killed (SIGKILL) in the middle of a trajectory and restarted: what the
-   stream and the status do meanwhile, and where the next plan starts.
+   ``--load-timeout`` s deadline (the client's own timeout, sent as the request's ``timeout``), a
+   ``--load-below`` share of them under the mount plane (proved unreachable): how many are solved,
+   unreachable, answered busy, dropped unsolved because they outlived their deadline, or never
+   answered; the service's resident memory before and after.
+4. Stops while the planner is busy: a motion executes, two plan-only grasps are sent, and a stop follows
+   while they are planned (``--stops`` times): the stop's request-to-reply time and the control ticks
+   from the last setpoint seen before it to the first braking setpoint.
+5. Faults: the controller is killed (SIGKILL) in the middle of a trajectory and restarted: what the
+   stream and the status do meanwhile, and where the restarted controller is served from.
 Prints markdown tables.
 """
 
@@ -101,6 +105,12 @@ def rss_mib(pid: int) -> float:
     return float("nan")
 
 
+def below_mount_goals(model, count, rng) -> list:
+    """Goals under the base plane (the default mount): 2-30 cm below it, within the reach sideways."""
+    xy = rng.uniform(-0.5, 0.5, (count, 2)) * model.reach
+    return [np.array([x, y, -z]) for (x, y), z in zip(xy, rng.uniform(0.02, 0.3, count))]
+
+
 def load_run(session, prefix, goals, rate, duration, timeout, pid) -> dict:
     """Open-loop plan-only requests at ``rate`` per second; counts every outcome."""
     outcomes, lock = {}, threading.Lock()
@@ -137,7 +147,7 @@ def load_run(session, prefix, goals, rate, duration, timeout, pid) -> dict:
     after = rss_mib(pid)
     with lock:
         kinds = list(outcomes.values())
-    answered_in_time = {k: kinds.count(k) for k in ("solved", "unreachable", "busy", "dropped", "rejected")}
+    answered_in_time = {k: kinds.count(k) for k in ("solved", "unreachable", "timeout", "busy", "dropped", "rejected")}
     return {
         "sent": count,
         "rate": count / sent_for,
@@ -147,19 +157,56 @@ def load_run(session, prefix, goals, rate, duration, timeout, pid) -> dict:
     }
 
 
-def fault_run(client, session, prefix, procs, controller_cmd, targets, straight) -> dict:
-    """Kill the controller (SIGKILL) mid-trajectory and restart it; returns what the stream and status did."""
-    seqs, firsts, lock = [], {}, threading.Lock()
+def stop_run(client, session, prefix, targets, count, rate) -> dict:
+    """Stops sent while two plan-only grasps are planned: reply time (s) and ticks to the first braking setpoint."""
+    seqs, lock = {}, threading.Lock()
+    last = [-1]
 
     def on_setpoint(sample):
         msg = messages.decode(sample.payload.to_bytes())
         with lock:
-            seqs.append(msg["seq"])
-            firsts.setdefault(msg["trajectory"], msg["cable_lengths"])
+            last[0] = msg["seq"]
+            seqs.setdefault(msg["trajectory"], msg["seq"])
+
+    sub = session.declare_subscriber(f"{prefix}/setpoints", on_setpoint)
+    grasper = PlannerClient(session, prefix, timeout=60.0)
+    replies, ticks = [], []
+    for k in tqdm(range(count), desc="stops", file=sys.stderr):
+        client.reach(targets[k % 2], execute=True, request_id=f"stop-move-{k}")
+        threads = [
+            threading.Thread(target=grasper.grasp, args=([0.15, 0.0, 0.35], [0.0, 1.0, 0.0], 0.08)) for _ in range(2)
+        ]
+        for thread in threads:
+            thread.start()
+        time.sleep(0.15)  # the first grasp is being planned, the second waits
+        with lock:
+            before = last[0]
+        t0 = time.perf_counter()
+        reply = client.stop(request_id=f"halt-{k}")
+        replies.append(time.perf_counter() - t0)
+        while client.status()["state"] != "idle":
+            time.sleep(0.02)
+        with lock:
+            if reply["status"] == "stopped" and f"halt-{k}" in seqs:
+                ticks.append(seqs[f"halt-{k}"] - before)
+        for thread in threads:
+            thread.join()
+    sub.undeclare()
+    return {"reply": np.array(replies), "ticks": np.array(ticks), "count": count, "rate": rate}
+
+
+def fault_run(client, session, prefix, procs, controller_cmd, targets, rate) -> dict:
+    """Kill the controller (SIGKILL) mid-trajectory and restart it; returns what the stream and status did."""
+    got, lock = [], threading.Lock()
+
+    def on_setpoint(sample):
+        msg = messages.decode(sample.payload.to_bytes())
+        with lock:
+            got.append((time.perf_counter(), msg))
 
     def wait_idle():
         while client.status()["state"] != "idle":
-            time.sleep(0.05)
+            time.sleep(0.02)
 
     client.reach(targets[0], execute=True, request_id="fault-setup")  # from a known place to a far one
     wait_idle()
@@ -169,33 +216,37 @@ def fault_run(client, session, prefix, procs, controller_cmd, targets, straight)
     time.sleep(0.3 * reply["trajectory"]["duration"])
     procs[1].kill()
     procs[1].wait(10)
-    ages, states = [], set()
-    while True:
-        status = client.status()
-        ages.append(status["measured_state_age"] or 0.0)
-        states.add(status["state"])
-        if status["state"] == "idle" and ages[-1] > 1.0:
-            break
-        time.sleep(0.1)
+    killed = time.perf_counter()
+    while client.status()["controller"] is not None:
+        time.sleep(0.005)
+    gone = time.perf_counter()
+    refused = client.reach(targets[3], execute=True, request_id="fault-refused")
+    wait_idle()
+    with lock:
+        after_kill = [m for t, m in got if t > killed]
+    braked = [m for m in after_kill if m["trajectory"].endswith("-gone")]
     t_restart = time.perf_counter()
-    procs[1] = subprocess.Popen(controller_cmd)
-    while (client.status()["measured_state_age"] or 9.0) > 0.1:
-        time.sleep(0.02)
-    fresh_after = time.perf_counter() - t_restart
+    procs[1] = subprocess.Popen(controller_cmd)  # restarts in the straight pose
+    client.wait_for_controller(timeout=60.0)
+    ready_after = time.perf_counter() - t_restart
     after = client.reach(targets[3], execute=True, request_id="fault-after")
     wait_idle()
     sub.undeclare()
     with lock:
-        gaps = np.diff(seqs)
-        start_error = float(np.abs(np.array(firsts["fault-after"]) - straight).max())
+        first = next(m for _, m in got if m["trajectory"] == "fault-after")
+    straight = planner.load_robot(client.status()["robot"]).straight_cables
+    start_error = float(np.abs(np.array(first["cable_lengths"]) - straight).max())
     return {
-        "stream while the controller was dead": "kept streaming" if "executing" in states else "stopped",
-        "setpoints lost at the subscriber": int(np.sum(gaps[gaps > 1] - 1)),
-        "largest measured-state age reported": f"{max(ages):.2f} s",
-        "restarted controller's state fresh after": f"{fresh_after:.2f} s",
-        "next plan starts from the restarted controller's state": f"yes (within {start_error:.1e} m)"
-        if after["status"] == "solved" and start_error < 1e-6
-        else f"no ({start_error:.3g} m off)",
+        "controller's token gone after (as a client saw it)": f"{(gone - killed) * 1e3:.0f} ms",
+        "setpoints after the kill (at the control rate) / of them braking": f"{len(after_kill)} / {len(braked)}",
+        "braking to rest took": f"{len(braked) / rate:.3f} s",
+        "the interrupted trajectory's final setpoint sent": any(
+            m["final"] for m in after_kill if m["trajectory"] == "fault-long"
+        ),
+        "execute right after the death": refused["status"],
+        "restarted controller followed, with a fresh state, after": f"{ready_after:.2f} s",
+        "first setpoint to the restarted controller vs its measured state": f"{start_error * 1e3:.3f} mm"
+        + ("" if after["status"] == "solved" else f" ({after['status']})"),
     }
 
 
@@ -215,6 +266,8 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--load-duration", type=float, default=20.0, help="length of the load run (s)")
     parser.add_argument("--load-timeout", type=float, default=0.3, help="each load request's deadline (s)")
+    parser.add_argument("--load-below", type=float, default=0.4, help="share of load goals under the mount")
+    parser.add_argument("--stops", type=int, default=20, help="stops sent while grasps are planned")
     args = parser.parse_args(argv)
 
     model = planner.load_robot(args.model)
@@ -235,15 +288,7 @@ def main(argv=None) -> int:
     )
     try:
         client = PlannerClient(client_session, prefix, timeout=10.0)
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                client.status()
-                break
-            except TimeoutError:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.1)
+        client.wait_for_controller(timeout=120.0)
         # 1. latency ----------------------------------------------------------
         local = ReachPlanner(model)
         start = model.straight_config
@@ -337,16 +382,18 @@ def main(argv=None) -> int:
         print(f"| service status after the run | {status} | |")
 
         # 3. load ---------------------------------------------------------------
+        below = below_mount_goals(model, len(goals), rng)
+        mixed = [below[k] if rng.random() < args.load_below else goals[k] for k in range(len(goals))]
         for rate in args.load_rate:
             before = client.status()["counters"]
-            load = load_run(client_session, prefix, goals, rate, args.load_duration, args.load_timeout, procs[0].pid)
+            load = load_run(client_session, prefix, mixed, rate, args.load_duration, args.load_timeout, procs[0].pid)
             counters = client.status()["counters"]
             print()
-            deadline = f"{args.load_timeout:g} s deadline"
+            deadline = f"{args.load_timeout:g} s deadline, {args.load_below:.0%} under the mount"
             print(f"| plan-only requests at {rate:.0f}/s for {args.load_duration:.0f} s, {deadline} | count |")
             print("|---|---:|")
             print(f"| sent (achieved {load['rate']:.0f}/s) | {load['sent']} |")
-            for key in ("solved", "unreachable", "busy", "dropped", "rejected", "no reply in time"):
+            for key in ("solved", "unreachable", "timeout", "busy", "dropped", "rejected", "no reply in time"):
                 print(f"| {key} | {load[key]} |")
             print(
                 f"| service counters: busy / dropped | {counters['busy'] - before['busy']} / "
@@ -354,8 +401,21 @@ def main(argv=None) -> int:
             )
             print(f"| service resident memory before / after | {load['rss'][0]:.0f} / {load['rss'][1]:.0f} MiB |")
 
-        # 4. faults -------------------------------------------------------------
-        fault = fault_run(client, client_session, prefix, procs, controller_cmd, targets, model.straight_cables)
+        # 4. stops while grasps are planned ------------------------------------------
+        stops = stop_run(client, client_session, prefix, targets, args.stops, args.rate)
+        print()
+        print(f"| stop while two grasps are planned ({stops['count']} stops) | median | p99 | max |")
+        print("|---|---|---|---|")
+        r, t = stops["reply"] * 1e3, stops["ticks"]
+        print(f"| stop request -> reply [ms] | {np.median(r):.2f} | {pct(r, 99):.2f} | {r.max():.2f} |")
+        if t.size:
+            print(
+                f"| ticks from the last setpoint seen to the first braking one (of {t.size}) | {np.median(t):.0f} | "
+                f"{pct(t, 99):.0f} | {t.max():.0f} |"
+            )
+
+        # 5. faults -------------------------------------------------------------
+        fault = fault_run(client, client_session, prefix, procs, controller_cmd, targets, args.rate)
         print()
         print("| controller killed (SIGKILL) mid-trajectory, then restarted | |")
         print("|---|---|")

@@ -80,8 +80,7 @@ def main(argv=None) -> int:
     sub = sessions[2].declare_subscriber(f"{service.prefix}/setpoints", seen)
     pub = sessions[2].declare_publisher(f"{service.prefix}/teleop")
     client = PlannerClient(sessions[2], service.prefix, timeout=20.0)
-    while not client.status()["controller"]:
-        time.sleep(0.05)
+    client.wait_for_controller()
     rng = np.random.default_rng(args.seed)
     try:
 

@@ -1,8 +1,14 @@
 """A minimal controller for `continuum serve`: follow the setpoints, publish the measured cable lengths.
 
-    python examples/controller_client.py [--prefix continuum/air-octor] [--connect tcp/127.0.0.1:7447]
+    python examples/controller_client.py [--model air-octor] [--prefix continuum/air-octor]
+                                         [--connect tcp/127.0.0.1:7447]
 
-Replace move_actuators() and read_actuators() with your drives. What it does with the stream:
+Replace move_actuators() and read_actuators() with your drives (here they are simulated, starting at
+the model's straight pose). What it does with the stream:
+- id: it declares the token <prefix>/controller/alive/<id> (its zenoh session id) and names that id in
+  every state message; the service follows one controller and streams to it by that id. It takes only
+  setpoints whose "controller" is its own id (a stream that was for a controller before it is not).
+- state: from the start, at 100 Hz, whether or not it has received a setpoint.
 - session: every setpoint names the service session that sent it. Follow one session; follow another
   (the service was restarted) only once the old session's token <prefix>/alive/<session> is gone, from
   its first setpoint on: its seq starts again at 0.
@@ -17,6 +23,8 @@ import threading
 import time
 
 import zenoh
+
+import planner
 
 STALE = 0.05  # s
 
@@ -37,6 +45,8 @@ def on_service_token(sample):  # which service sessions are alive
 def on_setpoint(sample):
     msg = json.loads(sample.payload.to_bytes())
     with lock:
+        if msg["controller"] != my_id:
+            return  # a stream for another controller
         if msg["session"] != state["session"]:
             if state["session"] in alive:
                 return  # another service while ours is alive: never follow it
@@ -52,21 +62,25 @@ def on_setpoint(sample):
 
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-parser.add_argument("--prefix", default="continuum/air-octor")
+parser.add_argument("--model", default="air-octor", help="the robot (simulated drives start straight)")
+parser.add_argument("--prefix", help="key prefix (default: continuum/<model name>)")
 parser.add_argument("--connect", default="tcp/127.0.0.1:7447")
 parser.add_argument("--seconds", type=float, default=float("inf"), help="stop after this long")
 args = parser.parse_args()
+robot = planner.load_robot(args.model)
+prefix = args.prefix or f"continuum/{robot.name}"
 conf = zenoh.Config()
 conf.insert_json5("scouting/multicast/enabled", "false")
 conf.insert_json5("connect/endpoints", json.dumps([args.connect]))
 session = zenoh.open(conf)
+my_id = str(session.info.zid())
 lock = threading.Lock()
-state = {"session": None, "seq": -1, "gaps": 0, "last": 0.0, "final": True, "position": None}
+state = {"session": None, "seq": -1, "gaps": 0, "last": 0.0, "final": True, "position": robot.straight_cables.tolist()}
 alive = set()
-tokens = session.liveliness().declare_subscriber(f"{args.prefix}/alive/*", on_service_token, history=True)
-token = session.liveliness().declare_token(f"{args.prefix}/controller/alive")
-subscriber = session.declare_subscriber(f"{args.prefix}/setpoints", on_setpoint)
-publisher = session.declare_publisher(f"{args.prefix}/state", encoding=zenoh.Encoding.APPLICATION_JSON)
+tokens = session.liveliness().declare_subscriber(f"{prefix}/alive/*", on_service_token, history=True)
+subscriber = session.declare_subscriber(f"{prefix}/setpoints", on_setpoint)
+publisher = session.declare_publisher(f"{prefix}/state", encoding=zenoh.Encoding.APPLICATION_JSON)
+token = session.liveliness().declare_token(f"{prefix}/controller/alive/{my_id}")
 start = time.monotonic()
 try:
     while time.monotonic() - start < args.seconds:
@@ -75,8 +89,7 @@ try:
                 print("stream stale: holding the last setpoint", flush=True)
                 state["final"] = True  # hold until the next setpoint arrives
             measured = read_actuators()
-        if measured is not None:
-            publisher.put(json.dumps({"t": time.monotonic() - start, "cable_lengths": measured}))
+        publisher.put(json.dumps({"controller": my_id, "t": time.monotonic() - start, "cable_lengths": measured}))
         time.sleep(0.01)  # state at 100 Hz
 except KeyboardInterrupt:
     pass

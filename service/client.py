@@ -128,6 +128,37 @@ class PlannerClient:
         """Query ``<prefix>/status``."""
         return self._query(f"{self.prefix}/status", None)
 
+    def wait_for_controller(self, timeout: float = 10.0) -> dict:
+        """Wait until the service follows a controller and holds a fresh, trusted state of it (what an
+        execute request from rest needs); returns that status.
+
+        Raises
+        ------
+        NoServiceError
+            Not within ``timeout`` s (the message says what was missing).
+        """
+        deadline = time.monotonic() + timeout
+        status = None
+        while time.monotonic() < deadline:
+            try:
+                status = self.status()
+            except NoServiceError:
+                status = None
+            if status is not None and _ready(status):
+                return status
+            time.sleep(0.02)
+        if status is None:
+            raise NoServiceError(f"no planner service answered on {self.prefix} within {timeout:g} s")
+        why = status.get("state_fault") or (
+            "no controller followed" if not status.get("controller") else "no fresh state from it"
+        )
+        raise NoServiceError(f"the service on {self.prefix} was not ready to execute within {timeout:g} s: {why}")
+
+
+def _ready(status: dict) -> bool:
+    age = status.get("measured_state_age")
+    return bool(status.get("controller")) and age is not None and age < 0.25 and not status.get("state_fault")
+
 
 class EnvironmentPublisher:
     """Publish the map of the robot's surroundings on ``<prefix>/environment`` and keep it in force.

@@ -7,12 +7,14 @@ the measured tangled cable lengths on ``<prefix>/state``. It stands in for a
 robot's real controller in the demo and the tests, and does with the stream
 what a real controller must (see the README, "Connect your controller"):
 
+* it declares ``<prefix>/controller/alive/<id>`` while it runs (its id is its zenoh
+  session id), names that id in every state message, and takes only setpoints
+  addressed to it (others are counted);
 * it locks onto one service session and ignores (and counts) setpoints from any
   other; it accepts a new session only once the old one's liveliness token
   (``<prefix>/alive/<session>``) is gone;
 * within a session it never goes back (a lower ``seq`` is a replay) and counts the
-  setpoints lost in gaps of ``seq``;
-* it declares ``<prefix>/controller/alive`` while it runs.
+  setpoints lost in gaps of ``seq``.
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ import zenoh
 from planner import InvalidInputError
 from planner.robot import as_robot
 from service import messages
-from service.transport import JSON, controller_token, default_prefix
+from service.transport import JSON, controller_token, default_prefix, last_chunk
 
 log = logging.getLogger(__name__)
 
@@ -76,6 +78,8 @@ class ControllerSim:
         self._target = self._x.copy()
         self._lock = threading.Lock()
         self._session = session
+        #: This controller's id: its zenoh session id, the last chunk of its liveliness token.
+        self.controller_id = str(session.info.zid())
         self._stop = threading.Event()
         self._entities = []
         self._alive: set[str] = set()  # service sessions whose liveliness token is alive
@@ -86,6 +90,9 @@ class ControllerSim:
         self.foreign_setpoints = 0  # from a session other than the one followed
         self.lost_setpoints = 0  # gaps in seq
         self.replayed_setpoints = 0  # seq not above the last one
+        self.misaddressed_setpoints = 0  # addressed to another controller
+        self.first_setpoint: np.ndarray | None = None  # of the stream followed now, and where the trunk was then
+        self.position_at_first: np.ndarray | None = None
         self.last_seq: int | None = None
 
     @property
@@ -102,7 +109,7 @@ class ControllerSim:
             self._state_pub,
             s.liveliness().declare_subscriber(f"{self.prefix}/alive/*", self._on_service_token, history=True),
             s.declare_subscriber(f"{self.prefix}/setpoints", self._on_setpoint),
-            s.liveliness().declare_token(controller_token(self.prefix)),
+            s.liveliness().declare_token(controller_token(self.prefix, self.controller_id)),
         ]
         self._thread = threading.Thread(target=self._loop, name="controller-sim", daemon=True)
         self._thread.start()
@@ -127,7 +134,7 @@ class ControllerSim:
         self.close()
 
     def _on_service_token(self, sample: zenoh.Sample) -> None:
-        session = str(sample.key_expr).rsplit("/", 1)[-1]
+        session = last_chunk(str(sample.key_expr))
         with self._lock:
             if sample.kind == zenoh.SampleKind.DELETE:
                 self._alive.discard(session)
@@ -139,12 +146,15 @@ class ControllerSim:
         try:
             msg = messages.decode(sample.payload.to_bytes())
             target = np.array(msg["cable_lengths"], dtype=float)
-            session, seq = str(msg["session"]), int(msg["seq"])
+            session, seq, addressee = str(msg["session"]), int(msg["seq"]), msg["controller"]
             if target.shape != self._x.shape or not np.all(np.isfinite(target)):
                 raise ValueError(f"setpoint shape {target.shape}")
         except (ValueError, KeyError, TypeError) as exc:
             self.bad_setpoints += 1
             log.warning("ignored bad setpoint: %s", exc)
+            return
+        if addressee != self.controller_id:
+            self.misaddressed_setpoints += 1  # a stream for another controller (one that was here before)
             return
         with self._lock:
             if session != self.session:
@@ -159,6 +169,8 @@ class ControllerSim:
                     self.replayed_setpoints += 1
                     return
                 self.lost_setpoints += seq - self.last_seq - 1
+            else:
+                self.first_setpoint, self.position_at_first = target.copy(), self._x.copy()
             self._target = target
             self.setpoints_received += 1
             self.last_seq = seq
@@ -177,7 +189,7 @@ class ControllerSim:
                 x = self._x.copy()
             if step % every == 0:
                 try:
-                    self._state_pub.put(messages.state_message(time.perf_counter() - t0, x))
+                    self._state_pub.put(messages.state_message(self.controller_id, time.perf_counter() - t0, x))
                 except zenoh.ZError as exc:
                     log.debug("state publish failed: %s", exc)
             step += 1

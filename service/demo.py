@@ -187,15 +187,18 @@ def run_demo(
 
 
 def _wait_until_connected(client: PlannerClient, timeout: float = 10.0) -> None:
+    """Until the service answers and follows a controller whose measured state it has."""
     deadline = time.monotonic() + timeout
     while True:
         try:
-            client.status()
-            return
+            status = client.status()
+            if status["controller"] and status["measured_state_age"] is not None and not status["state_fault"]:
+                return
         except TimeoutError:
-            if time.monotonic() > deadline:
-                raise
-            time.sleep(0.05)
+            pass
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"the service did not follow the controller within {timeout:g} s")
+        time.sleep(0.05)
 
 
 def _wait_idle(client: PlannerClient, timeout: float) -> None:

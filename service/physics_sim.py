@@ -6,7 +6,7 @@ winch servo, a PI loop on the measured cable length (``ctrl = setpoint + I``,
 ``dI/dt = integral_gain (setpoint - measured)``, ``|I| <= integral_limit``) that takes out the
 cable's stretch under tension. :class:`PhysicsSim` runs it on the zenoh protocol exactly as
 :class:`service.controller_sim.ControllerSim` does (it is one: same session following, lost and
-replayed counts, ``<prefix>/controller/alive``); it publishes MuJoCo's tendon lengths as the
+replayed counts, ``<prefix>/controller/alive/<id>``); it publishes MuJoCo's tendon lengths as the
 measured cable lengths on ``<prefix>/state`` and answers ``<prefix>/controller/status`` with the
 measured tip, the simulated time and the real-time factor.
 """
@@ -315,7 +315,7 @@ class PhysicsSim(ControllerSim):
                 if limit_violations(self.robot, x):
                     self.out_of_limits += 1
                 try:
-                    self._state_pub.put(messages.state_message(self.sim_time, x))
+                    self._state_pub.put(messages.state_message(self.controller_id, self.sim_time, x))
                 except zenoh.ZError as exc:
                     log.debug("state publish failed: %s", exc)
             next_tick += dt

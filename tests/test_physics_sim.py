@@ -169,10 +169,7 @@ def test_over_zenoh_every_state_the_physics_controller_publishes_is_finite_and_w
         with PlannerService(robot, server, motion=motion) as service, make(robot, sim_session) as sim:
             sub = operator.declare_subscriber(f"{service.prefix}/state", on_state)
             client = PlannerClient(operator, service.prefix, timeout=10.0)
-            deadline = time.monotonic() + 10.0
-            while not client.status()["controller"]:
-                assert time.monotonic() < deadline, "the service never saw the physics controller"
-                time.sleep(0.05)
+            client.wait_for_controller()
             for i, goal in enumerate(goals):
                 reply = client.reach(goal, execute=True, request_id=f"goal-{i + 1}")
                 assert reply["status"] == "solved", reply["message"]

@@ -62,13 +62,7 @@ def rig():
     setpoints = Recorder()
     sub = client_session.declare_subscriber(f"{service.prefix}/setpoints", setpoints)
     client = PlannerClient(client_session, service.prefix, timeout=10.0)
-    deadline = time.monotonic() + 10
-    while True:
-        try:
-            client.status()
-            break
-        except TimeoutError:
-            assert time.monotonic() < deadline, "service never answered"
+    client.wait_for_controller()
     yield {
         "model": model,
         "service": service,

@@ -140,9 +140,9 @@ def test_execute_needs_a_controller_plan_only_does_not(peers):
     time.sleep(0.2)
     status = client.status()
     assert status["counters"]["published"] == 0 and status["counters"]["unavailable"] == 1
-    assert status["controller"] is False
+    assert status["controller"] is None
     with ControllerSim(ROBOT, connect(), prefix=service.prefix):
-        _wait(lambda: client.status()["controller"], what="the controller token")
+        _wait(lambda: client.status()["measured_state_age"] is not None, what="the controller's state")
         reply = client.reach(GOALS[0], execute=True, request_id="somebody")
         assert reply["status"] == "solved" and reply["trajectory"]
         _idle(client)
@@ -194,7 +194,7 @@ REQUESTS = st.fixed_dictionaries(
 @given(request=REQUESTS)
 def test_fuzzed_requests_are_never_failed(request):
     payload = json.dumps(request, allow_nan=False).encode("utf-8", "surrogatepass")
-    reply = _WORKER.handle(payload)
+    reply = _WORKER.respond(payload)
     assert reply["status"] in ("solved", "unreachable", "rejected", "stopped"), (request, reply)
     assert reply["message"]
     messages.encode(reply)  # every reply can be sent
@@ -203,7 +203,7 @@ def test_fuzzed_requests_are_never_failed(request):
 @settings(max_examples=1500, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
 @given(payload=st.binary(max_size=300) | st.text(max_size=200).map(lambda t: t.encode("utf-8", "surrogatepass")))
 def test_fuzzed_bytes_are_rejected(payload):
-    reply = _WORKER.handle(payload)
+    reply = _WORKER.respond(payload)
     assert reply["status"] == "rejected", (payload, reply)
 
 
@@ -323,7 +323,7 @@ def test_a_fleet_meets_at_a_router_in_client_mode_and_stays_isolated(motion):
             sims.append(ControllerSim(ROBOT, client_session(), prefix=prefix).start())
         clients = [PlannerClient(client_session(), s.prefix) for s in services]
         for client in clients:
-            _wait(lambda c=client: c.alive() and c.status()["controller"], what="the fleet")
+            client.wait_for_controller(timeout=20.0)
         reply = clients[0].reach(GOALS[1], execute=True, request_id="a-only")
         assert reply["status"] == "solved", reply
         _idle(clients[0])
@@ -433,14 +433,17 @@ def test_the_controller_ignores_another_session_while_its_own_is_alive(peers):
     sim_endpoint = f"tcp/127.0.0.1:{free_port()}"  # peers do not forward: the impostor talks to the controller
     with ControllerSim(ROBOT, connect(listen=[sim_endpoint]), prefix=service.prefix) as sim:
         client = PlannerClient(connect(), service.prefix)
-        _wait(lambda: client.status()["controller"], what="the controller")
+        client.wait_for_controller()
         client.reach(GOALS[0], execute=True)
         _idle(client)
         impostor_session = open_session(make_config(connect=[sim_endpoint]))
         impostor = impostor_session.declare_publisher(f"{service.prefix}/setpoints")
         held = sim.position
         for seq in range(200):  # the first few may go out before the new session's route is known
-            impostor.put(messages.setpoint_message("x", seq, 0.0, ROBOT.straight_cables * 1.01, False, session="fake"))
+            fake = messages.setpoint_message(
+                "x", seq, 0.0, ROBOT.straight_cables * 1.01, False, session="fake", controller=sim.controller_id
+            )
+            impostor.put(fake)
             time.sleep(0.005)
             if sim.foreign_setpoints >= 5:
                 break
@@ -464,7 +467,7 @@ def test_a_stalled_subscriber_does_not_slow_the_stream_for_the_others(peers):
         stalled.send_signal(signal.SIGSTOP)  # it stops reading its socket
         with ControllerSim(ROBOT, connect(), prefix=service.prefix) as sim:
             client = PlannerClient(connect(), service.prefix)
-            _wait(lambda: client.status()["controller"], what="the controller")
+            client.wait_for_controller()
             t0, before = time.perf_counter(), sim.setpoints_received
             for k in range(3):
                 reply = client.reach(GOALS[(k + 1) % 4], execute=True)

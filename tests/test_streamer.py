@@ -162,13 +162,13 @@ def test_a_stalled_publisher_blocks_neither_state_intake_nor_planning(robot):
     ticker = threading.Thread(target=streamer.tick)
     ticker.start()
     assert wire.entered.wait(5.0)
-    state = messages.state_message(0.0, robot.straight_cables)
+    intake.on_token("ctl", True)
     goal = planner.tip_position(robot, robot.straight_config) - [0.0, 0.0, 0.01]
     request = messages.encode({"id": "r", "kind": "reach", "goal": {"position": goal.tolist()}})
     t0 = time.perf_counter()
-    for _ in range(50):
-        intake.on_payload(state)
-    reply = worker.handle(request)  # plan-only, from the stream's splice point
+    for k in range(50):
+        intake.on_payload(messages.state_message("ctl", 0.01 * k, robot.straight_cables))
+    reply = worker.respond(request)  # plan-only, from the stream's splice point
     elapsed = time.perf_counter() - t0
     assert ticker.is_alive(), "the publisher was released too early for the test to mean anything"
     assert intake.counters()["state"] == 50

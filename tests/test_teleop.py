@@ -235,10 +235,7 @@ def rig():
     sub = sessions[2].declare_subscriber(f"{service.prefix}/setpoints", setpoints)
     pub = sessions[2].declare_publisher(f"{service.prefix}/teleop")
     client = PlannerClient(sessions[2], service.prefix, timeout=20.0)
-    deadline = time.monotonic() + 10
-    while not client.status()["controller"]:
-        assert time.monotonic() < deadline
-        time.sleep(0.05)
+    client.wait_for_controller()
     yield {
         "model": model,
         "service": service,

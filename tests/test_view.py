@@ -479,9 +479,7 @@ def test_service_stream_over_zenoh_is_all_recorded(robot, tmp_path):
         ):
             subs = [sessions[2].declare_subscriber(f"{service.prefix}/setpoints", on_setpoint)]
             client = PlannerClient(sessions[2], service.prefix, timeout=10.0)
-            deadline = time.monotonic() + 10
-            while not client.status()["controller"] and time.monotonic() < deadline:
-                time.sleep(0.1)
+            client.wait_for_controller()
             reply = client.reach([0.25, -0.20, 0.62], execute=True, request_id="zenoh-1")
             assert reply["status"] == "solved", reply
             deadline = time.monotonic() + reply["trajectory"]["duration"] + 5
