@@ -8,6 +8,7 @@ import logging
 import zenoh
 
 from planner.errors import InvalidInputError
+from service.zenoh_file import load_config_file
 
 log = logging.getLogger(__name__)
 
@@ -48,18 +49,33 @@ def make_config(
 ) -> zenoh.Config:
     """Zenoh configuration.
 
-    With ``config_file`` the user's own configuration (router, TLS, access
-    control) is used as it is. Otherwise: ``mode`` (peer by default; client
-    sessions talk through the peer or router they connect to), multicast
-    scouting off, and the explicit ``listen``/``connect`` endpoints.
+    Parameters
+    ----------
+    listen, connect : list of str, optional
+        Endpoints to listen on and connect to (none by default).
+    config_file : str, optional
+        The user's own zenoh configuration (JSON5: router, TLS, access control). Everything it sets is
+        kept; ``listen``, ``connect`` and ``mode`` are then the defaults for what it leaves out, and it
+        is closed by default: a file that sets no listen endpoints listens on ``listen`` (nowhere if
+        None) instead of zenoh's every interface, and one that does not set multicast scouting has it
+        off, each said in one INFO line (see :func:`service.zenoh_file.load_config_file`).
+    mode : str
+        ``"peer"`` (default), ``"client"`` (talks through the peer or router it connects to) or ``"router"``.
+
+    Returns
+    -------
+    zenoh.Config
+        Without ``config_file``: ``mode``, multicast scouting off, and exactly the given endpoints.
+
+    Raises
+    ------
+    InvalidInputError
+        An unknown mode, a client asked to listen, a bad endpoint, or a file that cannot be read (named).
     """
-    if config_file:
-        try:
-            return zenoh.Config.from_file(config_file)
-        except (zenoh.ZError, OSError, ValueError) as exc:
-            raise InvalidInputError(f"{config_file}: cannot read zenoh configuration: {exc}") from None
     if mode not in MODES:
         raise InvalidInputError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+    if config_file:
+        return load_config_file(config_file, listen=listen, connect=connect, mode=mode)
     if mode == "client" and listen:
         raise InvalidInputError("listen: a client session does not listen; connect it to a peer or a router")
     conf = zenoh.Config()

@@ -1,0 +1,103 @@
+"""A user's zenoh configuration file is closed by default: what it leaves out of listening and multicast scouting
+is the project's default (one INFO line each), what it sets is kept, and bad files name themselves. No session
+is opened."""
+
+from __future__ import annotations
+
+import json
+import logging
+
+import pytest
+
+from planner.errors import InvalidInputError
+from service.transport import DEFAULT_ENDPOINT, make_config
+
+
+def _file(tmp_path, text: str, name: str = "zenoh.json5") -> str:
+    path = tmp_path / name
+    path.write_text(text)
+    return str(path)
+
+
+def _added(caplog) -> list[str]:
+    return [r.getMessage() for r in caplog.records if r.name == "service.zenoh_file" and r.levelno == logging.INFO]
+
+
+def _get(conf, key):
+    return json.loads(conf.get_json(key))
+
+
+def test_a_file_that_sets_nothing_listens_on_the_roles_default_and_does_not_scout(tmp_path, caplog):
+    path = _file(tmp_path, "{}")
+    caplog.set_level(logging.INFO, logger="service.zenoh_file")
+    conf = make_config(config_file=path, listen=[DEFAULT_ENDPOINT])  # continuum serve's default
+    assert _get(conf, "listen/endpoints") == [DEFAULT_ENDPOINT]
+    assert _get(conf, "scouting/multicast/enabled") is False
+    assert _added(caplog) == [
+        f"zenoh configuration {path} does not set listen/endpoints: added {json.dumps([DEFAULT_ENDPOINT])} "
+        "(zenoh's default listens on every interface)",
+        f"zenoh configuration {path} does not set scouting/multicast/enabled: added false "
+        "(zenoh's default scouts by multicast on the local network)",
+    ]
+    caplog.clear()
+    conf = make_config(config_file=path)  # a client role: nowhere
+    assert _get(conf, "listen/endpoints") == []
+    assert len(_added(caplog)) == 2 and "listen/endpoints: added []" in _added(caplog)[0]
+
+
+def test_what_the_file_sets_is_kept(tmp_path, caplog):
+    caplog.set_level(logging.INFO, logger="service.zenoh_file")
+    path = _file(
+        tmp_path,
+        """// a comment, unquoted keys and a trailing comma: JSON5
+        {listen: {endpoints: ["tcp/127.0.0.1:0"]}, scouting: {multicast: {enabled: true}},}""",
+    )
+    conf = make_config(config_file=path, listen=[DEFAULT_ENDPOINT])
+    assert _get(conf, "listen/endpoints") == ["tcp/127.0.0.1:0"]
+    assert _get(conf, "scouting/multicast/enabled") is True
+    # Per-mode endpoints are the file's too, even without the peer's (a peer then listens nowhere).
+    path = _file(
+        tmp_path, '{listen: {endpoints: {router: ["tcp/127.0.0.1:0"]}}, scouting: {multicast: {enabled: false}}}'
+    )
+    conf = make_config(config_file=path, listen=[DEFAULT_ENDPOINT])
+    assert _get(conf, "listen/endpoints") == {"router": ["tcp/127.0.0.1:0"]}
+    assert _added(caplog) == []
+
+
+def test_the_mode_is_the_files_or_the_roles(tmp_path, caplog):
+    caplog.set_level(logging.INFO, logger="service.zenoh_file")
+    path = _file(tmp_path, "{scouting: {multicast: {enabled: false}}}")
+    conf = make_config(config_file=path, listen=[DEFAULT_ENDPOINT], mode="router")  # continuum router
+    assert _get(conf, "mode") == "router" and _get(conf, "listen/endpoints") == [DEFAULT_ENDPOINT]
+    assert [m.split(": added ")[1] for m in _added(caplog)] == [
+        '"router" (zenoh\'s default is peer)',
+        f"{json.dumps([DEFAULT_ENDPOINT])} (zenoh's default listens on every interface)",
+    ]
+    caplog.clear()
+    # A client listens nowhere by zenoh's own default: nothing to add.
+    path = _file(tmp_path, '{mode: "client", scouting: {multicast: {enabled: false}}}')
+    conf = make_config(config_file=path, listen=[DEFAULT_ENDPOINT], mode="router")
+    assert _get(conf, "mode") == "client" and _added(caplog) == []
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "message"),
+    [
+        ("zenoh.yaml", "mode: peer\n", "must be JSON5"),
+        ("zenoh.json5", "{listen: ", "cannot read zenoh configuration"),
+        ("zenoh.json5", "{lisen: {}}", "unknown field"),
+        ("zenoh.json5", '{listen: {endpoints: "tcp/127.0.0.1:0"}}', "cannot read zenoh configuration"),
+        ("zenoh.json", "[]", "a zenoh configuration is a JSON5 object, got list"),
+    ],
+)
+def test_a_bad_file_is_invalid_input_naming_it(tmp_path, name, text, message):
+    path = _file(tmp_path, text, name)
+    with pytest.raises(InvalidInputError, match=message) as caught:
+        make_config(config_file=path)
+    assert str(caught.value).startswith(f"{path}: ")
+
+
+def test_a_missing_file_is_invalid_input_naming_it():
+    with pytest.raises(InvalidInputError) as caught:
+        make_config(config_file="/nonexistent.json5")
+    assert str(caught.value).startswith("/nonexistent.json5: cannot read zenoh configuration")
