@@ -11,6 +11,7 @@ import threading
 
 import numpy as np
 
+from planner.errors import InvalidInputError
 from planner.modelfile import load_model
 from service import cli_physics
 from service.cli import (
@@ -33,7 +34,6 @@ def add_zenoh_options(p: argparse.ArgumentParser, *, listen_default: list[str], 
     p.add_argument(
         "--mode",
         choices=MODES,
-        default="peer",
         help="zenoh session mode (default: peer; client: through the peer or router given with --connect)",
     )
     p.add_argument(
@@ -51,9 +51,31 @@ def add_zenoh_options(p: argparse.ArgumentParser, *, listen_default: list[str], 
     p.add_argument(
         "--zenoh-config",
         metavar="FILE",
-        help="use this zenoh configuration file as it is (router, TLS, access control)",
+        help=(
+            "this JSON5 zenoh configuration file instead of --mode, --listen and --connect (TLS, access control); "
+            f"one that sets no listen endpoints listens {'on ' + listen_default[0] if listen_default else 'nowhere'}, "
+            "one that does not set multicast scouting has it off"
+        ),
     )
     p.set_defaults(listen_default=listen_default, connect_default=connect_default)
+
+
+def check_zenoh_args(args) -> None:
+    """Refuse --mode, --listen or --connect given with --zenoh-config: the file is the zenoh configuration.
+
+    Raises
+    ------
+    InvalidInputError
+        One of them was given with a configuration file.
+    """
+    if not getattr(args, "zenoh_config", None):
+        return
+    for name in ("mode", "listen", "connect"):
+        if getattr(args, name, None) is not None:
+            raise InvalidInputError(
+                f"--{name}: not with --zenoh-config; set it in the file {args.zenoh_config} (the file is the "
+                "whole zenoh configuration)"
+            )
 
 
 def _endpoints(args) -> tuple[list[str], list[str]]:
@@ -65,8 +87,16 @@ def _endpoints(args) -> tuple[list[str], list[str]]:
 
 
 def session_from(args):
+    """The zenoh session the command's options ask for.
+
+    With ``--zenoh-config`` the file is the configuration; a file that sets no listen endpoints listens
+    where the command does by default (``serve``: ``tcp/127.0.0.1:7447``; the others: nowhere).
+    """
+    check_zenoh_args(args)
+    if args.zenoh_config:
+        return open_session(make_config(listen=args.listen_default, config_file=args.zenoh_config))
     listen, connect = _endpoints(args)
-    return open_session(make_config(listen=listen, connect=connect, config_file=args.zenoh_config, mode=args.mode))
+    return open_session(make_config(listen=listen, connect=connect, mode=args.mode or "peer"))
 
 
 def wait_for_interrupt() -> None:
@@ -95,6 +125,7 @@ def cmd_serve(args) -> int:
     from planner import MotionPlanner
     from service.server import PlannerService, PrefixTakenError
 
+    check_zenoh_args(args)
     robot = load_robot_arg(args)
     environment = environment_arg(args)
     recorder = None
@@ -163,12 +194,17 @@ def request_prefix(args) -> str:
 
 
 def cmd_router(args) -> int:
+    check_zenoh_args(args)
     listen = args.listen or [DEFAULT_ENDPOINT]
-    session = open_session(
-        make_config(listen=listen, connect=args.connect or [], mode="router", config_file=args.zenoh_config)
-    )
+    if args.zenoh_config:  # a file that sets no mode is a router's; one with no listen endpoints listens on loopback
+        conf = make_config(listen=listen, mode="router", config_file=args.zenoh_config)
+        place = f"as zenoh configuration {args.zenoh_config} says"
+    else:
+        conf = make_config(listen=listen, connect=args.connect or [], mode="router")
+        place = f"listening on {', '.join(listen)}"
+    session = open_session(conf)
     try:
-        log.info("ready: zenoh router %s listening on %s (Ctrl-C to stop)", session.info.zid(), ", ".join(listen))
+        log.info("ready: zenoh router %s %s (Ctrl-C to stop)", session.info.zid(), place)
         wait_for_interrupt()
     finally:
         session.close()
@@ -292,7 +328,14 @@ def register(sub) -> None:
         help=f"endpoint to listen on, repeatable (default: {DEFAULT_ENDPOINT})",
     )
     p.add_argument("--connect", action="append", metavar="ENDPOINT", help="another router to connect to, repeatable")
-    p.add_argument("--zenoh-config", metavar="FILE", help="use this zenoh configuration file as it is")
+    p.add_argument(
+        "--zenoh-config",
+        metavar="FILE",
+        help=(
+            "this JSON5 zenoh configuration file instead of --listen and --connect; one that sets no mode is a "
+            f"router, no listen endpoints listens on {DEFAULT_ENDPOINT}, no multicast scouting has it off"
+        ),
+    )
     p.set_defaults(func=cmd_router, long_running=True)
 
     p = sub.add_parser("request", help="send a request to a running service and print the reply")

@@ -1,6 +1,6 @@
 """A user's zenoh configuration file is closed by default: what it leaves out of listening and multicast scouting
-is the project's default (one INFO line each), what it sets is kept, and bad files name themselves. No session
-is opened."""
+is the project's default (one INFO line each), what it sets is kept, bad files name themselves, and the
+command line takes the file or --mode/--listen/--connect, not both. No session is opened."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import logging
 import pytest
 
 from planner.errors import InvalidInputError
+from service.cli import main
 from service.transport import DEFAULT_ENDPOINT, make_config
 
 
@@ -101,3 +102,33 @@ def test_a_missing_file_is_invalid_input_naming_it():
     with pytest.raises(InvalidInputError) as caught:
         make_config(config_file="/nonexistent.json5")
     assert str(caught.value).startswith("/nonexistent.json5: cannot read zenoh configuration")
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["serve", "--listen", "tcp/127.0.0.1:7448"],
+        ["controller-sim", "--connect", "tcp/127.0.0.1:7448"],
+        ["request", "status", "--mode", "client"],
+        ["router", "--listen", "tcp/127.0.0.1:7448"],
+    ],
+)
+def test_the_command_line_takes_the_file_or_the_endpoints_not_both(tmp_path, capsys, argv):
+    path = _file(tmp_path, "{}")
+    assert main([*argv, "--zenoh-config", path]) == 2
+    flag = next(a for a in argv if a.startswith("--"))
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"error: {flag}: not with --zenoh-config; set it in the file {path}" in err
+
+
+def test_the_command_line_gives_a_file_the_commands_own_listen_default(tmp_path, monkeypatch):
+    from service import commands
+    from service.cli import build_parser
+
+    opened = []
+    monkeypatch.setattr(commands, "open_session", opened.append)
+    path = _file(tmp_path, "{}")
+    for argv, listen in ((["serve"], [DEFAULT_ENDPOINT]), (["controller-sim"], []), (["request", "status"], [])):
+        commands.session_from(build_parser().parse_args([*argv, "--zenoh-config", path]))
+        assert _get(opened[-1], "listen/endpoints") == listen, argv
+        assert _get(opened[-1], "connect/endpoints") == [] and _get(opened[-1], "mode") is None
