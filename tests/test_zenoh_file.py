@@ -6,12 +6,15 @@ from __future__ import annotations
 
 import json
 import logging
+from pathlib import Path
 
 import pytest
 
 from planner.errors import InvalidInputError
 from service.cli import main
 from service.transport import DEFAULT_ENDPOINT, make_config
+
+SECURE = Path(__file__).resolve().parent.parent / "examples" / "secure"
 
 
 def _file(tmp_path, text: str, name: str = "zenoh.json5") -> str:
@@ -79,6 +82,23 @@ def test_the_mode_is_the_files_or_the_roles(tmp_path, caplog):
     path = _file(tmp_path, '{mode: "client", scouting: {multicast: {enabled: false}}}')
     conf = make_config(config_file=path, listen=[DEFAULT_ENDPOINT], mode="router")
     assert _get(conf, "mode") == "client" and _added(caplog) == []
+
+
+def test_the_shipped_secure_files_leave_nothing_to_the_defaults(caplog):
+    caplog.set_level(logging.INFO, logger="service.zenoh_file")
+    files = sorted(SECURE.glob("*.json5"))
+    assert [f.name for f in files] == [
+        "controller.json5",
+        "mapper.json5",
+        "operator.json5",
+        "service.json5",
+        "viewer.json5",
+    ]
+    for file in files:
+        conf = make_config(config_file=str(file), listen=[DEFAULT_ENDPOINT])
+        assert _get(conf, "transport/link/protocols") == ["tls"]
+        assert _get(conf, "transport/link/tls/enable_mtls") is True
+    assert _added(caplog) == []
 
 
 @pytest.mark.parametrize(
