@@ -49,7 +49,7 @@ def test_ticks_publish_every_sample_in_order_then_idle(robot):
     streamer = SetpointStreamer(robot, wire, rate_hz=500.0, session="s1")
     traj = _trajectory(robot, np.random.default_rng(1))
     assert streamer.tick() is False  # idle: nothing to publish
-    assert streamer.install("t1", traj, None)
+    assert streamer.install("t1", traj, None, controller="ctl")
     assert not streamer.install("t2", traj, None)  # executing: a start from rest is refused
     while streamer.tick():
         pass
@@ -57,11 +57,13 @@ def test_ticks_publish_every_sample_in_order_then_idle(robot):
     assert [m["t"] for m in wire.sent] == traj.t.tolist()
     assert wire.sent[-1]["final"] and not any(m["final"] for m in wire.sent[:-1])
     assert {m["session"] for m in wire.sent} == {"s1"}
+    assert {m["controller"] for m in wire.sent} == {"ctl"}  # every setpoint names the controller it is for
     np.testing.assert_array_equal([m["cable_lengths"] for m in wire.sent], traj.cable_lengths)
     snap = streamer.snapshot()
     assert snap == {
         "executing": False,
         "trajectory": None,
+        "streaming_to": None,
         "seq": traj.n_samples,
         "published": traj.n_samples,
         "last_error": None,
@@ -215,3 +217,33 @@ def test_run_keeps_the_rate_on_an_injected_clock_and_does_not_burst_after_a_stal
     # after the stall the loop resumes from the current time: no burst of back-to-back ticks
     after = sleeps[29:]
     assert len(after) >= 25 and after == pytest.approx([0.01] * len(after))
+
+
+def test_a_stop_voids_every_point_read_before_it_and_a_halt_silences_the_stream(robot):
+    wire = Wire()
+    streamer = SetpointStreamer(robot, wire, rate_hz=500.0)
+    rng = np.random.default_rng(8)
+    first = _trajectory(robot, rng)
+    idle = streamer.point(0.02)
+    assert idle.index is None and idle.state is None and idle.controller is None
+    streamer.cancel("a stop request (s1)")
+    assert streamer.cancelled(idle) == "a stop request (s1)"
+    assert not streamer.install("late", first, idle, controller="ctl")  # planned before the stop: never executes
+    assert streamer.install("first", first, streamer.point(0.02), controller="ctl")
+    for _ in range(10):
+        streamer.tick()
+    point = streamer.point(0.02)
+    assert point.index == 10 + 10 and point.controller == "ctl"
+    (b,) = random_inside(robot, rng, 1)
+    second = planner.plan_trajectory(
+        robot, planner.Waypoints.from_section_lengths(robot, [b]), start=point.state, rate_hz=500.0
+    )
+    streamer.cancel("the loss of controller ctl")
+    assert not streamer.install("second", second, point)  # spliced from a point read before the stop: refused
+    assert streamer.install("second", second, streamer.point(0.02))  # from a point read after it: taken
+    streamer.halt("another owner keeps the prefix")
+    sent = len(wire.sent)
+    assert not streamer.tick() and len(wire.sent) == sent  # nothing is published after a halt ...
+    assert not streamer.install("third", first, None, controller="ctl")  # ... nor installed
+    assert streamer.cancelled(streamer.point(0.0)) == "another owner keeps the prefix"
+    assert streamer.snapshot()["last_error"] == "another owner keeps the prefix"
