@@ -35,6 +35,7 @@ from planner.nlp._points import (
 from planner.nlp._solver import (
     CONVERGED,
     POLISH_OPTIONS,
+    STOPPED,
     ShapeProblem,
     ShapeSolver,
     SolveOutcome,
@@ -59,6 +60,7 @@ __all__ = [
     "MU_COLD",
     "POLISH_OPTIONS",
     "SELF_ARC",
+    "STOPPED",
     "Constraints",
     "FastSolver",
     "LeastSquaresProblem",

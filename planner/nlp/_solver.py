@@ -9,6 +9,7 @@ import signal
 import subprocess
 import tempfile
 import threading
+import time
 from dataclasses import dataclass
 
 import casadi as ca
@@ -21,6 +22,9 @@ log = logging.getLogger(__name__)
 
 #: IPOPT return statuses that count as converged.
 CONVERGED = frozenset({"Solve_Succeeded", "Solved_To_Acceptable_Level"})
+#: The status of a run stopped at its deadline (IPOPT's own, when the iteration callback asks it to stop; also
+#: given to a run not started because its deadline had passed).
+STOPPED = "User_Requested_Stop"
 
 #: A warm start (primal and dual) from a converged point with a tiny barrier parameter and a
 #: tight tolerance. An interior-point method keeps its iterates about sqrt(mu / curvature) away
@@ -116,6 +120,60 @@ class SolveOutcome:
     iterations: int
     multipliers: tuple | None
 
+    @property
+    def stopped(self) -> bool:
+        """The run was stopped (or not started) because its deadline passed."""
+        return self.status == STOPPED
+
+
+class _Deadline:
+    """The deadline of the current solve of one :class:`ShapeSolver` (``time.monotonic()`` seconds or
+    ``None``), set and cleared under the solver's lock."""
+
+    __slots__ = ("value",)
+
+    def __init__(self):
+        self.value: float | None = None
+
+
+class _StopAtDeadline(ca.Callback):
+    """IPOPT's iteration callback: asks it to stop (returns 1) once the current solve's deadline has passed.
+
+    It reads no input (``eval_buffer``, the copy-free interface: no matrices are built), only the clock and
+    the deadline the solver holds for the current solve."""
+
+    def __init__(self, name: str, sparsity_in: list, deadline: _Deadline):
+        ca.Callback.__init__(self)
+        self._sparsity_in = sparsity_in
+        self._deadline = deadline
+        self.construct(name, {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "stop"
+
+    def get_sparsity_in(self, i):
+        return self._sparsity_in[i]
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(1, 1)
+
+    def has_eval_buffer(self):
+        return True
+
+    def eval_buffer(self, arg, res):
+        deadline = self._deadline.value
+        res[0].cast("d")[0] = 1.0 if deadline is not None and time.monotonic() >= deadline else 0.0
+        return 0
+
 
 class ShapeSolver:
     """IPOPT for one :class:`ShapeProblem`, built once and reused; calls are serialised with a lock.
@@ -135,6 +193,13 @@ class ShapeSolver:
         in a temporary directory, never in the source tree.
     name : str
         Solver name (logs).
+
+    Notes
+    -----
+    Every run may be given a deadline (:meth:`solve`): IPOPT's iteration callback (a
+    :class:`casadi.Callback`, compiled solvers included) reads the deadline the solver holds for the current
+    run and stops IPOPT at the first iteration after it. It costs about 15-20 us per iteration, against
+    0.2-2 ms for an iteration of the shape NLPs.
     """
 
     def __init__(
@@ -154,7 +219,21 @@ class ShapeSolver:
             "lbg": ca.DM(np.array(problem.constraints.lower, dtype=float)),
             "ubg": ca.DM(np.array(problem.constraints.upper, dtype=float)),
         }
-        base = {"print_time": False, "calc_lam_p": False, "calc_lam_x": False, "ipopt": dict(options)}
+        self._deadline = _Deadline()
+        sparsity = [
+            ca.Sparsity.dense(n, 1)
+            for n in (v.z.shape[0], 1, len(problem.constraints), v.z.shape[0], len(problem.constraints))
+        ]
+        sparsity.append(ca.Sparsity.dense(problem.parameters.shape[0], 1))
+        # (kept here: CasADi holds only a reference to the callback)
+        self._stop = _StopAtDeadline(f"{name}_deadline", sparsity, self._deadline)
+        base = {
+            "print_time": False,
+            "calc_lam_p": False,
+            "calc_lam_x": False,
+            "iteration_callback": self._stop,
+            "ipopt": dict(options),
+        }
         all_opts = [base] + ([{**base, "ipopt": {**base["ipopt"], **polish}}] if polish is not None else [])
         nlp = problem.nlp()
         plain = [ca.nlpsol(f"{name}_{i}", "ipopt", nlp, {**opts, "expand": True}) for i, opts in enumerate(all_opts)]
@@ -170,8 +249,15 @@ class ShapeSolver:
         self._polisher = plain[1] if len(plain) > 1 else None
         self._lock = threading.Lock()
 
-    def solve(self, z0: np.ndarray, params: np.ndarray, warm: tuple | None = None) -> SolveOutcome:
-        """One IPOPT run from ``z0`` (clipped into the variable box); with ``warm`` multipliers, a polish."""
+    def solve(
+        self, z0: np.ndarray, params: np.ndarray, warm: tuple | None = None, *, deadline: float | None = None
+    ) -> SolveOutcome:
+        """One IPOPT run from ``z0`` (clipped into the variable box); with ``warm`` multipliers, a polish.
+
+        ``deadline``: an instant on :func:`time.monotonic` (s) at which the run is stopped, between two of
+        its iterations (status :data:`STOPPED`, the point it had reached, not converged); a deadline already
+        past when the run would start returns ``z0`` at once.
+        """
         v = self.problem.variables
         z0 = np.clip(np.asarray(z0, dtype=float), v.lbx, v.ubx)
         args = {"x0": z0, "p": params, **self._bounds}
@@ -182,12 +268,17 @@ class ShapeSolver:
             solver = self._polisher
             args.update(lam_x0=warm[0], lam_g0=warm[1])
         with self._lock:
+            if deadline is not None and time.monotonic() >= deadline:
+                return SolveOutcome(z0, STOPPED, False, 0, None)
+            self._deadline.value = deadline
             try:
                 out = _interruptible(lambda: solver(**args))
                 stats = solver.stats()
             except RuntimeError as exc:  # evaluation errors surface as RuntimeError
                 log.warning("IPOPT raised %s", exc)
                 return SolveOutcome(z0, "Exception", False, 0, None)
+            finally:
+                self._deadline.value = None
         z = np.asarray(out["x"], dtype=float).ravel()
         iterations = int(stats.get("iter_count", 0))
         if not np.all(np.isfinite(z)):
