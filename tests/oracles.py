@@ -7,7 +7,8 @@
   chords between consecutive holes, through the rigid connectors.
 * :func:`feasible_mask` judges configurations against every limit with comparisons written here,
   from the per-section length formula and the tangle (both checked against the geometry above).
-* the samplers draw shapes inside every limit by rejection.
+* the samplers draw shapes inside every limit by rejection; :func:`random_environment` draws seeded scenes
+  of spheres, capsules and boxes in the workspace, clear of the base.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 import planner
+from planner import Box, Capsule, Environment, Sphere
 
 
 def disc_poses(s, kappa, phi, n):
@@ -200,3 +202,29 @@ def environment_clearance_oracle(model, environment, config, points_per_section:
             lowest = lowest[arc >= model.sections[0].outer_radius]
         best = min(best, float(np.min(lowest)))
     return best
+
+
+def random_obstacle(rng, robot):
+    """A sphere, capsule or box somewhere in the robot's workspace, clear of its base."""
+    while True:
+        center = rng.uniform(-0.6, 0.6, 3) * robot.reach
+        center[2] = abs(center[2]) + 0.1 * robot.reach
+        kind = rng.integers(3)
+        size = rng.uniform(0.03, 0.12) * robot.reach
+        if kind == 0:
+            obstacle = Sphere(center, size)
+        elif kind == 1:
+            axis = rng.normal(size=3)
+            axis *= 0.5 * rng.uniform(0.1, 0.4) * robot.reach / np.linalg.norm(axis)
+            obstacle = Capsule(center - axis, center + axis, 0.5 * size)
+        else:
+            q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+            q *= np.sign(np.linalg.det(q))
+            obstacle = Box(center, rng.uniform(0.3, 1.0, 3) * size, rotation=q)
+        if float(obstacle.distance(np.zeros(3))) > 0.25 * robot.reach:
+            return obstacle
+
+
+def random_environment(rng, robot, count):
+    """An environment of ``count`` :func:`random_obstacle` s, the base plane as mount and a random margin."""
+    return Environment([random_obstacle(rng, robot) for _ in range(count)], margin=float(rng.uniform(0.0, 0.02)))

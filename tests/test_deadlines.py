@@ -11,14 +11,50 @@ import time
 
 import casadi as ca
 import numpy as np
+import pytest
 
 import planner
-from planner import nlp
+from oracles import environment_clearance_oracle, feasible_mask, random_environment, sample_configs
+from planner import ReachStatus, TipGoal, nlp
+from planner.errors import InvalidInputError
 
 #: How late (s) an abandoned call may return after its deadline.
 SLACK = 0.1
 #: A deadline this far off (s) never passes during a test.
 GENEROUS = 120.0
+#: The hard reach case: a seeded random environment of 16 obstacles (the straight start keeps clear of it) and
+#: the tip of the 7th seeded random feasible shape as goal; without a deadline it takes over a second (the
+#: uncompiled environment NLP, about 20 ms per IPOPT iteration, from several seeds).
+HARD_SEED, HARD_GOAL = 0, 6
+
+
+@pytest.fixture(scope="module")
+def air_octor():
+    robot = planner.load_robot("air-octor")
+    return robot, planner.load_model("air-octor"), planner.ReachPlanner(robot)
+
+
+@pytest.fixture(scope="module")
+def hard(air_octor):
+    """(environment, goal) of the hard case; the planner's solver for its obstacle slots is built here."""
+    robot, model, reach = air_octor
+    rng = np.random.default_rng(HARD_SEED)
+    env = random_environment(rng, robot, 16)
+    goal = TipGoal(planner.tip_position(model, sample_configs(model, rng, 8)[HARD_GOAL]))
+    reach.solver_for(planner.environment.near_environment(robot, env))
+    return env, goal
+
+
+def _assert_inside_limits(robot, model, result):
+    """Every array finite, the shape inside every limit (the numpy gate and the oracle's comparisons)."""
+    for array in (result.config, result.section_lengths, result.cable_lengths):
+        assert np.all(np.isfinite(array))
+    assert planner.limit_violations(robot, result.cable_lengths) == []
+    assert feasible_mask(model, np.asarray(result.config)[None])[0]
+
+
+def _late(deadline: float) -> float:
+    return time.monotonic() - deadline
 
 
 # ---------------------------------------------------------------------------
@@ -56,3 +92,76 @@ def test_a_compiled_ipopt_run_is_stopped_between_its_iterations():
     assert all(np.all(np.isfinite(o.z)) and not o.converged for o in part_way)
     again = solver.solve(z0, params, deadline=time.monotonic() + GENEROUS)
     assert again.iterations == whole.iterations and np.array_equal(again.z, whole.z)
+
+
+# ---------------------------------------------------------------------------
+# reach
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_a_deadline_shorter_than_one_solve_is_answered_timeout_within_the_slack(air_octor, hard):
+    robot, model, reach = air_octor
+    env, goal = hard
+    for budget in (0.005, 0.03, 0.1):
+        deadline = time.monotonic() + budget
+        result = reach.solve(goal, environment=env, deadline=deadline)
+        assert _late(deadline) < SLACK, (budget, _late(deadline))
+        assert result.status == ReachStatus.TIMEOUT, result.message
+        assert result.message.startswith("abandoned: the deadline passed")
+        _assert_inside_limits(robot, model, result)
+        # the straight start keeps clear, so the best shape seen does too
+        assert result.clearance >= 0.0 and environment_clearance_oracle(model, env, result.config) >= -1e-9
+        assert result.position_error > goal.position_tolerance
+
+
+def test_a_past_deadline_is_answered_at_once_after_the_input_is_checked(air_octor):
+    robot, model, reach = air_octor
+    goal = TipGoal((0.3, -0.2, 0.6))
+    rng = np.random.default_rng(3)
+    mount = planner.Environment()
+    start = next(c for c in sample_configs(model, rng, 50) if environment_clearance_oracle(model, mount, c) > 1e-3)
+    for kwargs in ({}, {"start": start}):
+        result = reach.solve(goal, deadline=time.monotonic() - 1.0, **kwargs)
+        assert result.status == ReachStatus.TIMEOUT and result.attempts == 0 and result.iterations == 0
+        np.testing.assert_allclose(result.config, kwargs.get("start", robot.straight_config), atol=1e-12)
+        _assert_inside_limits(robot, model, result)
+        tracked = reach.track(goal, result, deadline=time.monotonic() - 1.0)
+        assert tracked.status == ReachStatus.TIMEOUT and tracked.attempts == 0
+    with pytest.raises(InvalidInputError, match="position"):
+        reach.solve(TipGoal((0.0, 0.0, 840.0)), deadline=time.monotonic() - 1.0)
+    with pytest.raises(InvalidInputError, match="start"):
+        reach.solve(goal, start=[[0.3, -1.0, 0.0], [0.3, 0.0, 0.0]], deadline=time.monotonic() - 1.0)
+    for bad in ("soon", float("nan"), True):
+        with pytest.raises(InvalidInputError, match="deadline"):
+            reach.solve(goal, deadline=bad)
+    # a start that already reaches the goal has nothing left to abandon
+    reached = reach.solve(TipGoal(planner.tip_position(model, start)), start, deadline=time.monotonic() - 1.0)
+    assert reached.status == ReachStatus.SOLVED and reached.attempts == 0
+
+
+@pytest.mark.slow
+def test_a_generous_deadline_changes_nothing(air_octor, hard):
+    _, model, reach = air_octor
+    env, hard_goal = hard
+    rng = np.random.default_rng(11)
+    goals = [TipGoal(planner.tip_position(model, c)) for c in sample_configs(model, rng, 4)]
+    goals.append(TipGoal((0.3, 0.1, 0.9), direction=(1.0, 0.0, 0.0)))
+    cases = [(g, None) for g in goals] + [(g, env) for g in goals[:2]] + [(hard_goal, env)]
+    for goal, environment in cases:
+        free = reach.solve(goal, environment=environment)
+        timed = reach.solve(goal, environment=environment, deadline=time.monotonic() + GENEROUS)
+        assert timed.status == free.status != ReachStatus.TIMEOUT
+        assert np.array_equal(timed.config, free.config)
+        assert (timed.attempts, timed.iterations, timed.solver) == (free.attempts, free.iterations, free.solver)
+
+
+def test_the_time_budget_is_the_deadline_of_a_call_given_none():
+    robot, model = planner.load_robot("tendon-3s"), planner.load_model("tendon-3s")
+    reach = planner.ReachPlanner(robot, jit=False, time_budget=1e-9)  # spent before the first solve
+    goal = TipGoal((0.15, -0.05, 0.45))
+    result = reach.solve(goal)
+    assert result.status == ReachStatus.TIMEOUT and result.attempts == 0
+    _assert_inside_limits(robot, model, result)
+    given = reach.solve(goal, deadline=time.monotonic() + GENEROUS)  # a deadline given overrides the budget
+    assert given.status == ReachStatus.SOLVED

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import planner
-from oracles import environment_clearance_oracle, sample_configs
+from oracles import environment_clearance_oracle, random_environment, sample_configs
 from planner import Box, Capsule, Environment, Plane, ReachStatus, Sphere, TipGoal
 from planner.environment import (
     BASE_PLANE,
@@ -30,31 +30,6 @@ from planner.errors import InvalidInputError
 SEED = 20061206
 #: The product's check subtracts a bound on the dip between its samples: its clearance >= 0 is a proof.
 ORACLE_SLACK = 1e-9
-
-
-def _random_obstacle(rng, robot):
-    """A sphere, capsule or box somewhere in the robot's workspace, clear of its base."""
-    while True:
-        center = rng.uniform(-0.6, 0.6, 3) * robot.reach
-        center[2] = abs(center[2]) + 0.1 * robot.reach
-        kind = rng.integers(3)
-        size = rng.uniform(0.03, 0.12) * robot.reach
-        if kind == 0:
-            obstacle = Sphere(center, size)
-        elif kind == 1:
-            axis = rng.normal(size=3)
-            axis *= 0.5 * rng.uniform(0.1, 0.4) * robot.reach / np.linalg.norm(axis)
-            obstacle = Capsule(center - axis, center + axis, 0.5 * size)
-        else:
-            q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
-            q *= np.sign(np.linalg.det(q))
-            obstacle = Box(center, rng.uniform(0.3, 1.0, 3) * size, rotation=q)
-        if float(obstacle.distance(np.zeros(3))) > 0.25 * robot.reach:
-            return obstacle
-
-
-def _random_environment(rng, robot, count):
-    return Environment([_random_obstacle(rng, robot) for _ in range(count)], margin=float(rng.uniform(0.0, 0.02)))
 
 
 # ---------------------------------------------------------------------------
@@ -167,7 +142,7 @@ def test_the_numpy_check_agrees_with_the_oracle_on_random_shapes():
     for name in ("air-octor", "octarm", "tendon-3s"):
         robot, model = planner.load_robot(name), planner.load_model(name)
         for _ in range(3):
-            env = _random_environment(rng, robot, 4)
+            env = random_environment(rng, robot, 4)
             obstacles, mount = Environment(env.obstacles, None, env.margin), Environment()
             for config in sample_configs(model, rng, 5):
                 mine = float(environment_clearance(robot, obstacles, config))
@@ -202,7 +177,7 @@ def test_no_reach_answer_comes_within_the_margin_of_a_random_environment(reach, 
     rng = np.random.default_rng(SEED + len(name))
     solved = total = 0
     for _ in range(4):
-        env = _random_environment(rng, robot, int(rng.integers(2, 7)))
+        env = random_environment(rng, robot, int(rng.integers(2, 7)))
         for config in sample_configs(model, rng, 5):
             goal = TipGoal(planner.tip_position(model, config))
             result = planner_.solve(goal, environment=env)
@@ -321,7 +296,7 @@ def test_random_environments_never_get_a_colliding_trajectory(motion):
     rng = np.random.default_rng(SEED + 3)
     planned = 0
     for _ in range(4):
-        env = _random_environment(rng, robot, 3)
+        env = random_environment(rng, robot, 3)
         for config in sample_configs(model, rng, 3):
             plan = motion.plan(None, [TipGoal(planner.tip_position(model, config))], environment=env)
             if plan.trajectory is None:

@@ -130,7 +130,8 @@ def test_options_are_validated():
 
 def test_status_constants_compare_as_strings():
     assert ReachStatus.SOLVED == "solved"
-    assert {s.value for s in ReachStatus} == {"solved", "unreachable", "failed"}
+    assert ReachStatus.TIMEOUT == "timeout"
+    assert {s.value for s in ReachStatus} == {"solved", "unreachable", "failed", "timeout"}
 
 
 # ---------------------------------------------------------------------------

@@ -37,6 +37,10 @@ Solvers, in order
     feasible answer is kept, ``"unreachable"`` when some solve converged. The
     fast path starts from a start already near the goal (scaled error below
     1e-2) with a tiny barrier parameter, so its answer stays near the start.
+Deadlines
+    ``deadline=`` (an instant on ``time.monotonic()``) stops IPOPT between two
+    iterations and the seed loops between solves; the answer is then
+    ``"timeout"`` with the best feasible shape seen.
 Seeding
     The start, then a fixed seed table and a whole-trunk arc
     (:mod:`planner.reach._seeds`).

@@ -10,6 +10,7 @@ import time
 import numpy as np
 
 from planner.arcs import chain_frames
+from planner.deadlines import Deadline, check_deadline
 from planner.environment import (
     Environment,
     check_base_clear,
@@ -151,7 +152,15 @@ class ReachPlanner:
         """The NLP's :class:`planner.nlp.ShapeVariables` (scaling, bounds, coordinates)."""
         return self._v
 
-    def solve(self, goal, start=None, *, start_lengths=None, environment: Environment | None = None) -> ReachResult:
+    def solve(
+        self,
+        goal,
+        start=None,
+        *,
+        start_lengths=None,
+        environment: Environment | None = None,
+        deadline: float | None = None,
+    ) -> ReachResult:
         """Find a configuration whose tip reaches ``goal``.
 
         Parameters
@@ -166,6 +175,12 @@ class ReachPlanner:
             example :func:`planner.untangle` of the measured cable lengths.
         environment : Environment, optional
             Keep clear of this instead of the planner's environment (for this call only).
+        deadline : float, optional
+            An instant on :func:`time.monotonic` (s) at which the call abandons its work: an IPOPT run is
+            stopped between two iterations, no further solve is started, and a goal not reached by then is
+            answered ``"timeout"`` with the best feasible shape seen (at worst the start). A deadline
+            already past is answered at once (unless the start reaches the goal). Default: the planner's
+            ``time_budget`` from now, else none.
 
         Returns
         -------
@@ -174,6 +189,7 @@ class ReachPlanner:
             status is ``"failed"`` it keeps clear of the environment (checked with
             numpy every 2 mm along the trunk), and a goal that cannot be reached
             clear of it is ``"unreachable"`` with the closest clear shape.
+            ``"timeout"``: the deadline passed first.
 
         Raises
         ------
@@ -183,8 +199,10 @@ class ReachPlanner:
             breaks the limits.
         """
         t_begin = time.perf_counter()
-        call = self._prepare(goal, start, start_lengths, environment)
+        call = self._prepare(goal, start, start_lengths, environment, deadline)
         if call.start_reached and call.start.done:
+            return self._verdict(call, call.start, t_begin)
+        if call.expired():
             return self._verdict(call, call.start, t_begin)
         from_start = True
         beyond = math.hypot(*call.goal.position) > self.robot.reach + call.goal.position_tolerance
@@ -201,12 +219,14 @@ class ReachPlanner:
             if verdict.outside:
                 return self._out_of_reach(call, verdict, t_begin, best)
         if self._fast is not None:
-            best = self._search(call, best, t_begin, fast=True, from_start=from_start)
-        if not best.done and not self._spent(t_begin):
-            best = self._search(call, best, t_begin, fast=False)
+            best = self._search(call, best, fast=True, from_start=from_start)
+        if not best.done and not call.expired():
+            best = self._search(call, best, fast=False)
         return self._verdict(call, best, t_begin)
 
-    def track(self, goal, previous, *, environment: Environment | None = None) -> ReachResult:
+    def track(
+        self, goal, previous, *, environment: Environment | None = None, deadline: float | None = None
+    ) -> ReachResult:
         """One tick of a goal that moves a little each tick: a warm fast solve from the previous answer.
 
         Parameters
@@ -215,7 +235,7 @@ class ReachPlanner:
         previous : ReachResult or array_like, shape (n_sections, 3)
             The previous tick's answer, or the configuration ``(s, kappa, phi)`` per section the trunk was
             commanded to; the warm start and the anchor of the least-motion term.
-        environment : Environment, optional
+        environment, deadline : optional
             As for :meth:`solve`.
 
         Returns
@@ -223,7 +243,8 @@ class ReachPlanner:
         ReachResult
             As :meth:`solve`. One fast solve from ``previous`` with a barrier parameter scaled to how far
             the previous tip is from the goal (a few iterations, tens of microseconds); when it does not
-            reach the goal, the tick falls back to the whole of :meth:`solve` from ``previous``.
+            reach the goal, the tick falls back to the whole of :meth:`solve` from ``previous`` (with the
+            same deadline).
 
         Raises
         ------
@@ -239,20 +260,23 @@ class ReachPlanner:
                 f"previous: expected a ReachResult or a configuration (n_sections, 3), got {type(previous).__name__}"
             )
         if self._fast is None:
-            return self.solve(goal, previous, environment=environment)
+            return self.solve(goal, previous, environment=environment, deadline=deadline)
         mine = previous_result if previous_result is self._last else None  # (read once: other threads solve too)
-        call = self._prepare(goal, previous, None, environment, mine=mine)
+        call = self._prepare(goal, previous, None, environment, deadline, mine=mine)
         if call.start_reached and call.start.done:
+            return self._verdict(call, call.start, t_begin)
+        if call.expired():
             return self._verdict(call, call.start, t_begin)
         best = self._attempt(call, None, call.start_z, fast=True, mu=call.start_mu)
         if best.done:
             return self._verdict(call, best, t_begin)
-        return self.solve(goal, previous, environment=environment)
+        return self.solve(goal, previous, environment=environment, deadline=call.deadline)
 
     # -- internals ----------------------------------------------------------
 
-    def _prepare(self, goal, start, start_lengths, environment, mine: ReachResult | None = None) -> _Call:
-        """Check the inputs of a solve and set up its :class:`_Call` (the start checked as a candidate).
+    def _prepare(self, goal, start, start_lengths, environment, deadline, mine: ReachResult | None = None) -> _Call:
+        """Check the inputs of a solve and set up its :class:`_Call` (the start checked as a candidate; the
+        deadline, or the time budget's from now).
 
         ``mine``: an answer this planner returned, whose configuration is the start (checked then: its
         lengths, cable lengths and tip are taken from it)."""
@@ -260,6 +284,9 @@ class ReachPlanner:
             raise InvalidInputError(f"goal: expected a planner.TipGoal, got {type(goal).__name__}")
         robot, v = self.robot, self._v
         check_goal_range(goal, robot.reach)
+        deadline = check_deadline(deadline)
+        if deadline is None and self.options.time_budget is not None:
+            deadline = time.monotonic() + self.options.time_budget
         env = self.environment if environment is None else check_environment(environment)
         env = near_environment(robot, env)
         check_base_clear(robot, env)
@@ -276,18 +303,11 @@ class ReachPlanner:
             else:
                 T = chain_frames(robot.sections, start_config)[-1]
                 tip = (T[:3, 3], T[:3, 2])
-        call = _Call(self, env, goal, start_lengths_arr, v.to_z(start_config))
+        call = _Call(self, env, goal, start_lengths_arr, v.to_z(start_config), deadline)
         start_candidate = Candidate.checked(robot, start_config, start_lengths_arr, start_cables, goal, False, tip)
         call.set_start(start_candidate, clearance)
         call.start_mu = WARM_MU if start_candidate.cost < WARM_COST else MU_COLD
         return call
-
-    def _spent(self, t_begin: float) -> bool:
-        budget = self.options.time_budget
-        if budget is not None and time.perf_counter() - t_begin > budget:
-            log.debug("time budget spent")
-            return True
-        return False
 
     def _attempt(self, call: _Call, best: Candidate, z0, *, fast: bool, mu=MU_COLD, far=False) -> Candidate:
         """One solve from ``z0``; the better of its checked answer and ``best``."""
@@ -297,21 +317,22 @@ class ReachPlanner:
         self._log_attempt(call.attempts, outcome, candidate)
         return candidate if candidate.better_than(best) else best
 
-    def _search(self, call: _Call, best: Candidate, t_begin: float, *, fast: bool, from_start=True) -> Candidate:
+    def _search(self, call: _Call, best: Candidate, *, fast: bool, from_start=True) -> Candidate:
         """Solve from the start and the fallback seeds (fast path or IPOPT) until one reaches the goal."""
         goal, polished = call.goal, False
         options = self.options
         seeds = Seeds(
             self._v, self._table, goal, call.start_z, options.max_seeds, options.seed_spread, from_start=from_start
         )
-        while not best.done and (z0 := seeds.next()) is not None:
+        while not best.done and (z0 := seeds.next()) is not None and not call.expired():
             mu = call.start_mu if z0 is call.start_z else MU_COLD
             outcome = call.solve_fast(z0, mu) if fast else call.solve(z0)
             seeds.visit(outcome.z)
             candidate = call.candidate(outcome)
             call.tally(outcome)
             self._log_attempt(call.attempts, outcome, candidate)
-            if outcome.multipliers is not None and not polished and candidate.worth_polishing(goal):
+            polish_it = outcome.multipliers is not None and not polished and candidate.worth_polishing(goal)
+            if polish_it and not call.expired():
                 polished = True
                 polish = call.solve(outcome.z, warm=outcome.multipliers)
                 refined = call.candidate(polish)
@@ -321,15 +342,15 @@ class ReachPlanner:
                     candidate = dataclasses.replace(refined, converged=True)
             if candidate.better_than(best):
                 best = candidate
-            if self._spent(t_begin):
-                break
         return best
 
     def _verdict(self, call: _Call, best: Candidate, t_begin: float) -> ReachResult:
-        if not best.clear:
-            status = ReachStatus.FAILED
-        elif best.reached:
+        if best.done:
             status = ReachStatus.SOLVED
+        elif call.abandoned:
+            status = ReachStatus.TIMEOUT
+        elif not best.clear:
+            status = ReachStatus.FAILED
         elif call.converged_any:
             status = ReachStatus.UNREACHABLE
         else:
@@ -365,6 +386,8 @@ class ReachPlanner:
         z0 = self._v.to_z(verdict.nearest_config)
         converged = call.converged_any
         for fast in (True, False) if self._fast is not None else (False,):
+            if call.expired():
+                break
             call.converged_any = False
             best = self._attempt(call, best, z0, fast=fast, far=True)
             if call.converged_any:
@@ -375,6 +398,8 @@ class ReachPlanner:
         result = self._result(best, status, elapsed, call.iterations, call.attempts, call.environment)
         bound = verdict.lower_bound
         proof = f"; proved: every feasible tip is at least {bound * 1e3:.1f} mm from the goal"
+        if call.abandoned:
+            proof += " (the deadline cut the search for the closest shape short)"
         return dataclasses.replace(result, message=result.message + proof)
 
     def _check_start(self, start, start_lengths) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -453,6 +478,16 @@ class ReachPlanner:
             message = f"goal out of reach {where}: the closest feasible tip is {distance} from the goal"
             if best.direction_error is not None:
                 message += f", {math.degrees(best.direction_error):.3f} deg off the direction"
+        elif status == ReachStatus.TIMEOUT:
+            err = best.position_error
+            distance = f"{err * 1e3:.3f} mm" if err < 1 else f"{err:.4g} m"
+            shape = "the start" if best.solver == "start" else "the best feasible shape seen"
+            message = (
+                f"abandoned: the deadline passed before the goal was reached ({attempts} solve(s), "
+                f"{elapsed * 1e3:.1f} ms); the shape returned, {shape}, is {distance} from the goal"
+            )
+            if not best.clear:
+                message += f" and collides (clearance {best.clearance * 1e3:.1f} mm)"
         elif not best.clear:
             problems = "; ".join(environment_violations(self.robot, environment, best.config))
             message = f"no shape clear of the environment found in {attempts} solve(s); the start collides: {problems}"
@@ -482,9 +517,10 @@ class _Call:
     """One :meth:`ReachPlanner.solve`: its solver, parameters and environment, how answers are checked, and
     the tally of solves."""
 
-    def __init__(self, planner: ReachPlanner, environment: Environment, goal, start_lengths, start_z):
+    def __init__(self, planner: ReachPlanner, environment: Environment, goal, start_lengths, start_z, deadline=None):
         self.planner, self.environment, self.goal, self.start_z = planner, environment, goal, start_z
-        self.env_solver, self.slots = planner.solver_for(environment)
+        self.budget = Deadline(deadline)
+        self.slots = environment_slots(environment)  # (its solver is built on first need: most calls need none)
         self.params = reach_parameters(goal, start_lengths)
         self.fast_params = None if planner._fast is None else fast_parameters(goal, start_lengths, self.params)
         self._start = None
@@ -512,15 +548,30 @@ class _Call:
             self._start, self._start_pending = self.with_clearance(self._start), False
         return self._start
 
+    @property
+    def deadline(self) -> float | None:
+        """The call's deadline (s on ``time.monotonic()``) or ``None``."""
+        return self.budget.at
+
+    @property
+    def abandoned(self) -> bool:
+        """Work was left undone because the deadline passed."""
+        return self.budget.abandoned
+
+    def expired(self) -> bool:
+        """Whether the deadline has passed (the call is then abandoned)."""
+        return self.budget.expired()
+
     def tally(self, outcome) -> None:
         """Count a solve (and the environment re-solves its candidate needed)."""
         self.attempts += 1 + self.extra_solves
         self.iterations += outcome.iterations
         self.converged_any |= outcome.converged
+        self.budget.note(outcome)
 
     def solve(self, z0, warm=None):
         """A solve of the reach NLP without environment rows (compiled, fast)."""
-        return self.planner._solvers[None].solve(z0, self.params, warm=warm)
+        return self.planner._solvers[None].solve(z0, self.params, warm=warm, deadline=self.deadline)
 
     def solve_fast(self, z0, mu: float = MU_COLD, *, far: bool = False):
         """The fast path from ``z0``; a start on a limit (the fast path needs one strictly inside) is moved
@@ -540,7 +591,8 @@ class _Call:
         """A solve of the NLP that keeps the trunk clear of the environment, its samples ``pad`` (m) farther."""
         params = self.env_params.copy()
         params[-2:] = pad  # the mount's pad and the obstacles'
-        return self.env_solver.solve(z0, params)
+        solver, _ = self.planner.solver_for(self.environment)
+        return solver.solve(z0, params, deadline=self.deadline)
 
     def with_clearance(self, candidate: Candidate) -> Candidate:
         if self.slots is None:
@@ -548,12 +600,13 @@ class _Call:
         clearance = float(environment_clearance(self.planner.robot, self.environment, candidate.config))
         return dataclasses.replace(candidate, clearance=clearance)
 
-    def evaluate(self, z, converged) -> Candidate | None:
-        """Check a solver answer against every limit (repaired toward the start if it breaks one) and the
-        environment; ``None`` when neither it nor its repair keeps the limits."""
+    def evaluate(self, z, converged, stopped=False) -> Candidate | None:
+        """Check a solver answer against every limit (repaired toward the start if it breaks one, unless the
+        solve was ``stopped`` at its deadline: no time is left) and the environment; ``None`` when neither it
+        nor its repair keeps the limits."""
         planner = self.planner
         candidate = Candidate.evaluate(planner.robot, planner.variables.to_config(z), self.goal, converged)
-        if candidate is None:
+        if candidate is None and not stopped:
             repaired = planner._repair(z, self.start_z)
             if repaired is not None:
                 candidate = Candidate.evaluate(planner.robot, repaired, self.goal, converged)
@@ -565,13 +618,15 @@ class _Call:
         the NLP's samples (at worst: the start)."""
         self.extra_solves = 0
         solver = "fast" if outcome.status.startswith("Fast") else "ipopt"
-        candidate = self.evaluate(outcome.z, outcome.converged)
+        candidate = self.evaluate(outcome.z, outcome.converged, outcome.stopped)
         if candidate is not None:
             candidate = dataclasses.replace(candidate, solver=solver)
         if candidate is None or candidate.clear or self.slots is None:
             return self.start if candidate is None else candidate
         z, pad = outcome.z, 0.0
         for round_ in range(1 + PAD_ROUNDS):
+            if self.expired():
+                break
             if round_:
                 pad += -candidate.clearance + 2e-4
                 log.debug(
@@ -581,7 +636,8 @@ class _Call:
                 )
             again = self.solve_clear(z, pad)
             self.extra_solves += 1
-            found = self.evaluate(again.z, again.converged)
+            self.budget.note(again)
+            found = self.evaluate(again.z, again.converged, again.stopped)
             if found is None:
                 break
             candidate, z = dataclasses.replace(found, solver="ipopt"), again.z

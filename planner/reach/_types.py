@@ -28,11 +28,16 @@ class ReachStatus(enum.StrEnum):
     FAILED : "failed"
         No solve converged; the result is the best feasible configuration seen
         (at worst the start).
+    TIMEOUT : "timeout"
+        Abandoned: the deadline passed before the goal was reached or proved out
+        of reach; the result is the best feasible configuration seen (at worst
+        the start).
     """
 
     SOLVED = "solved"
     UNREACHABLE = "unreachable"
     FAILED = "failed"
+    TIMEOUT = "timeout"
 
 
 @dataclass(frozen=True)
@@ -127,8 +132,11 @@ class ReachOptions:
         virtual machine with a warning when compilation fails), ``False`` never,
         ``None`` (default) when a C compiler is found.
     time_budget : float or None
-        Wall-clock budget per :meth:`ReachPlanner.solve` (s): no new seed is
-        started once it is spent. ``None`` (default): no budget.
+        Wall-clock budget (s) of a :meth:`ReachPlanner.solve` or ``track`` call
+        given no ``deadline``: its deadline is then the call's start plus the
+        budget (an IPOPT run is stopped at it, no new seed is started, and a goal
+        not reached by then is answered ``"timeout"``). ``None`` (default): no
+        budget.
     reachability : bool
         Test every goal position first with a
         :class:`planner.workspace.ReachabilityMap` (built with the planner, about
@@ -195,7 +203,7 @@ class ReachResult:
     Attributes
     ----------
     status : ReachStatus
-        ``"solved"``, ``"unreachable"`` or ``"failed"`` (see :class:`ReachStatus`).
+        ``"solved"``, ``"unreachable"``, ``"failed"`` or ``"timeout"`` (see :class:`ReachStatus`).
     config : ndarray, shape (n_sections, 3)
         ``(s [m], kappa [1/m], phi [rad])`` per section, base first; ``kappa >= 0``,
         ``phi`` in (-pi, pi], ``phi = 0`` where ``kappa = 0``. Always inside every
@@ -219,12 +227,13 @@ class ReachResult:
         Solver iterations (fast path and IPOPT) summed over all seeds.
     attempts : int
         Solves run (fast path, IPOPT, polishing); 0 when the start already
-        reaches the goal.
+        reaches the goal and when the deadline had passed at the call.
     message : str
         Human-readable summary.
     clearance : float
         Least clearance (m) of the shape from the environment it was planned in (its obstacles' margins
-        included; ``inf`` without obstacles or mount). Never negative unless the status is ``"failed"``.
+        included; ``inf`` without obstacles or mount). Never negative unless the status is ``"failed"``, or
+        ``"timeout"`` with a start that itself collides.
     solver : str
         What produced ``config``: ``"fast"`` (the compiled fast path), ``"ipopt"``, or ``"start"`` (no
         solve improved on the start).
