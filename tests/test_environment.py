@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 import planner
-from oracles import environment_clearance_oracle, random_environment, sample_configs
+from oracles import environment_clearance_oracle, feasible_mask, random_environment, sample_configs
+from oracles import section_lengths as section_lengths_of
 from planner import Box, Capsule, Environment, Plane, ReachStatus, Sphere, TipGoal
 from planner.environment import (
     BASE_PLANE,
@@ -203,24 +204,29 @@ def test_the_default_mount_keeps_the_trunk_above_the_base_plane(reach):
     assert free.status == ReachStatus.SOLVED
     assert environment_clearance_oracle(model, Environment(), free.config) < 0
     mounted = reach["air-octor"].solve(below)
-    assert mounted.status == ReachStatus.UNREACHABLE and "clear of the environment" in mounted.message
+    assert mounted.status == ReachStatus.UNREACHABLE and mounted.attempts == 0, mounted.message
+    assert mounted.message.startswith("proved: the goal is 26.0 mm below the mount plane")
+    assert mounted.message.endswith("the shape returned is the start")
+    np.testing.assert_allclose(mounted.config, robot.straight_config, atol=1e-12)
     assert environment_clearance_oracle(model, Environment(), mounted.config) >= -ORACLE_SLACK
     assert mounted.position_error >= 0.026 - 1e-9  # the tip itself stays above the plane
     assert reach["air-octor"].environment == Environment() == Environment(mount=BASE_PLANE)
     assert robot.model.environment is None
 
 
-def test_a_goal_inside_an_obstacle_is_unreachable_with_a_clear_closest_shape(reach):
+def test_a_goal_inside_an_obstacle_is_proved_unreachable_at_once(reach):
     model = planner.load_model("air-octor")
     ball = Sphere((0.15, 0.0, 0.45), 0.08)
     env = Environment([ball])
     result = reach["air-octor"].solve(TipGoal(ball.center), environment=env)
-    assert result.status == ReachStatus.UNREACHABLE
+    assert result.status == ReachStatus.UNREACHABLE and result.attempts == 0
     assert environment_clearance_oracle(model, env, result.config) >= -ORACLE_SLACK
-    # the tip can come no closer than the ball's radius, the margin and the trunk radius
-    least = ball.radius + env.margin + model.sections[-1].outer_radius
-    assert result.position_error >= least - 1e-6
-    assert result.position_error <= least + 0.05
+    # the tip keeps the ball's radius, the margin and the trunk radius from the centre
+    assert result.message.startswith(
+        "proved: the goal is 80.0 mm inside sphere #0 and the tip must stay 55.0 mm from its surface (the trunk "
+        "radius at the tip, 45.0 mm, plus the margin, 10.0 mm), so every clear tip is at least 135.0 mm from the goal"
+    )
+    assert result.position_error >= ball.radius + env.margin + model.sections[-1].outer_radius - 1e-9
 
 
 def test_a_goal_reachable_only_around_an_obstacle_is_reached(reach):
@@ -254,6 +260,163 @@ def test_a_goal_reachable_only_around_an_obstacle_is_reached(reach):
         if cases == 3:
             break
     assert cases == 3
+
+
+# ---------------------------------------------------------------------------
+# goals proved out of reach without a solve
+# ---------------------------------------------------------------------------
+
+
+def _unit(rng, size=3):
+    u = rng.normal(size=size)
+    return u / np.linalg.norm(u)
+
+
+def _frame(u):
+    """A rotation (3, 3) whose first column is the unit vector ``u``."""
+    q, _ = np.linalg.qr(np.column_stack([u, np.eye(3)[np.argsort(np.abs(u))[:2]].T]))
+    q[:, 0] *= np.sign(q[:, 0] @ u)
+    return q * np.sign(np.linalg.det(q))
+
+
+def _touching(rng, tip, tangent, keep):
+    """A sphere, capsule or box whose signed distance from ``tip`` is exactly ``keep`` (m), in front of the tip."""
+    u = _unit(rng)
+    u = u if u @ tangent >= 0 else -u
+    size = rng.uniform(0.01, 0.1)
+    kind = rng.integers(3)
+    if kind == 0:
+        return Sphere(tip + u * (size + keep), size)
+    frame = _frame(u)
+    center = tip + u * (size + keep)
+    if kind == 1:  # the segment across u through the centre: its nearest point to the tip is the centre
+        w = frame[:, 1] * rng.uniform(0.01, 0.2)
+        return Capsule(center - w, center + w, size)
+    half = np.array([size, rng.uniform(0.01, 0.1), rng.uniform(0.01, 0.1)])
+    return Box(center, half, rotation=frame)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["air-octor", "tendon-3s", "octarm"])
+def test_no_goal_a_clear_shape_reaches_is_proved_unreachable(name):
+    """Random feasible shapes in scenes built around their tips -- obstacles whose keep-out (trunk radius plus
+    margin) the tip just touches, mount planes the tip just stands on, pointing into them -- and random scenes:
+    wherever the independent oracle finds the whole shape clear, no goal within the tolerance of its tip is
+    proved unreachable, in whichever direction it lies."""
+    from planner.reach import unreachable_tip
+
+    robot, model = planner.load_robot(name), planner.load_model(name)
+    rng = np.random.default_rng(SEED + 11 + len(name))
+    radius = robot.sections[-1].outer_radius
+    checked = below_radius = 0
+    for config in sample_configs(model, rng, 40):
+        tip = planner.tip_position(model, config)
+        tangent = planner.tip_transform(model, config)[:3, 2]
+        margin = float(rng.uniform(0.0, 0.02))
+        gap = float(rng.choice([0.0, 1e-7, rng.uniform(0.0, 2e-3)]))  # beyond what the tip must keep
+        obstacles = [_touching(rng, tip, tangent, radius + margin + gap) for _ in range(2)]
+        normal = -tangent  # the tip pointing straight into the plane: its end disc lies flat on it
+        scenes = [
+            Environment(obstacles, mount=None, margin=margin),
+            random_environment(rng, robot, 4),
+        ]
+        if gap - float(normal @ tip) >= 0.0:  # the base on the free side
+            scenes.append(Environment((), mount=Plane(tip - gap * normal, normal)))
+        for env in scenes:
+            if environment_clearance_oracle(model, env, config) < 0.0:
+                continue
+            checked += 1
+            if env.mount is not None and env.mount.height(tip) < radius:
+                below_radius += 1  # the trunk radius is not what the tip keeps from the mount
+            for tolerance in (1e-4, 1e-6):
+                towards = [np.asarray(o.center if o.kind != "capsule" else o.a) - tip for o in env.obstacles]
+                if env.mount is not None:
+                    towards.append(-np.asarray(env.mount.normal))
+                towards += [_unit(rng) for _ in range(2)]
+                goals = [tip] + [tip + (1 - 1e-6) * tolerance * d / np.linalg.norm(d) for d in towards]
+                for goal in goals:
+                    proof = unreachable_tip(robot, env, goal, tolerance)
+                    assert proof is None, (name, tolerance, proof and proof.message)
+    assert checked >= 40 and below_radius >= 5, (checked, below_radius)
+
+
+def test_goals_just_beyond_the_proof_threshold_are_proved():
+    from planner.reach import unreachable_tip
+
+    robot = planner.load_robot("tendon-3s")
+    radius = robot.sections[-1].outer_radius
+    rng = np.random.default_rng(SEED + 12)
+    eps = 1e-7  # above the proof's rounding slack (1 nm)
+    for tolerance in (1e-4, 1e-3, 0.0):
+        mount = Environment()
+        for height, proved in ((-(tolerance + eps), True), (-(tolerance - eps), False), (0.5 * radius, False)):
+            if tolerance == 0.0 and not proved and height < 0:
+                continue
+            proof = unreachable_tip(robot, mount, (0.1, 0.05, height), tolerance)
+            assert (proof is not None) == proved, (tolerance, height)
+        for _ in range(10):
+            u = _unit(rng)
+            margin = float(rng.uniform(0.0, 0.02))
+            keep = radius + margin
+            center = np.array([0.1, 0.0, 0.4])
+            frame = _frame(u)
+            shapes = [
+                (Sphere(center, 0.05, margin=margin), center, 0.05),
+                (Capsule(center - 0.1 * frame[:, 1], center + 0.1 * frame[:, 1], 0.03, margin=margin), center, 0.03),
+                (Box(center, (0.04, 0.1, 0.1), rotation=frame, margin=margin), center, 0.04),
+            ]
+            for obstacle, middle, surface in shapes:
+                env = Environment([obstacle], mount=None, margin=0.5)  # the obstacle's own margin counts
+                for distance, proved in ((keep - tolerance - eps, True), (keep - tolerance + eps, False)):
+                    goal = middle + u * (surface + distance)
+                    assert abs(float(obstacle.distance(goal)) - distance) < 1e-12
+                    proof = unreachable_tip(robot, env, goal, tolerance)
+                    assert (proof is not None) == proved, (obstacle.kind, tolerance, distance)
+                    if proved:
+                        assert proof.what == f"{obstacle.kind} #0" and proof.keep == pytest.approx(keep)
+                        assert proof.depth == pytest.approx(tolerance + eps, abs=1e-12)
+                assert unreachable_tip(robot, env, middle, tolerance).distance == pytest.approx(-surface)
+    message = unreachable_tip(robot, Environment(), (0.1, 0.0, -0.042), 1e-4).message
+    assert message == (
+        "proved: the goal is 42.0 mm below the mount plane and the tip cannot go below it, so no clear shape comes "
+        "within the goal's tolerance of 0.1 mm"
+    )
+
+
+@pytest.mark.parametrize("name", ["air-octor", "tendon-3s"])
+def test_goals_under_the_mount_or_inside_obstacles_are_answered_without_a_solve(reach, name):
+    robot, model, reach_ = planner.load_robot(name), planner.load_model(name), reach[name]
+    rng = np.random.default_rng(SEED + 13 + len(name))
+    env = random_environment(rng, robot, 5)
+    starts = [  # clear by the oracle and by the planner's own check (it allows for the dip between its samples)
+        c
+        for c in [robot.straight_config, *sample_configs(model, rng, 60)]
+        if environment_clearance_oracle(model, env, c) >= 0.0 and environment_clearance(robot, env, c) >= 0.0
+    ][:6]
+    assert len(starts) == 6
+    inside = [o.center if o.kind != "capsule" else 0.5 * (np.array(o.a) + np.array(o.b)) for o in env.obstacles]
+    for k, start in enumerate(starts):
+        under = (*(rng.uniform(-0.6, 0.6, 2) * robot.reach), -rng.uniform(1.001e-4, 0.2))
+        for position, what in ((under, "below the mount plane"), (inside[k % len(inside)], "inside")):
+            goal = TipGoal(position, direction=(0.0, 0.0, 1.0) if k % 2 else None)
+            result = reach_.solve(goal, start, environment=env)
+            assert result.status == ReachStatus.UNREACHABLE and result.attempts == result.iterations == 0, (
+                what,
+                result.message,
+            )
+            assert result.message.startswith("proved: the goal is") and what in result.message
+            assert result.message.endswith("the shape returned is the start") and result.solver == "start"
+            lengths = section_lengths_of(model, start)
+            np.testing.assert_allclose(result.section_lengths, lengths, atol=1e-12)
+            assert not planner.limit_violations(robot, result.cable_lengths)
+            assert feasible_mask(model, np.asarray(result.config)[None])[0]
+            assert result.clearance >= 0.0 and environment_clearance_oracle(model, env, result.config) >= 0.0
+            assert result.solve_time < 0.05  # (no solve: a fraction of a millisecond on an idle machine)
+            tracked = reach_.track(goal, result, environment=env)
+            assert tracked.status == ReachStatus.UNREACHABLE and "proved" in tracked.message
+            # (its warm solve may leave the trunk lying on the mount: the oracle's finite-difference tangents
+            # need 2000 points per section to agree within a micrometre there)
+            assert environment_clearance_oracle(model, env, tracked.config, 2000) >= -1e-6
 
 
 # ---------------------------------------------------------------------------

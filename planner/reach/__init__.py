@@ -37,6 +37,13 @@ Solvers, in order
     feasible answer is kept, ``"unreachable"`` when some solve converged. The
     fast path starts from a start already near the goal (scaled error below
     1e-2) with a tiny barrier parameter, so its answer stays near the start.
+Goals proved out of reach
+    A goal under the mount plane, or inside an obstacle grown by the trunk
+    radius at the tip and the obstacle's margin, by more than its position
+    tolerance, is answered ``"unreachable"`` without a solve
+    (:func:`unreachable_tip`, :mod:`planner.reach._proof`); a goal the
+    reachability map proves beyond the reach gets one solve, for its closest
+    shape.
 Deadlines
     ``deadline=`` (an instant on ``time.monotonic()``) stops IPOPT between two
     iterations and the seed loops between solves; the answer is then
@@ -55,6 +62,7 @@ Polishing
 
 from planner.reach._planner import ReachPlanner, check_environment, default_environment, plan_reach
 from planner.reach._problem import fast_parameters, reach_least_squares
+from planner.reach._proof import TipExclusion, unreachable_tip
 from planner.reach._types import FARTHEST_GOAL, ReachOptions, ReachResult, ReachStatus, TipGoal, check_goal_range
 from planner.reach._verify import Candidate
 
@@ -65,6 +73,7 @@ __all__ = [
     "ReachPlanner",
     "ReachResult",
     "ReachStatus",
+    "TipExclusion",
     "TipGoal",
     "check_environment",
     "check_goal_range",
@@ -72,4 +81,5 @@ __all__ = [
     "fast_parameters",
     "plan_reach",
     "reach_least_squares",
+    "unreachable_tip",
 ]

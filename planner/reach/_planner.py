@@ -32,6 +32,7 @@ from planner.nlp import (
     ipopt_options,
 )
 from planner.reach._problem import fast_parameters, reach_least_squares, reach_parameters, reach_problem
+from planner.reach._proof import TipExclusion, unreachable_tip
 from planner.reach._seeds import Seeds, SeedTable
 from planner.reach._types import ReachOptions, ReachResult, ReachStatus, TipGoal, check_goal_range
 from planner.reach._verify import Candidate, lengths_and_cables
@@ -134,6 +135,7 @@ class ReachPlanner:
         straight_T = tip_transform(robot, robot.straight_config)
         self._straight_tip = (straight_T[:3, 3], straight_T[:3, 2])
         self._last: ReachResult | None = None  # the answer returned last (track() takes its checked data)
+        self._clearance_cache = None  # ((environment, start z), clearance) of the last start checked
         self._reach_map = ReachabilityMap.build(robot) if self.options.reachability else None
         if self._fast is not None:
             self._fast.wait()
@@ -188,8 +190,14 @@ class ReachPlanner:
             Whatever the status, its configuration keeps every limit; unless the
             status is ``"failed"`` it keeps clear of the environment (checked with
             numpy every 2 mm along the trunk), and a goal that cannot be reached
-            clear of it is ``"unreachable"`` with the closest clear shape.
-            ``"timeout"``: the deadline passed first.
+            clear of it is ``"unreachable"`` with the closest clear shape. A goal
+            proved out of reach without a solve -- under the mount plane, or
+            inside an obstacle grown by the trunk radius and its margin, by more
+            than the goal's tolerance (:func:`planner.reach.unreachable_tip`) --
+            is ``"unreachable"`` at once with the start (``attempts == 0``; the
+            message states the proof), unless the start itself collides (then
+            the search for a clear shape runs as for any goal). ``"timeout"``:
+            the deadline passed first.
 
         Raises
         ------
@@ -204,6 +212,9 @@ class ReachPlanner:
             return self._verdict(call, call.start, t_begin)
         if call.expired():
             return self._verdict(call, call.start, t_begin)
+        proof = unreachable_tip(self.robot, call.environment, call.goal.position, call.goal.position_tolerance)
+        if proof is not None and call.start.clear:  # (a start that collides: the search for a clear shape)
+            return self._proved(call, proof, t_begin)
         from_start = True
         beyond = math.hypot(*call.goal.position) > self.robot.reach + call.goal.position_tolerance
         if self._fast is not None and not beyond:  # most goals: one fast solve, no more
@@ -244,7 +255,9 @@ class ReachPlanner:
             As :meth:`solve`. One fast solve from ``previous`` with a barrier parameter scaled to how far
             the previous tip is from the goal (a few iterations, tens of microseconds); when it does not
             reach the goal, the tick falls back to the whole of :meth:`solve` from ``previous`` (with the
-            same deadline).
+            same deadline). A goal proved out of reach without a solve (see :meth:`solve`) gets the one
+            warm solve and no more: ``"unreachable"`` with its answer when that is clear and closer than
+            ``previous`` (a tip driven into the mount slides along it), else ``previous`` when that is clear.
 
         Raises
         ------
@@ -267,7 +280,12 @@ class ReachPlanner:
             return self._verdict(call, call.start, t_begin)
         if call.expired():
             return self._verdict(call, call.start, t_begin)
+        proof = unreachable_tip(self.robot, call.environment, call.goal.position, call.goal.position_tolerance)
         best = self._attempt(call, None, call.start_z, fast=True, mu=call.start_mu)
+        if proof is not None and best.clear and best.better_than(call.start):
+            return self._proved(call, proof, t_begin, best)
+        if proof is not None and call.start.clear:
+            return self._proved(call, proof, t_begin)
         if best.done:
             return self._verdict(call, best, t_begin)
         return self.solve(goal, previous, environment=environment, deadline=call.deadline)
@@ -401,6 +419,15 @@ class ReachPlanner:
         if call.abandoned:
             proof += " (the deadline cut the search for the closest shape short)"
         return dataclasses.replace(result, message=result.message + proof)
+
+    def _proved(self, call: _Call, proof: TipExclusion, t_begin: float, best: Candidate | None = None) -> ReachResult:
+        """A goal proved out of reach without a solve (:func:`unreachable_tip`): ``"unreachable"`` with ``best``
+        (the one warm solve's answer of :meth:`track`), else the start."""
+        best = call.start if best is None else best
+        elapsed = time.perf_counter() - t_begin
+        result = self._result(best, ReachStatus.UNREACHABLE, elapsed, call.iterations, call.attempts, call.environment)
+        shape = "the start" if best.solver == "start" else "the closest clear shape one warm solve found"
+        return dataclasses.replace(result, message=f"{proof.message}; the shape returned is {shape}")
 
     def _check_start(self, start, start_lengths) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Validated start configuration (n, 3), its section lengths and its cable lengths (n, N)."""
@@ -543,9 +570,17 @@ class _Call:
 
     @property
     def start(self) -> Candidate:
-        """The start as a candidate, with its clearance."""
+        """The start as a candidate, with its clearance (the planner keeps the last one computed: a robot at
+        rest asks for goals from the same start, and a goal answered without a solve needs no other check)."""
         if self._start_pending:
-            self._start, self._start_pending = self.with_clearance(self._start), False
+            key = (self.environment, self.start_z.tobytes())
+            cached = self.planner._clearance_cache
+            if cached is not None and cached[0] == key:
+                self._start = dataclasses.replace(self._start, clearance=cached[1])
+            else:
+                self._start = self.with_clearance(self._start)
+                self.planner._clearance_cache = (key, self._start.clearance)
+            self._start_pending = False
         return self._start
 
     @property

@@ -227,7 +227,9 @@ class ReachResult:
         Solver iterations (fast path and IPOPT) summed over all seeds.
     attempts : int
         Solves run (fast path, IPOPT, polishing); 0 when the start already
-        reaches the goal and when the deadline had passed at the call.
+        reaches the goal, when the goal is proved out of reach without a solve
+        (under the mount plane, inside an obstacle) and when the deadline had
+        passed at the call.
     message : str
         Human-readable summary.
     clearance : float
