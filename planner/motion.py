@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.deadlines import check_deadline, passed
 from planner.environment import Environment, clearances, least_clearances, near_environment
 from planner.errors import InvalidInputError, check_array, check_bool, check_number
 from planner.feasibility import limit_report
@@ -56,7 +57,9 @@ class MotionPlan:
     status : ReachStatus
         ``"solved"``: every goal reached and the trajectory planned; otherwise the
         reach status of the first goal that was not solved (``"unreachable"`` or
-        ``"failed"``), or ``"failed"`` when the trajectory could not be generated.
+        ``"failed"``), ``"failed"`` when the trajectory could not be generated, or
+        ``"timeout"``: abandoned, the deadline passed before the plan was done
+        (no trajectory, whatever ``allow_partial`` says).
     trajectory : Trajectory or None
         From the start through every solved goal (see the module docstring).
     reaches : tuple of ReachResult
@@ -133,6 +136,7 @@ class MotionPlanner:
         reach_only: bool = False,
         on_goal: Callable[[int, ReachResult], None] | None = None,
         environment: Environment | None = None,
+        deadline: float | None = None,
     ) -> MotionPlan:
         """Reach-plan every goal in turn, then one trajectory from ``start`` through all of them.
 
@@ -157,6 +161,10 @@ class MotionPlanner:
             trajectory sample are checked; a leg that would pass through an obstacle goes around it
             through collision-free shapes of a roadmap (:func:`planner.roadmap.clear_route`; rest to rest),
             or there is no trajectory.
+        deadline : float, optional
+            An instant on :func:`time.monotonic` (s) at which planning is abandoned (``"timeout"``, no
+            trajectory): every reach solve and route search is given it, and no trajectory is planned
+            after it. A plan-only request (``reach_only``) whose goals were all reached is solved.
 
         Returns
         -------
@@ -177,13 +185,14 @@ class MotionPlanner:
         pass_through = check_bool(pass_through, "pass_through")
         allow_partial = check_bool(allow_partial, "allow_partial")
         reach_only = check_bool(reach_only, "reach_only")
+        deadline = check_deadline(deadline)
         env = self.reach.environment if environment is None else check_environment(environment)
         reaches: list[ReachResult] = []
         solved_lengths = []
         failure = None
         previous = {"start_lengths": np.array(start.section_lengths)}
         for i, goal in enumerate(goals):
-            result = self.reach.solve(goal.target, **previous, environment=env)
+            result = self.reach.solve(goal.target, **previous, environment=env, deadline=deadline)
             reaches.append(result)
             if on_goal is not None:
                 on_goal(i, result)
@@ -194,6 +203,13 @@ class MotionPlanner:
             solved_lengths.append(np.asarray(result.section_lengths))
             previous = {"start": np.asarray(result.config)}
         reached = len(solved_lengths)
+        if failure is not None and failure[2].status == ReachStatus.TIMEOUT:
+            i, goal, _ = failure
+            message = (
+                f"abandoned: the deadline passed while planning {goal.label(i)} (goals[{i}]); {reached} of "
+                f"{len(goals)} goals reached"
+            )
+            return MotionPlan(ReachStatus.TIMEOUT, None, tuple(reaches), 0, message, start)
         if failure is not None:
             i, goal, result = failure
             status = result.status
@@ -213,6 +229,8 @@ class MotionPlanner:
         env = near_environment(robot, env)
         via = rounds = 0
         while True:
+            if passed(deadline):
+                return _abandoned(reaches, len(goals), start, via, "planning the trajectory")
             try:
                 traj = plan_trajectory(
                     robot,
@@ -257,11 +275,13 @@ class MotionPlanner:
                     via=via,
                 )
             before = np.asarray(start.section_lengths) if leg == 0 else shapes[leg - 1]
-            route = clear_route(robot, env, before, shapes[leg])
-            if not route:
+            route = clear_route(robot, env, before, shapes[leg], deadline=deadline)
+            if route.status == ReachStatus.TIMEOUT:
+                return _abandoned(reaches, len(goals), start, via, f"searching for a route ({where})")
+            if route.status != ReachStatus.SOLVED or not route.shapes:
                 why = (
                     "no collision-free route found between the leg's ends"
-                    if route is None
+                    if route.status != ReachStatus.SOLVED
                     else ("the leg's straight segment checks clear but its samples do not")
                 )
                 return MotionPlan(
@@ -274,11 +294,18 @@ class MotionPlanner:
                     TrajectoryStatus.COLLISION,
                     via=via,
                 )
-            log.info("%s; going around through %d collision-free shapes", where, len(route))
-            shapes[leg:leg] = route
-            dwell[leg:leg] = [0.0] * len(route)
-            via += len(route)
+            log.info("%s; going around through %d collision-free shapes", where, len(route.shapes))
+            shapes[leg:leg] = route.shapes
+            dwell[leg:leg] = [0.0] * len(route.shapes)
+            via += len(route.shapes)
             pass_through = False  # a route's legs are straight in length space only from rest to rest
+
+
+def _abandoned(reaches, goals: int, start: MotionState, via: int, doing: str) -> MotionPlan:
+    """The plan abandoned at its deadline while ``doing`` something after its goals were reach-planned."""
+    solved = sum(r.status == ReachStatus.SOLVED for r in reaches)
+    message = f"abandoned: the deadline passed {doing}; {solved} of {goals} goals reached, no trajectory"
+    return MotionPlan(ReachStatus.TIMEOUT, None, tuple(reaches), 0, message, start, via=via)
 
 
 def _first_collision(robot, environment: Environment, traj: Trajectory):
@@ -305,10 +332,10 @@ def plan_motion(robot, start: MotionState | None, goals: Sequence[Goal | TipGoal
 
     ``options`` are split between the planner (``rate_hz``, ``limits``, reach
     options) and :meth:`MotionPlanner.plan` (``pass_through``, ``allow_partial``,
-    ``on_goal``). The reach NLP is not compiled to C unless ``jit=True`` is given
+    ``reach_only``, ``on_goal``, ``deadline``). The reach NLP is not compiled to C unless ``jit=True`` is given
     (compilation pays off only over many solves).
     """
-    plan_keys = ("pass_through", "allow_partial", "reach_only", "on_goal")
+    plan_keys = ("pass_through", "allow_partial", "reach_only", "on_goal", "deadline")
     plan_options = {k: options.pop(k) for k in plan_keys if k in options}
     options.setdefault("jit", False)
     return MotionPlanner(robot, **options).plan(start, goals, **plan_options)

@@ -7,7 +7,8 @@ shapes uniformly (:func:`planner.workspace.sample_workspace`, :func:`planner.env
 links each to its nearest neighbours in length space (lengths scaled by their ranges) and searches the
 graph shortest first, checking a segment only when the search would use it (lazy PRM): shapes along it
 every :data:`STEP` of the largest length change. The route is then planned as a trajectory by the caller
-and checked again at every sample, which is the proof.
+and checked again at every sample, which is the proof. With a deadline the search is abandoned between its
+steps (blocks of :data:`CHUNK` roadmap shapes checked, segment checks, graph searches).
 """
 
 from __future__ import annotations
@@ -15,11 +16,14 @@ from __future__ import annotations
 import heapq
 import itertools
 import logging
+from dataclasses import dataclass
 
 import numpy as np
 
+from planner.deadlines import check_deadline, passed
 from planner.environment import Environment, least_clearances
 from planner.kinematics import configs_from_section_lengths, section_lengths_from_configs
+from planner.reach import ReachStatus
 from planner.robot import Robot, as_robot
 from planner.workspace import sample_workspace
 
@@ -32,6 +36,26 @@ NEIGHBOURS = 10
 STEP = 0.002
 #: Seed of the roadmap's sample (reproducible routes).
 SEED = 20061212
+#: Roadmap shapes checked against the environment between two looks at the deadline.
+CHUNK = 64
+
+
+@dataclass(frozen=True, eq=False)
+class Route:
+    """Outcome of :func:`clear_route`.
+
+    Attributes
+    ----------
+    status : ReachStatus
+        ``"solved"``: ``shapes`` is a route; ``"failed"``: the roadmap has none; ``"timeout"``: abandoned,
+        the deadline passed before the search ended.
+    shapes : tuple of ndarray, each shape (n_sections, N)
+        Section lengths (m) of the route's interior shapes, in order; empty when the direct segment is
+        clear (and unless solved).
+    """
+
+    status: ReachStatus
+    shapes: tuple = ()
 
 
 def _scaled(robot: Robot, lengths: np.ndarray) -> np.ndarray:
@@ -48,21 +72,37 @@ def segment_clear(robot: Robot, environment: Environment, a: np.ndarray, b: np.n
     return bool(np.all(least_clearances(robot, environment, configs) >= 0.0))
 
 
-def clear_route(robot, environment: Environment, start: np.ndarray, goal: np.ndarray) -> list[np.ndarray] | None:
-    """Interior shapes (section lengths, each (n_sections, N), m) of a collision-free chain of straight
-    length-space segments from ``start`` to ``goal`` (an empty list: the direct segment is clear), or
-    ``None`` when the roadmap finds none.
+def clear_route(
+    robot, environment: Environment, start: np.ndarray, goal: np.ndarray, *, deadline: float | None = None
+) -> Route:
+    """A collision-free chain of straight length-space segments from ``start`` to ``goal``.
 
     Parameters
     ----------
     robot : Robot or RobotModel
     environment : Environment
     start, goal : ndarray, shape (n_sections, N)
-        Section lengths of two collision-free shapes.
+        Section lengths (m) of two collision-free shapes.
+    deadline : float, optional
+        An instant on :func:`time.monotonic` (s) at which the search is abandoned (``"timeout"``).
+
+    Returns
+    -------
+    Route
+        ``"solved"`` with the route's interior shapes (none: the direct segment is clear), ``"failed"`` when
+        the roadmap finds none, ``"timeout"``.
     """
     robot = as_robot(robot)
+    deadline = check_deadline(deadline)
+    abandoned = Route(ReachStatus.TIMEOUT)
+    if passed(deadline):
+        return abandoned
     sample = sample_workspace(robot, NODES, np.random.default_rng(SEED), progress=False)
-    clear = least_clearances(robot, environment, sample.configs) >= 0.0
+    clear = np.zeros(len(sample.configs), dtype=bool)
+    for first in range(0, len(clear), CHUNK):
+        if passed(deadline):
+            return abandoned
+        clear[first : first + CHUNK] = least_clearances(robot, environment, sample.configs[first : first + CHUNK]) >= 0
     nodes = [np.asarray(start, dtype=float), np.asarray(goal, dtype=float)]
     nodes += list(section_lengths_from_configs(robot, sample.configs[clear]))
     scaled = _scaled(robot, np.stack(nodes))
@@ -78,19 +118,23 @@ def clear_route(robot, environment: Environment, start: np.ndarray, goal: np.nda
     adjacency[1].add(0)
     known: dict[tuple[int, int], bool] = {}
     while True:
+        if passed(deadline):
+            return abandoned
         path = _shortest(adjacency, distance, known, count)
         if path is None:
             log.info("roadmap of %d clear shapes: no route", count - 2)
-            return None
+            return Route(ReachStatus.FAILED)
         for a, b in itertools.pairwise(path):
             key = (min(a, b), max(a, b))
             if key not in known:
+                if passed(deadline):
+                    return abandoned
                 known[key] = segment_clear(robot, environment, nodes[a], nodes[b])
             if not known[key]:
                 break
         else:
             log.info("roadmap of %d clear shapes: a route through %d of them", count - 2, len(path) - 2)
-            return [nodes[k] for k in path[1:-1]]
+            return Route(ReachStatus.SOLVED, tuple(nodes[k] for k in path[1:-1]))
 
 
 def _shortest(adjacency, distance, known, count):

@@ -17,6 +17,7 @@ import planner
 from oracles import environment_clearance_oracle, feasible_mask, random_environment, sample_configs
 from planner import ReachStatus, TipGoal, nlp
 from planner.errors import InvalidInputError
+from planner.roadmap import clear_route
 
 #: How late (s) an abandoned call may return after its deadline.
 SLACK = 0.1
@@ -26,6 +27,8 @@ GENEROUS = 120.0
 #: the tip of the 7th seeded random feasible shape as goal; without a deadline it takes over a second (the
 #: uncompiled environment NLP, about 20 ms per IPOPT iteration, from several seeds).
 HARD_SEED, HARD_GOAL = 0, 6
+#: The route case: a seeded random environment of 20 obstacles and two shapes clear of it.
+SEED_ROUTE = 20061215
 
 
 @pytest.fixture(scope="module")
@@ -165,3 +168,50 @@ def test_the_time_budget_is_the_deadline_of_a_call_given_none():
     _assert_inside_limits(robot, model, result)
     given = reach.solve(goal, deadline=time.monotonic() + GENEROUS)  # a deadline given overrides the budget
     assert given.status == ReachStatus.SOLVED
+
+
+# ---------------------------------------------------------------------------
+# motions and routes
+# ---------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_motion_plans_pass_the_deadline_to_every_solve(air_octor, hard):
+    robot, model, reach = air_octor
+    env, goal = hard
+    motion = planner.MotionPlanner(robot, rate_hz=100.0, reach=reach)
+    easy = TipGoal((0.3, 0.1, 0.8))
+    deadline = time.monotonic() + 0.05
+    plan = motion.plan(None, [easy, goal], environment=env, deadline=deadline, allow_partial=True)
+    assert _late(deadline) < SLACK
+    assert plan.status == ReachStatus.TIMEOUT and plan.trajectory is None and plan.reached == 0
+    assert [r.status for r in plan.reaches] == [ReachStatus.SOLVED, ReachStatus.TIMEOUT]
+    assert "abandoned" in plan.message and "goals[1]" in plan.message
+    for result in plan.reaches:
+        _assert_inside_limits(robot, model, result)
+    past = motion.plan(None, [easy], deadline=time.monotonic() - 1.0)
+    assert past.status == ReachStatus.TIMEOUT and past.trajectory is None and past.reaches[0].attempts == 0
+    free = motion.plan(None, [easy])
+    timed = motion.plan(None, [easy], deadline=time.monotonic() + GENEROUS)
+    assert timed.status == free.status == ReachStatus.SOLVED
+    np.testing.assert_array_equal(timed.trajectory.cable_lengths, free.trajectory.cable_lengths)
+    with pytest.raises(InvalidInputError, match="deadline"):
+        motion.plan(None, [easy], deadline="tomorrow")
+
+
+@pytest.mark.slow
+def test_a_route_search_is_abandoned_at_its_deadline():
+    robot = planner.load_robot("air-octor")
+    rng = np.random.default_rng(SEED_ROUTE)
+    env = random_environment(rng, robot, 20)
+    configs = sample_configs(planner.load_model("air-octor"), rng, 400)
+    clear = configs[planner.environment.least_clearances(robot, env, configs) >= 0.0]
+    a, b = planner.section_lengths_from_configs(robot, clear[:2])
+    assert clear_route(robot, env, a, b, deadline=time.monotonic() - 1.0).status == ReachStatus.TIMEOUT
+    deadline = time.monotonic() + 0.02  # checking the roadmap's 600 shapes against 20 obstacles takes longer
+    route = clear_route(robot, env, a, b, deadline=deadline)
+    assert _late(deadline) < SLACK and route.status == ReachStatus.TIMEOUT and route.shapes == ()
+    free = clear_route(robot, env, a, b)
+    timed = clear_route(robot, env, a, b, deadline=time.monotonic() + GENEROUS)
+    assert timed.status == free.status and len(timed.shapes) == len(free.shapes)
+    assert all(np.array_equal(x, y) for x, y in zip(timed.shapes, free.shapes))
