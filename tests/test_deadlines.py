@@ -15,7 +15,7 @@ import pytest
 
 import planner
 from oracles import environment_clearance_oracle, feasible_mask, random_environment, sample_configs
-from planner import ReachStatus, TipGoal, nlp
+from planner import GraspStatus, ReachStatus, TipGoal, nlp
 from planner.errors import InvalidInputError
 from planner.roadmap import clear_route
 
@@ -215,3 +215,43 @@ def test_a_route_search_is_abandoned_at_its_deadline():
     timed = clear_route(robot, env, a, b, deadline=time.monotonic() + GENEROUS)
     assert timed.status == free.status and len(timed.shapes) == len(free.shapes)
     assert all(np.array_equal(x, y) for x, y in zip(timed.shapes, free.shapes))
+
+
+# ---------------------------------------------------------------------------
+# grasp
+# ---------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def grasp():
+    """The README's tendon-3s grasp (one IPOPT run of its NLP takes about 0.3 s); its NLP is built here."""
+    robot = planner.load_robot("tendon-3s")
+    planner_ = planner.GraspPlanner(robot)
+    goal = planner.GraspGoal(center=[0.035, 0.045, 0.21], axis=[-0.766, 0.643, 0.0], radius=0.034)
+    free = planner_.solve(goal)
+    assert free.status == GraspStatus.GRASPED
+    return robot, planner_, goal, free
+
+
+@pytest.mark.slow
+def test_a_grasp_is_abandoned_at_its_deadline(grasp):
+    robot, planner_, goal, free = grasp
+    model = planner.load_model("tendon-3s")
+    deadline = time.monotonic() + 0.03
+    result = planner_.solve(goal, deadline=deadline)
+    assert _late(deadline) < SLACK
+    assert result.status == GraspStatus.TIMEOUT and result.approach is None, result.reason
+    assert result.reason.startswith("abandoned")
+    for array in (result.config, result.section_lengths, result.cable_lengths):
+        assert np.all(np.isfinite(array))
+    assert planner.limit_violations(robot, result.cable_lengths) == []
+    assert feasible_mask(model, np.asarray(result.config)[None])[0]
+    assert result.clearance >= -1e-6  # the best wrap seen, or the start: never into the object
+    past = planner_.solve(goal, deadline=time.monotonic() - 1.0)
+    assert past.status == GraspStatus.TIMEOUT and past.wrap_angle == 0.0
+    np.testing.assert_allclose(past.config, robot.straight_config, atol=1e-12)
+    timed = planner_.solve(goal, deadline=time.monotonic() + GENEROUS)
+    assert timed.status == free.status and timed.wrap_angle == free.wrap_angle
+    assert np.array_equal(timed.config, free.config)
+    with pytest.raises(InvalidInputError, match="deadline"):
+        planner_.solve(goal, deadline=float("inf"))

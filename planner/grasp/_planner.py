@@ -8,6 +8,7 @@ import time
 
 import numpy as np
 
+from planner.deadlines import Deadline, check_deadline
 from planner.environment import (
     Environment,
     check_base_clear,
@@ -64,7 +65,7 @@ class GraspPlanner:
     Notes
     -----
     One NLP is built per set of wrapping sections (and per one-turn or helical wrap) the first time a goal
-    asks for it, and kept.
+    asks for it, and kept (about 0.5 s each; a build that has begun is not interrupted by a deadline).
     """
 
     def __init__(
@@ -100,7 +101,12 @@ class GraspPlanner:
         return self._solvers[key]
 
     def solve(
-        self, goal: GraspGoal, start: MotionState | None = None, *, environment: Environment | None = None
+        self,
+        goal: GraspGoal,
+        start: MotionState | None = None,
+        *,
+        environment: Environment | None = None,
+        deadline: float | None = None,
     ) -> GraspResult:
         """Wrap the robot around ``goal``'s cylinder, and plan the approach from ``start``.
 
@@ -111,10 +117,20 @@ class GraspPlanner:
             Where the approach starts; default at rest in the straight mid-length pose.
         environment : Environment, optional
             Keep the wrap and its approach clear of this instead of the planner's environment (this call only).
+        deadline : float, optional
+            An instant on :func:`time.monotonic` (s) at which the plan is abandoned: an IPOPT run is stopped
+            between two iterations and no further seed is tried. A wrap of ``min_wrap`` found by then is
+            grasped (and its approach planned); otherwise the status is ``"timeout"`` with the best feasible
+            wrap seen, at worst the start, and no approach. A deadline already past is answered at once.
 
         Returns
         -------
         GraspResult
+
+        Raises
+        ------
+        InvalidInputError
+            On a goal, start, environment or deadline of the wrong type or value.
         """
         t0 = time.perf_counter()
         robot = self.robot
@@ -127,8 +143,12 @@ class GraspPlanner:
         env = near_environment(robot, env)
         check_base_clear(robot, env)
         env = (env, environment_slots(env))  # (the environment, its NLP slots) for this call
+        budget = Deadline(check_deadline(deadline))
         candidates = goal.wrapping_candidates(robot.n_sections)
         start_config = configs_from_section_lengths(robot, start.section_lengths)
+        if budget.expired():
+            reason = "abandoned: the deadline had passed at the call; the shape is the start"
+            return self._result(GraspStatus.TIMEOUT, start_config, 0.0, goal, None, t0, reason, (), env)
         reason = self._impossible(goal, candidates[0])
         if reason:
             return self._result(GraspStatus.INFEASIBLE, start_config, 0.0, goal, None, t0, reason, (), env)
@@ -136,11 +156,16 @@ class GraspPlanner:
         for wrapping in candidates:
             if self._too_tight(goal, wrapping):
                 continue
-            found = self._best_wrap(goal, wrapping, start, start_config, env)
+            if budget.expired():
+                break
+            found = self._best_wrap(goal, wrapping, start, start_config, env, budget)
             if found is not None and (best is None or found[0] > best[0] + AGREE):
                 best = (*found, wrapping)
             if best is not None and best[0] >= min(goal.max_wrap, goal.min_wrap + math.radians(5)):
                 break
+        grasped = best is not None and best[0] >= min(goal.min_wrap, goal.max_wrap - 1e-9)
+        if budget.abandoned and not grasped:
+            return self._abandoned(best, start_config, goal, t0, env)
         if best is None or best[0] < NO_WRAP_ANGLE:
             reason = (
                 f"no wrap found: none of the seeds ended in a wrap of {math.degrees(NO_WRAP_ANGLE):.0f} deg or more "
@@ -148,7 +173,7 @@ class GraspPlanner:
             )
             return self._result(GraspStatus.FAILED, start_config, 0.0, goal, None, t0, reason, (), env)
         wrap, _, config, wrapping = best
-        status = GraspStatus.GRASPED if wrap >= min(goal.min_wrap, goal.max_wrap - 1e-9) else GraspStatus.PARTIAL
+        status = GraspStatus.GRASPED if grasped else GraspStatus.PARTIAL
         if status == GraspStatus.GRASPED:
             reason = f"wraps {math.degrees(wrap):.1f} deg"
         else:
@@ -161,11 +186,12 @@ class GraspPlanner:
             reason += f"; no approach: {why}"
         return self._result(status, config, wrap, goal, approach, t0, reason, wrapping, env)
 
-    def _best_wrap(self, goal: GraspGoal, wrapping, start: MotionState, start_config, env):
+    def _best_wrap(self, goal: GraspGoal, wrapping, start: MotionState, start_config, env, budget: Deadline):
         """(wrap, clearance, config) of the best of the seeds with these wrapping sections, or None.
 
         Every seed is tried (seeds that end in the same wrap are common, and a better one often follows),
-        unless one already wraps ``min_wrap`` + 5 deg; when none wraps at all, as many again are tried.
+        unless one already wraps ``min_wrap`` + 5 deg or the deadline passes; when none wraps at all, as many
+        again are tried.
         """
         straight = np.array(self.robot.straight_config)
         first = [straight] if np.allclose(start_config, straight, atol=1e-6) else [straight, start_config]
@@ -173,9 +199,9 @@ class GraspPlanner:
         enough = min(goal.max_wrap, goal.min_wrap + math.radians(5))
         best = None
         for index, seed in enumerate([*first, *table]):
-            if index == self.max_seeds and best is not None:
+            if (index == self.max_seeds and best is not None) or budget.expired():
                 break
-            checked = self._solve_from(wrapping, seed, goal, start, env)
+            checked = self._solve_from(wrapping, seed, goal, start, env, budget)
             if checked is not None and (best is None or checked[0] > best[0] + AGREE):
                 best = checked
             if best is not None and best[0] >= enough:
@@ -216,10 +242,11 @@ class GraspPlanner:
             f"on it; the tightest any wrapping section bends is {1 / tightest:.4g} m (kappa_max {tightest:.4g} 1/m)"
         )
 
-    def _solve_from(self, wrapping, seed, goal: GraspGoal, start: MotionState, env):
+    def _solve_from(self, wrapping, seed, goal: GraspGoal, start: MotionState, env, budget: Deadline):
         """Solve from ``seed``; while the answer dips into the object between the NLP's sample points, raise
         the pad by the depth and solve again from it; if it passes through itself, solve again from it with the
-        self-clearance rows. (wrap angle, clearance, config) or None."""
+        self-clearance rows. (wrap angle, clearance, config) or None (also once the deadline has passed: a
+        solve it stopped counts only if its point is a checked wrap)."""
         env, slots = env
         solver = self._solver(wrapping, goal.max_wrap, False, None)
         z = solver.problem.variables.to_z(seed)
@@ -227,10 +254,13 @@ class GraspPlanner:
         # found without them keep clear anyway
         pad, env_pad, self_clear, with_env = 0.0, 0.0, False, False
         for _ in range(PAD_ROUNDS + 2):
+            if budget.expired():
+                return None
             solver = self._solver(wrapping, goal.max_wrap, self_clear, slots if with_env else None)
             environment = (env, slots) if with_env else None
             params = grasp_parameters(goal, start.section_lengths, pad, environment, env_pad)
-            outcome = solver.solve(z, params)
+            outcome = solver.solve(z, params, deadline=budget.at)
+            budget.note(outcome)
             config = solver.problem.variables.to_config(outcome.z)
             if not self._inside_limits(config):
                 log.debug("grasp seed: %s after %d iterations, outside the limits", outcome.status, outcome.iterations)
@@ -263,6 +293,20 @@ class GraspPlanner:
                 log.debug("grasp seed: wraps %.1f deg", math.degrees(wrap))
                 return wrap, clearance, config
         return None
+
+    def _abandoned(self, best, start_config, goal: GraspGoal, t0: float, env) -> GraspResult:
+        """The plan abandoned at its deadline: the best feasible wrap seen (``best``: (wrap, clearance, config,
+        wrapping) or None), else the start; no approach."""
+        elapsed = f"{(time.perf_counter() - t0) * 1e3:.0f} ms"
+        if best is None:
+            reason = f"abandoned: the deadline passed after {elapsed} before any wrap was found; the shape is the start"
+            return self._result(GraspStatus.TIMEOUT, start_config, 0.0, goal, None, t0, reason, (), env)
+        wrap, _, config, wrapping = best
+        reason = (
+            f"abandoned: the deadline passed after {elapsed}; the best wrap found by then, {math.degrees(wrap):.1f} "
+            f"deg (min_wrap {math.degrees(goal.min_wrap):.1f} deg), no approach"
+        )
+        return self._result(GraspStatus.TIMEOUT, config, wrap, goal, None, t0, reason, wrapping, env)
 
     def _inside_limits(self, config) -> bool:
         robot = self.robot

@@ -37,12 +37,17 @@ class GraspStatus(enum.StrEnum):
     FAILED : "failed"
         None was found: no seed ended in a wrap of 10 deg or more inside every limit, although the
         checks above do not rule one out; the configuration is the start.
+    TIMEOUT : "timeout"
+        Abandoned: the deadline passed before a wrap of ``min_wrap`` was found or every seed was tried;
+        the configuration is the best feasible wrap seen (``wrap_angle`` says how much), at worst the
+        start; no approach.
     """
 
     GRASPED = "grasped"
     PARTIAL = "partial"
     INFEASIBLE = "infeasible"
     FAILED = "failed"
+    TIMEOUT = "timeout"
 
 
 @dataclass(frozen=True)
