@@ -12,7 +12,7 @@ import pytest
 
 import planner
 from oracles import backbone_oracle, feasible_mask, sample_configs
-from planner.grasp import CONTACT_BAND, GraspGoal, GraspPlanner, GraspStatus, grasp_mode
+from planner.grasp import CONTACT_BAND, GRASPED_ANGLE, GraspGoal, GraspPlanner, GraspStatus, grasp_mode
 
 TENDON = ["air-octor", "tendon-3s", "tendon-4c"]
 
@@ -205,6 +205,27 @@ def test_bad_goals_are_refused():
     goal = GraspGoal([0.1, 0, 0.5], [0, 1, 0], 0.02, sections=[0])
     with pytest.raises(planner.InvalidInputError, match="last one"):
         GraspPlanner(planner.load_robot("air-octor"), jit=False).solve(goal)
+
+
+def test_a_smallest_wrap_beyond_the_largest_is_refused_with_both_values():
+    cylinder = {"center": [0.1, 0.0, 0.4], "axis": [0, 1, 0], "radius": 0.03}
+    with pytest.raises(planner.InvalidInputError) as info:
+        GraspGoal(**cylinder, min_wrap=4.0, max_wrap=3.0)
+    message = str(info.value)
+    assert message.startswith("min_wrap: must be at most max_wrap")
+    assert "min_wrap = 4.0 rad (229.183 deg)" in message and "max_wrap = 3.0 rad (171.887 deg)" in message
+    # (one below the other by a hair is refused too: nothing is rounded away)
+    with pytest.raises(planner.InvalidInputError, match=r"min_wrap = 3\.0000001 rad"):
+        GraspGoal(**cylinder, min_wrap=3.0000001, max_wrap=3.0)
+    assert GraspGoal(**cylinder, min_wrap=3.0, max_wrap=3.0).min_wrap == 3.0
+    # without min_wrap, a largest wrap under the default smallest one is what counts as grasped
+    assert GraspGoal(**cylinder, max_wrap=3.0).min_wrap == 3.0
+    assert GraspGoal(**cylinder).min_wrap == GRASPED_ANGLE
+    from service import messages
+
+    request = {"id": "w", "kind": "grasp", "object": {**cylinder, "min_wrap": 6.0, "max_wrap": 3.0}}
+    with pytest.raises(planner.InvalidInputError, match=r"object\.min_wrap: must be at most max_wrap"):
+        messages.parse_plan_request(json.dumps(request).encode())
 
 
 def test_cli_grasp_writes_a_plot_and_json(tmp_path, capsys):

@@ -75,8 +75,15 @@ class GraspGoal:
     max_wrap : float
         Largest bend of the wrapping sections (rad), > 0, at most four turns. Default one turn. The trunk is
         always kept clear of itself, so a wrap that closes (or goes round more than once) climbs the axis.
-    min_wrap : float
-        Smallest wrap (rad) that counts as grasped, > 0. Default :data:`GRASPED_ANGLE` (350 deg).
+    min_wrap : float or None
+        Smallest wrap (rad) that counts as grasped, > 0 and at most ``max_wrap``. Default (``None``):
+        :data:`GRASPED_ANGLE` (350 deg), or ``max_wrap`` when that is smaller. Stored as a float.
+
+    Raises
+    ------
+    InvalidInputError
+        On a non-finite or wrongly shaped vector, a zero axis, a non-positive radius or height, a negative
+        clearance, a wrap angle out of range or ``min_wrap > max_wrap``, or bad ``sections``.
     """
 
     center: tuple[float, float, float]
@@ -86,7 +93,7 @@ class GraspGoal:
     sections: tuple[int, ...] | None = None
     clearance: float = 0.002
     max_wrap: float = 2 * math.pi
-    min_wrap: float = GRASPED_ANGLE
+    min_wrap: float | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "center", tuple(float(v) for v in check_vector3(self.center, "center")))
@@ -100,9 +107,18 @@ class GraspGoal:
         object.__setattr__(
             self, "max_wrap", check_number(self.max_wrap, "max_wrap", low=0.0, high=8 * math.pi, unit="rad")
         )
+        if self.min_wrap is None:
+            object.__setattr__(self, "min_wrap", min(GRASPED_ANGLE, self.max_wrap))
         object.__setattr__(
             self, "min_wrap", check_number(self.min_wrap, "min_wrap", low=0.0, high=8 * math.pi, unit="rad")
         )
+        if self.min_wrap > self.max_wrap:
+            raise InvalidInputError(
+                f"min_wrap: must be at most max_wrap; got min_wrap = {self.min_wrap!r} rad "
+                f"({math.degrees(self.min_wrap):.6g} deg) > max_wrap = {self.max_wrap!r} rad "
+                f"({math.degrees(self.max_wrap):.6g} deg): the smallest wrap that counts as grasped cannot exceed the "
+                "largest bend allowed"
+            )
         if self.sections is not None:
             try:
                 sections = tuple(int(j) for j in self.sections)
