@@ -64,6 +64,9 @@ KAPPA_RATE = 1.0
 PHI_RATE = math.pi / 2
 #: Longest time step (s) a velocity command integrates over (a late command does not jump).
 MAX_STEP = 0.1
+#: A deflection at most this far outside the unit disc (ball, tip mode) is taken as on its edge (clipped onto it):
+#: rounding in a joystick driver or a JSON encoder; farther outside is refused.
+DEFLECTION_SLACK = 1e-6
 #: Curvatures are kept this fraction inside eq. (11) and lengths 1 nm inside eq. (14): a shape at a limit in
 #: exact arithmetic may round outside it.
 INSET = 1e-9
@@ -83,7 +86,8 @@ class TeleopCommand:
         0-based section index (the zenoh message and the command line count from 1); ``None`` in tip mode
         (and only there).
     x, y : float
-        Joystick deflection, in the unit disc; in tip mode with ``z``, in the unit ball.
+        Joystick deflection, in the unit disc; in tip mode with ``z``, in the unit ball. One at most
+        :data:`DEFLECTION_SLACK` outside is clipped onto the edge (scaled to length 1); farther is refused.
     s : float or None
         Trunk length wanted (m; position mode only), clamped to eq. (14); None: keep the current one.
     scale : str
@@ -114,14 +118,17 @@ class TeleopCommand:
             raise InvalidInputError("z: tip mode needs the vertical deflection z as well as x and y")
         if not tip and self.z is not None:
             raise InvalidInputError(f"z: only tip mode takes a vertical deflection, not {self.mode} mode")
-        x = check_number(self.x, "x", low=-1.0, high=1.0, strict=False)
-        y = check_number(self.y, "y", low=-1.0, high=1.0, strict=False)
-        z = 0.0 if self.z is None else check_number(self.z, "z", low=-1.0, high=1.0, strict=False)
-        if math.hypot(x, y, z) > 1.0 + 1e-9:
-            where = "ball" if tip else "disc"
+        x, y = check_number(self.x, "x"), check_number(self.y, "y")
+        z = 0.0 if self.z is None else check_number(self.z, "z")
+        size = math.hypot(x, y, z)
+        if size > 1.0 + DEFLECTION_SLACK:
+            where, values = ("ball", f"({x!r}, {y!r}, {z!r})") if tip else ("disc", f"({x!r}, {y!r})")
             raise InvalidInputError(
-                f"deflection: must lie in the unit {where}, got |deflection| = {math.hypot(x, y, z):.4g}"
+                f"deflection: must lie in the unit {where} (|deflection| <= 1; up to {DEFLECTION_SLACK:g} beyond "
+                f"is clipped onto it), got {values} with |deflection| = {size!r}"
             )
+        if size > 1.0:  # onto the edge
+            x, y, z = x / size, y / size, z / size
         object.__setattr__(self, "x", x)
         object.__setattr__(self, "y", y)
         if tip:

@@ -166,6 +166,29 @@ def test_bad_commands_are_refused_with_the_field_named():
         Teleop(planner.load_robot("air-octor")).shape(tip, np.zeros((2, 3)))
 
 
+def test_a_deflection_a_hair_outside_is_clipped_onto_the_edge_and_farther_is_refused_with_its_value():
+    for mode, section, x, y, z in (("position", 0, 1.0000005, 0.0, None), ("tip", None, 0.6, 0.8, 9e-7)):
+        command = TeleopCommand(mode, section, x, y, z=z)
+        size = math.hypot(command.x, command.y, command.z or 0.0)
+        assert size <= 1.0 + 1e-15 and size == pytest.approx(1.0, abs=1e-15)
+        assert command.x / command.y == pytest.approx(x / y) if y else command.y == 0.0
+    on_edge = TeleopCommand("velocity", 1, math.cos(0.3), math.sin(0.3))
+    assert (on_edge.x, on_edge.y) == (math.cos(0.3), math.sin(0.3))  # inside (to rounding): untouched
+    for mode, section, x, y, z, where, size in (
+        ("position", 0, 1.00006, 0.0, None, "disc", "1.00006"),
+        ("grasp", 1, 0.6, 0.8000021, None, "disc", repr(math.hypot(0.6, 0.8000021))),
+        ("tip", None, 0.0, 0.0, -1.0000011, "ball", "1.0000011"),
+    ):
+        with pytest.raises(InvalidInputError) as info:
+            TeleopCommand(mode, section, x, y, z=z)
+        message = str(info.value)
+        assert message.startswith(f"deflection: must lie in the unit {where}")
+        assert message.endswith(f"|deflection| = {size}"), message
+    with pytest.raises(InvalidInputError, match="unit disc"):
+        messages.parse_teleop(b'{"mode": "position", "section": 1, "x": 1.00006, "y": 0}', 2)
+    assert messages.parse_teleop(b'{"mode": "position", "section": 1, "x": 1.0000001, "y": 0}', 2).x == 1.0
+
+
 def test_tip_mode_moves_the_tip_by_the_commanded_velocity_times_dt(reach_planners):
     """Tip mode: the new shape's tip is the old tip plus TIP_SPEED (x, y, z) dt (closed form), within limits."""
     robot = planner.load_robot("tendon-3s")
