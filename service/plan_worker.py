@@ -21,12 +21,14 @@ import threading
 import time
 from collections.abc import Callable
 
-from planner import GraspPlanner, InvalidInputError, MotionPlanner, MotionState, ReachStatus
+import numpy as np
+
+from planner import GraspPlanner, InvalidInputError, MotionPlanner, MotionState, ReachStatus, tangle
 from service import messages
 from service.brake import Brake, BrakeStatus
 from service.environment_intake import EnvironmentIntake, StaleEnvironmentError
 from service.messages import ReplyStatus
-from service.state_intake import StateIntake
+from service.state_intake import START_TOLERANCE, StateIntake
 from service.streamer import SetpointStreamer, StreamPoint
 
 log = logging.getLogger(__name__)
@@ -35,8 +37,8 @@ log = logging.getLogger(__name__)
 QUEUE_LENGTH = 64
 #: Attempts to splice a new trajectory into a running stream before giving up.
 SPLICE_ATTEMPTS = 4
-#: Longest a reach request may plan (s), whatever its deadline.
-REACH_BUDGET = 1.0
+#: Longest a reach request may plan (s), whatever its deadline (routes around obstacles take the longest).
+REACH_BUDGET = 5.0
 #: Longest a grasp request may plan (s), whatever its deadline.
 GRASP_BUDGET = 10.0
 #: Reply status of each grasp outcome (keyed by the status's value).
@@ -127,7 +129,8 @@ class PlanWorker:
         self._last_plan_seconds = 0.01
         self._last_grasp_seconds = 1.0
         self._grasp_planner: GraspPlanner | None = None  # built at the first grasp request
-        #: Called after a request's trajectory was handed to the stream (the service points it at teleop).
+        #: Called when an execute request starts planning and again just before its trajectory is handed to the
+        #: stream (the service points it at teleop: its commands received until then are dropped).
         self.on_execute: Callable[[], None] | None = None
 
     def counters(self) -> dict:
@@ -250,6 +253,8 @@ class PlanWorker:
                 f"{exc}; nothing was planned; publish the map again or send an 'environment' with the request",
             )
         with self.busy:
+            if request.execute and self.on_execute is not None:
+                self.on_execute()  # teleop stops driving (and its dead-man braking) while this is planned
             try:
                 if request.kind == "grasp":
                     return self._grasp(request, environment, until, budget, epoch)
@@ -358,9 +363,9 @@ class PlanWorker:
     def _install(self, request_id: str, traj, point: StreamPoint, controller, reply: dict, goal) -> dict | None:
         """Hand a trajectory to the stream: the executed reply, the reply saying a stop overtook it, or None when
         the stream moved past the point meanwhile (plan again)."""
+        if self.on_execute is not None:
+            self.on_execute()  # whoever else drives the stream (teleop) loses it, before it is taken
         if self.streamer.install(request_id, traj, point, controller):
-            if self.on_execute is not None:
-                self.on_execute()  # whoever else drove the stream (teleop) lost it
             if self._recorder is not None:
                 if goal is None:
                     self._recorder.on_plan(request_id, traj, traj.tip_position[-1])
@@ -402,19 +407,33 @@ def start_for(
 ) -> tuple[MotionState | None, str | None, str]:
     """The one start rule of every plan for the stream: ``(start, controller, why)`` for a plan from ``point``.
 
-    While the stream runs: the point's commanded state, for the controller it streams to. From rest:
-    the followed controller's fresh, trusted measured state; without one, a plan that is to execute
-    has no start (``start`` None, ``why`` says what is missing) and a plan-only one starts from the
-    last commanded state.
+    While the stream runs: the point's commanded state, for the controller it streams to (a plan that
+    is to execute needs that controller to be the followed one: a stream still braking for a controller
+    that went takes nothing new). From rest: where the followed controller is, by its fresh, trusted
+    measured state; when the last setpoint went to this controller and the measured state is within
+    :data:`START_TOLERANCE` of it, from that setpoint (at rest) instead, so that the stream it follows
+    goes on without a step. Without a usable measured state, a plan that is to execute has no start
+    (``start`` None, ``why`` says what is missing) and a plan-only one starts from the last commanded
+    state.
     """
     if point.index is not None:
+        if execute and point.controller != intake.followed():
+            return (
+                None,
+                None,
+                f"no controller: {point.controller}, which the stream is for, is gone (it brakes to rest)",
+            )
         return point.state, point.controller, ""
+    commanded = MotionState.at_rest(streamer.commanded().section_lengths)
     controller, measured, why = intake.start()
-    if measured is not None:
-        return measured, controller, ""
-    if execute:
-        return None, None, why
-    return streamer.commanded(), None, ""
+    if measured is None:
+        return (None, None, why) if execute else (commanded, None, "")
+    last = streamer.last_setpoint()
+    if last is not None and last[0] == controller:
+        gap = np.abs(tangle(intake.robot, measured.section_lengths) - last[1]).max()
+        if gap <= START_TOLERANCE:
+            return commanded, controller, ""
+    return measured, controller, ""
 
 
 def _finite(value: float) -> float | None:

@@ -118,6 +118,7 @@ class SetpointStreamer:
         self._published = 0
         self._last_error: str | None = None
         self._commanded = MotionState.at_rest(robot.straight_lengths)
+        self._last_sent: tuple[str | None, np.ndarray] | None = None  # (controller, cable lengths) of the last
         self._epoch = 0
         self._cancel_reason = ""
         self._halted: str | None = None  # why the stream was closed for good
@@ -138,6 +139,11 @@ class SetpointStreamer:
                 "published": self._published,
                 "last_error": self._last_error,
             }
+
+    def last_setpoint(self) -> tuple[str | None, np.ndarray] | None:
+        """``(controller, cable_lengths)`` of the last published setpoint (None before any)."""
+        with self._lock:
+            return self._last_sent
 
     def commanded(self) -> MotionState:
         """The state of the last published setpoint (the rest pose before any)."""
@@ -317,6 +323,7 @@ class SetpointStreamer:
             self._seq = seq + 1
             self._published += 1
             self._commanded = traj.state_at_sample(i)
+            self._last_sent = (active.controller, cables)
             if final and self._active is active:
                 self._active = None
         if final and self._on_change is not None:

@@ -9,8 +9,9 @@ the limits make it) and splices it in. The trajectory passes the same checks as 
 rates, every sample against the environment) and the streamer's gate.
 
 A goal or grasp request that executes, and every brake (a stop request, the controller's loss),
-preempts teleop: commands received before it are dropped, the next one takes over again (spliced just
-the same). When no command arrives for ``deadman`` seconds while teleop is moving the trunk, it brakes to
+preempts teleop: commands received before it are dropped (for a request: when it starts planning and
+again when its trajectory is handed to the stream), the next one takes over again (spliced just the
+same). When no command arrives for ``deadman`` seconds while teleop is moving the trunk, it brakes to
 rest within the limits and holds there. Teleop never waits for the plan worker: it plans on its own
 thread, from the same start rule (:func:`service.plan_worker.start_for`).
 """
@@ -87,6 +88,10 @@ class TeleopWorker:
         self.deadman = float(deadman)
         self._clock = clock
         self._lock = threading.Lock()
+        # Held across "was teleop preempted?" and the install that depends on it, and by a preemption:
+        # a goal or a brake that takes the stream is either before both or after both. (Not ``_lock``:
+        # an install from rest publishes the status, which reads this worker's snapshot.)
+        self._handover = threading.Lock()
         self._wake = threading.Event()
         self._latest = None  # (received at, command)
         self._target = None  # the shape teleop last commanded (velocity commands integrate on it)
@@ -119,7 +124,7 @@ class TeleopWorker:
 
     def preempt(self) -> None:
         """A goal request took the stream: drop what teleop was doing and commands received until now."""
-        with self._lock:
+        with self._handover, self._lock:
             self._preempted_at = self._clock()
             self._latest = None
             self._target = None
@@ -209,15 +214,18 @@ class TeleopWorker:
             return
         self._count += 1
         self._plan_seconds = time.perf_counter() - t0
-        if self.streamer.install(f"teleop-{self._count}", traj, point, controller):
+        with self._handover:  # (a preemption is either before the check and the install, or after both)
             with self._lock:
-                self._target = target
-                self._active = True
-                self._last_refusal = None
-        elif self.streamer.cancelled(point) is None:
-            # the stream passed the splice point while planning: try again unless a newer one came
+                if received_at <= self._preempted_at:
+                    return  # a goal, a grasp or a brake took the stream after this command arrived
+            installed = self.streamer.install(f"teleop-{self._count}", traj, point, controller)
             with self._lock:
-                if self._latest is None and received_at > self._preempted_at:
+                if installed:
+                    self._target = target
+                    self._active = True
+                    self._last_refusal = None
+                elif self.streamer.cancelled(point) is None and self._latest is None:
+                    # the stream passed the splice point while planning: try again unless a newer one came
                     self._latest = (received_at, command)
                     self._last_command_at = previous  # (its velocity step is integrated on the retry)
 
