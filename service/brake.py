@@ -1,8 +1,9 @@
 """Braking the stream to rest: a stop request, the loss of the controller, the teleop dead-man.
 
 A brake first ends the stream's epoch (:meth:`SetpointStreamer.cancel`), so nothing planned before it
-executes after it, then splices :func:`planner.plan_stop` in :data:`BRAKE_TICKS` control ticks ahead of
-the stream (farther on each retry, when planning the stop took longer than that). A brake that cannot
+executes after it, then splices :func:`planner.plan_stop` in a few control ticks ahead of the stream: at least
+:data:`BRAKE_TICKS`, and :data:`BRAKE_MARGIN` times as long as planning the last stop took (a busy
+machine plans slower); a retry goes twice as far, or the margin times the failed attempt's time. A brake that cannot
 stay inside the limits, or cannot be spliced in, halts the stream at once: the controller holds its last
 setpoint. It runs on whichever thread asks for it (a zenoh callback, the teleop thread), never behind
 the plan worker.
@@ -12,7 +13,9 @@ from __future__ import annotations
 
 import enum
 import logging
+import math
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -21,8 +24,10 @@ from service.streamer import SetpointStreamer
 
 log = logging.getLogger(__name__)
 
-#: Control ticks ahead of the stream at which a brake is spliced in (doubled on each retry).
+#: Fewest control ticks ahead of the stream at which a brake is spliced in.
 BRAKE_TICKS = 2
+#: The brake is spliced in this many times its planning time ahead of the stream.
+BRAKE_MARGIN = 2.0
 #: Attempts to splice a brake in before the stream is halted instead.
 BRAKE_ATTEMPTS = 5
 
@@ -76,6 +81,7 @@ class Brake:
         self._on_change = on_change
         self._recorder = recorder
         self._lock = threading.Lock()  # one brake at a time
+        self._plan_seconds = 0.005  # how long planning the last stop took
 
     def __call__(self, label: str, reason: str) -> BrakeOutcome:
         """Brake to rest now; ``label`` names the braking trajectory, ``reason`` (logged) voids what was planned."""
@@ -83,12 +89,13 @@ class Brake:
             self.streamer.cancel(reason)
             if self.on_brake is not None:
                 self.on_brake(label)
-            ticks = BRAKE_TICKS
             rate = self.motion.rate_hz
+            ticks = max(BRAKE_TICKS, math.ceil(BRAKE_MARGIN * self._plan_seconds * rate))
             for _attempt in range(BRAKE_ATTEMPTS):
                 at = self.streamer.point(ticks / rate)
                 if at.index is None:
                     return BrakeOutcome(BrakeStatus.AT_REST, "already at rest: nothing was executing")
+                t0 = time.perf_counter()
                 try:
                     traj = plan_stop(self.motion.robot, at.state, rate_hz=rate, limits=self.motion.limits)
                 except TrajectoryError as exc:
@@ -96,6 +103,7 @@ class Brake:
                     self.streamer.stop(message)
                     log.error("%s", message)
                     return BrakeOutcome(BrakeStatus.HALTED, message)
+                self._plan_seconds = time.perf_counter() - t0
                 if self.streamer.install(label, traj, at):
                     log.info("%s: braking to rest in %.3f s (%s)", label, traj.duration, reason)
                     if self._recorder is not None:
@@ -105,7 +113,7 @@ class Brake:
                     return BrakeOutcome(
                         BrakeStatus.BRAKING, f"braking to rest in {traj.duration:.3f} s", traj, ticks=ticks
                     )
-                ticks *= 2
+                ticks = max(2 * ticks, math.ceil(BRAKE_MARGIN * self._plan_seconds * rate))
             message = f"{label}: the brake could not be spliced into the stream; the stream was halted"
             self.streamer.stop(message)
             log.error("%s", message)
