@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -114,8 +115,12 @@ def test_output_to_a_closed_pipe_ends_quietly():
 
 
 def test_ctrl_c_says_what_was_stopped():
-    proc = subprocess.Popen([*CLI, "demo", "--plot", ""], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(6.0)
+    """Ctrl-C while the demo builds its planners (CasADi calls back into Python then) stops it."""
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(
+        [*CLI, "demo", "--plot", ""], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+    )
+    assert proc.stdout.readline().startswith("continuum demo: robot")  # it has begun to build the service
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130

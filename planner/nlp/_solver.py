@@ -236,15 +236,23 @@ class ShapeSolver:
         }
         all_opts = [base] + ([{**base, "ipopt": {**base["ipopt"], **polish}}] if polish is not None else [])
         nlp = problem.nlp()
-        plain = [ca.nlpsol(f"{name}_{i}", "ipopt", nlp, {**opts, "expand": True}) for i, opts in enumerate(all_opts)]
         use_jit = find_compiler() is not None if jit is None else jit
         self.compiled = False
-        if use_jit:
-            try:
-                plain = _compiled(plain[0], all_opts, name)
-                self.compiled = True
-            except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
-                log.warning("%s: could not compile the NLP (%s); using the CasADi virtual machine", name, exc)
+
+        def build() -> list:
+            plain = [
+                ca.nlpsol(f"{name}_{i}", "ipopt", nlp, {**opts, "expand": True}) for i, opts in enumerate(all_opts)
+            ]
+            if use_jit:
+                try:
+                    plain = _compiled(plain[0], all_opts, name)
+                    self.compiled = True
+                except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
+                    log.warning("%s: could not compile the NLP (%s); using the CasADi virtual machine", name, exc)
+            return plain
+
+        # (CasADi calls the deadline callback while it builds: a Ctrl-C raised in there would be swallowed)
+        plain = _interruptible(build)
         self._solver = plain[0]
         self._polisher = plain[1] if len(plain) > 1 else None
         self._lock = threading.Lock()
@@ -292,7 +300,8 @@ def _interruptible(call):
     """Run ``call()`` so that Ctrl-C stops the program.
 
     CasADi turns a KeyboardInterrupt raised during a solve into a failed solve
-    (``NonIpopt_Exception_Thrown``) and swallows it; on the main thread, with Python's
+    (``NonIpopt_Exception_Thrown``), and one raised while it builds a solver (it calls the Python
+    iteration callback then) into an error, and swallows it; on the main thread, with Python's
     default Ctrl-C handler in place, this notes the interrupt and raises it again once
     the solver has returned.
     """
