@@ -182,13 +182,15 @@ def test_an_unlisted_peer_reads_the_status_and_commands_nothing_the_operator_doe
 
     # No controller yet: a state, a teleop command or a map that got in would show (the token: at the end).
     for t in range(5):
-        intruder.put(f"{prefix}/state", messages.state_message(0.01 * t, ROBOT.straight_cables))
+        intruder.put(f"{prefix}/state", messages.state_message("intruder", 0.01 * t, ROBOT.straight_cables))
     intruder.put(f"{prefix}/teleop", messages.encode({"mode": "tip", "x": 1.0, "y": 0.0, "z": 0.0}))
     sphere = {"obstacles": [{"type": "sphere", "center": [0.2, 0.0, 0.5], "radius": 0.05}]}
     intruder.put(f"{prefix}/environment", messages.encode(sphere))
     token = intruder.liveliness().declare_token(f"{prefix}/controller/alive/intruder")
     status = _status(intruder, prefix)
-    assert (status["counters"]["state"], status["counters"]["bad_state"], status["measured_state_age"]) == (0, 0, None)
+    counters = status["counters"]
+    assert (counters["state"], counters["bad_state"], counters["foreign_state"]) == (0, 0, 0)
+    assert status["measured_state_age"] is None
     assert (status["counters"]["teleop"], status["counters"]["bad_teleop"]) == (0, 0)
     assert (status["counters"]["environment"], status["environment"]["source"]) == (0, "model")
 
@@ -273,6 +275,7 @@ def test_the_map_publisher_sets_the_map_and_a_restarted_service_fetches_it(rig, 
         service.close()
         restarted = PlannerService(ROBOT, rig["server"], motion=motion, status_period=0.2).start()
         rig["services"].append(restarted)
-        # At its start the service asked for the map in force, and the publisher answered.
-        assert restarted.environment.counters()["environment"] == 1
+        # At its start the service asked for the map in force, and the publisher answered (and again when it
+        # saw the publisher's token).
+        assert restarted.environment.counters()["environment"] >= 1
         assert restarted.status()["environment"]["source"] == "topic"

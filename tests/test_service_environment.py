@@ -59,7 +59,7 @@ def test_the_model_environment_is_in_force_until_a_map_arrives(rig):
     assert status["environment"]["source"] == "model"
     assert status["environment"]["mount"] is True and status["environment"]["obstacles"] == 0
     below = rig["client"].reach([0.3, 0.1, -0.026])
-    assert below["status"] == "unreachable" and "clear of the environment" in below["message"]
+    assert below["status"] == "unreachable" and "below the mount plane" in below["message"], below["message"]
     config = np.array(below["config"])
     assert environment_clearance_oracle(rig["model"], Environment(), config) >= 0.0
 

@@ -327,12 +327,16 @@ def test_a_fleet_meets_at_a_router_in_client_mode_and_stays_isolated(motion):
         reply = clients[0].reach(GOALS[1], execute=True, request_id="a-only")
         assert reply["status"] == "solved", reply
         _idle(clients[0])
-        assert sims[0].setpoints_received == reply["trajectory"]["samples"] and sims[0].lost_setpoints == 0
+        samples = reply["trajectory"]["samples"]
+        _wait(lambda: sims[0].setpoints_received >= samples, what="the last setpoints to arrive")
+        assert sims[0].setpoints_received == samples and sims[0].lost_setpoints == 0
         assert sims[1].setpoints_received == 0 and sims[1].foreign_setpoints == 0  # nothing of robot-a reached b
         assert clients[1].status()["counters"]["published"] == 0
         reply = clients[1].reach(GOALS[2], execute=True, request_id="b-only")
         _idle(clients[1])
-        assert sims[1].setpoints_received == reply["trajectory"]["samples"]
+        samples = reply["trajectory"]["samples"]
+        _wait(lambda: sims[1].setpoints_received >= samples, what="the last setpoints to arrive")
+        assert sims[1].setpoints_received == samples
         assert sims[0].setpoints_received == clients[0].status()["counters"]["published"]
     finally:
         for sim in sims:
@@ -357,23 +361,17 @@ def test_controller_killed_and_restarted_mid_stream(peers):
     start = [*CLI, "controller-sim", "--connect", endpoint]
     controller = subprocess.Popen(start, stderr=subprocess.DEVNULL)
     try:
-        _wait(
-            lambda: client.status()["controller"] and client.status()["measured_state_age"] is not None,
-            what="the controller",
-        )
+        client.wait_for_controller(timeout=60.0)
         reply = client.reach(GOALS[1], execute=True, request_id="long")
         assert reply["status"] == "solved", reply["message"]
         time.sleep(0.3 * reply["trajectory"]["duration"])
         controller.send_signal(signal.SIGKILL)
         controller.wait(10)
-        published = client.status()["counters"]["published"]
-        time.sleep(1.0)
+        _idle(client, timeout=5.0)  # its token went: the stream braked to rest, long before the move's end
         status = client.status()
-        assert status["state"] == "executing" and status["counters"]["published"] > published + 400
-        assert status["measured_state_age"] > 0.8  # the state is stale, and the status says so
-        _idle(client)
+        assert status["controller"] is None and status["trajectory"] is None
         controller = subprocess.Popen(start, stderr=subprocess.DEVNULL)  # restarts in the straight pose
-        _wait(lambda: (client.status()["measured_state_age"] or 9) < 0.1, what="the restarted controller's state")
+        client.wait_for_controller(timeout=60.0)
         got = []
         sub = connect().declare_subscriber(
             f"{service.prefix}/setpoints", lambda s: got.append(messages.decode(s.payload.to_bytes()))
@@ -468,10 +466,13 @@ def test_a_stalled_subscriber_does_not_slow_the_stream_for_the_others(peers):
         with ControllerSim(ROBOT, connect(), prefix=service.prefix) as sim:
             client = PlannerClient(connect(), service.prefix)
             client.wait_for_controller()
-            t0, before = time.perf_counter(), sim.setpoints_received
+            before = sim.setpoints_received
             for k in range(3):
                 reply = client.reach(GOALS[(k + 1) % 4], execute=True)
                 assert reply["status"] == "solved", reply["message"]
+                if k == 0:  # the rate is counted from the stream's first setpoint (not from the first plan)
+                    _wait(lambda b=before: sim.setpoints_received > b, what="the first setpoint")
+                    t0, before = time.perf_counter(), sim.setpoints_received
                 time.sleep(0.8 * reply["trajectory"]["duration"])
             rate = (sim.setpoints_received - before) / (time.perf_counter() - t0)
             assert rate > 0.97 * service.rate_hz, rate

@@ -329,7 +329,9 @@ def _assert_smooth_and_inside(model, items):
         if len(a):
             assert np.abs(a).max() <= sec.acceleration_max * (1 + 1e-3)
         if len(j):
-            assert np.abs(j).max() <= sec.jerk_max * 1.01
+            worst = int(np.argmax(np.abs(j).max(axis=(1, 2))))
+            context = [(m["trajectory"], m["seq"], m["t"]) for m in items[run[0] + worst : run[0] + worst + 4]]
+            assert np.abs(j).max() <= sec.jerk_max * 1.01, context
 
 
 @pytest.mark.integration
@@ -401,8 +403,10 @@ def test_goals_and_teleop_preempt_each_other_smoothly(rig):
     _stick(pub, "position", 2, 0.5, 0.0, 0.2)
     reply = client.reach([0.3, 0.2, 0.6], execute=True)
     assert reply["status"] == "solved" and reply["trajectory"] is not None
-    time.sleep(0.2)
-    assert setpoints.since(len(setpoints) - 1)[0]["trajectory"] == reply["id"]  # the goal took the stream
+    deadline = time.monotonic() + 5.0  # the goal takes the stream at its splice point, a few plan times ahead
+    while setpoints.since(len(setpoints) - 1)[0]["trajectory"] != reply["id"]:
+        assert time.monotonic() < deadline, "the goal never took the stream"
+        time.sleep(0.01)
     _stick(pub, "position", 2, 0.0, 0.3, 0.3)  # teleop takes it back
     _idle(client)
     items = setpoints.since(start)
