@@ -50,6 +50,20 @@ class Recorder:
             self.items.clear()
 
 
+def _assert_in_order(seqs, samples=None):
+    """Setpoints received in order; a starved machine may drop a few (the stream is published with congestion
+    control "drop": a slow subscriber never slows the stream), never more than 1 %."""
+    seqs = np.asarray(seqs)
+    assert np.all(np.diff(seqs) >= 1), "repeats or reordering in seq"
+    span = seqs[-1] - seqs[0] + 1 if samples is None else samples
+    assert span - len(seqs) <= 0.01 * span, f"{span - len(seqs)} of {span} setpoints lost"
+
+
+def _runs(seqs):
+    """Index ranges of consecutive seq (finite differences are taken within each)."""
+    return np.split(np.arange(len(seqs)), np.flatnonzero(np.diff(seqs) != 1) + 1)
+
+
 @pytest.fixture(scope="module")
 def rig():
     model = planner.load_model(MODEL)
@@ -117,9 +131,7 @@ def test_execute_streams_in_order_and_controller_reaches_goal(rig):
     _wait_idle(client, timeout=traj["duration"] + 10)
     time.sleep(0.5)  # let the PD loop settle
     got = [m for _, m in setpoints.snapshot() if m["trajectory"] == "exec-1"]
-    assert len(got) == traj["samples"]
-    seqs = [m["seq"] for m in got]
-    assert seqs == list(range(seqs[0], seqs[0] + len(seqs))), "gap or reorder in seq"
+    _assert_in_order([m["seq"] for m in got], traj["samples"])
     assert got[-1]["final"] and not any(m["final"] for m in got[:-1])
     cables = np.array([m["cable_lengths"] for m in got])
     assert limit_violations(model, cables) == []
@@ -143,21 +155,22 @@ def test_preemption_keeps_the_stream_continuous(rig):
     _wait_idle(client, timeout=second["trajectory"]["duration"] + 10)
     got = [m for _, m in setpoints.snapshot()]
     seqs = [m["seq"] for m in got]
-    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+    _assert_in_order(seqs)
     ids = [m["trajectory"] for m in got]
     assert "pre-1" in ids and "pre-2" in ids
     switch = ids.index("pre-2")
     assert ids[:switch] == ["pre-1"] * switch and not got[switch - 1]["final"], "first trajectory was not preempted"
     cables = np.array([m["cable_lengths"] for m in got])
     dt = 1.0 / service.rate_hz
-    vel = np.diff(cables, axis=0) / dt
-    acc = np.diff(vel, axis=0) / dt
     vmax = max(s.velocity_max for s in model.sections)
     amax = max(s.acceleration_max for s in model.sections)
-    assert np.abs(vel).max() <= vmax * 1.05
+    for run in _runs(seqs):
+        assert np.abs(np.diff(cables[run], axis=0) / dt).max(initial=0.0) <= vmax * 1.05
     # No jump at the switch: the acceleration across the splice stays within the limit.
-    around = slice(max(switch - 3, 0), switch + 2)
-    assert np.abs(acc[around]).max() <= amax * 1.1
+    around = slice(max(switch - 4, 0), switch + 4)
+    assert np.all(np.diff(seqs[around]) == 1), "a setpoint at the switch was lost: the splice cannot be checked"
+    acc = np.diff(cables[around], n=2, axis=0) / dt**2
+    assert np.abs(acc).max() <= amax * 1.1
     np.testing.assert_allclose(cables[-1], second["cable_lengths"], atol=1e-9)
 
 
@@ -178,18 +191,19 @@ def test_stop_brakes_smoothly_within_the_limits(rig):
     assert set(ids) == {"to-stop", "halt"} and not any(m["final"] for m in got if m["trajectory"] == "to-stop")
     assert got[-1]["trajectory"] == "halt" and got[-1]["final"]
     seqs = [m["seq"] for m in got]
-    assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+    _assert_in_order(seqs)
     cables = np.array([m["cable_lengths"] for m in got])
     assert limit_violations(model, cables) == []
     dt = 1.0 / service.rate_hz
-    vel = np.diff(cables, axis=0) / dt
-    acc = np.diff(vel, axis=0) / dt
-    jerk = np.diff(acc, axis=0) / dt
     robot = planner.Robot(model)
-    assert np.all(np.abs(vel) <= robot.velocity_max * (1 + 1e-6))
-    assert np.all(np.abs(acc) <= robot.acceleration_max * (1 + 1e-6))
-    assert np.all(np.abs(jerk[:-1]) <= robot.jerk_max * (1 + 1e-6))  # the last sample ends off the grid
-    assert np.abs(vel[-3:]).max() < 1e-3  # at rest at the end
+    for run in _runs(seqs):
+        vel = np.diff(cables[run], axis=0) / dt
+        acc = np.diff(vel, axis=0) / dt
+        jerk = np.diff(acc, axis=0) / dt
+        assert np.all(np.abs(vel) <= robot.velocity_max * (1 + 1e-6))
+        assert np.all(np.abs(acc) <= robot.acceleration_max * (1 + 1e-6))
+        assert np.all(np.abs(jerk[:-1]) <= robot.jerk_max * (1 + 1e-6))  # the last sample ends off the grid
+    assert np.abs(np.diff(cables[-4:], axis=0) / dt).max() < 1e-3  # at rest at the end
     # it stops where braking takes it, short of the goal
     assert np.abs(cables[-1] - np.array(move["cable_lengths"])).max() > 1e-3
     assert client.stop()["message"].startswith("already at rest")

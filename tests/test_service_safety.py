@@ -189,7 +189,7 @@ def test_the_stream_brakes_when_its_controller_dies_and_a_new_one_is_served_from
     # the brake is spliced a few ticks after the service learns of the loss: twice its planning time, which
     # the recorders and clients sharing this process slow down (the bound is 0.2 s of ticks, as for a stop)
     assert all(t == f"controller-{dead}-gone" for t in after[100:]), f"streaming went on: {after}"
-    assert len(stream.messages(after=killed)) <= len(braking) + (gone - killed) * 500 + 10
+    assert len(stream.messages(after=killed)) <= len(braking) + (gone - killed) * 500 + 0.2 * 500
     # a new controller, somewhere else (the straight pose: tens of millimetres from where the trunk stopped)
     with ControllerSim(ROBOT, connect(), prefix=service.prefix, initial=ROBOT.straight_cables) as sim:
         status = client.wait_for_controller()
