@@ -43,8 +43,9 @@ import numpy as np
 from tqdm import tqdm
 
 import planner
+from planner.environment import environment_clearance
 from planner.kinematics import tip_position
-from planner.reach import ReachPlanner, TipGoal
+from planner.reach import ReachPlanner, TipGoal, default_environment
 from planner.sampling import random_feasible_configs
 from service import messages
 from service.client import PlannerClient
@@ -53,8 +54,14 @@ from service.transport import default_prefix, make_config, open_session
 
 
 def random_goals(model, count, rng):
-    """Tip positions of random feasible shapes (lengths uniform in each box)."""
-    return list(tip_position(model, random_feasible_configs(model, count, rng)))
+    """Tip positions of random feasible shapes (lengths uniform in each box) that keep clear of the mount plane
+    (a shape that dips below it cannot be driven, so its tip may be out of reach)."""
+    mount = default_environment(model)
+    goals = []
+    while len(goals) < count:
+        configs = random_feasible_configs(model, count, rng)
+        goals += [tip_position(model, c) for c in configs if environment_clearance(model, mount, c) >= 0.0]
+    return goals[:count]
 
 
 def pct(values, q):

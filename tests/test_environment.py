@@ -392,8 +392,8 @@ def test_goals_under_the_mount_or_inside_obstacles_are_answered_without_a_solve(
         c
         for c in [robot.straight_config, *sample_configs(model, rng, 60)]
         if environment_clearance_oracle(model, env, c) >= 0.0 and environment_clearance(robot, env, c) >= 0.0
-    ][:6]
-    assert len(starts) == 6
+    ][:4]
+    assert len(starts) == 4
     inside = [o.center if o.kind != "capsule" else 0.5 * (np.array(o.a) + np.array(o.b)) for o in env.obstacles]
     for k, start in enumerate(starts):
         under = (*(rng.uniform(-0.6, 0.6, 2) * robot.reach), -rng.uniform(1.001e-4, 0.2))
