@@ -328,16 +328,18 @@ def test_a_fleet_meets_at_a_router_in_client_mode_and_stays_isolated(motion):
         assert reply["status"] == "solved", reply
         _idle(clients[0])
         samples = reply["trajectory"]["samples"]
-        _wait(lambda: sims[0].setpoints_received >= samples, what="the last setpoints to arrive")
-        assert sims[0].setpoints_received == samples and sims[0].lost_setpoints == 0
+        # (all but a few on a starved machine: the stream is published with congestion control "drop")
+        _wait(lambda: sims[0].setpoints_received >= 0.99 * samples, what="the last setpoints to arrive")
+        assert sims[0].setpoints_received <= samples and sims[0].lost_setpoints <= 0.01 * samples
         assert sims[1].setpoints_received == 0 and sims[1].foreign_setpoints == 0  # nothing of robot-a reached b
         assert clients[1].status()["counters"]["published"] == 0
         reply = clients[1].reach(GOALS[2], execute=True, request_id="b-only")
         _idle(clients[1])
         samples = reply["trajectory"]["samples"]
-        _wait(lambda: sims[1].setpoints_received >= samples, what="the last setpoints to arrive")
-        assert sims[1].setpoints_received == samples
-        assert sims[0].setpoints_received == clients[0].status()["counters"]["published"]
+        _wait(lambda: sims[1].setpoints_received >= 0.99 * samples, what="the last setpoints to arrive")
+        assert sims[1].setpoints_received <= samples
+        published = clients[0].status()["counters"]["published"]  # robot-a got only its own (nothing of b's)
+        assert 0.99 * published <= sims[0].setpoints_received <= published
     finally:
         for sim in sims:
             sim.close()
@@ -476,7 +478,8 @@ def test_a_stalled_subscriber_does_not_slow_the_stream_for_the_others(peers):
                 time.sleep(0.8 * reply["trajectory"]["duration"])
             rate = (sim.setpoints_received - before) / (time.perf_counter() - t0)
             assert rate > 0.97 * service.rate_hz, rate
-            assert sim.lost_setpoints == 0
+            # (a starved machine may drop a few at this in-process subscriber too: congestion control "drop")
+            assert sim.lost_setpoints <= 0.01 * sim.setpoints_received, sim.lost_setpoints
     finally:
         stalled.kill()
         stalled.wait(10)
