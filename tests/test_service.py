@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 import pytest
+from streams import assert_in_order, consecutive_runs
 
 import planner
 from planner.kinematics import tip_position
@@ -48,20 +49,6 @@ class Recorder:
     def clear(self):
         with self.lock:
             self.items.clear()
-
-
-def _assert_in_order(seqs, samples=None):
-    """Setpoints received in order; a starved machine may drop a few (the stream is published with congestion
-    control "drop": a slow subscriber never slows the stream), never more than 1 %."""
-    seqs = np.asarray(seqs)
-    assert np.all(np.diff(seqs) >= 1), "repeats or reordering in seq"
-    span = seqs[-1] - seqs[0] + 1 if samples is None else samples
-    assert span - len(seqs) <= 0.01 * span, f"{span - len(seqs)} of {span} setpoints lost"
-
-
-def _runs(seqs):
-    """Index ranges of consecutive seq (finite differences are taken within each)."""
-    return np.split(np.arange(len(seqs)), np.flatnonzero(np.diff(seqs) != 1) + 1)
 
 
 @pytest.fixture(scope="module")
@@ -131,7 +118,7 @@ def test_execute_streams_in_order_and_controller_reaches_goal(rig):
     _wait_idle(client, timeout=traj["duration"] + 10)
     time.sleep(0.5)  # let the PD loop settle
     got = [m for _, m in setpoints.snapshot() if m["trajectory"] == "exec-1"]
-    _assert_in_order([m["seq"] for m in got], traj["samples"])
+    assert_in_order([m["seq"] for m in got], traj["samples"])
     assert got[-1]["final"] and not any(m["final"] for m in got[:-1])
     cables = np.array([m["cable_lengths"] for m in got])
     assert limit_violations(model, cables) == []
@@ -155,7 +142,7 @@ def test_preemption_keeps_the_stream_continuous(rig):
     _wait_idle(client, timeout=second["trajectory"]["duration"] + 10)
     got = [m for _, m in setpoints.snapshot()]
     seqs = [m["seq"] for m in got]
-    _assert_in_order(seqs)
+    assert_in_order(seqs)
     ids = [m["trajectory"] for m in got]
     assert "pre-1" in ids and "pre-2" in ids
     switch = ids.index("pre-2")
@@ -164,7 +151,7 @@ def test_preemption_keeps_the_stream_continuous(rig):
     dt = 1.0 / service.rate_hz
     vmax = max(s.velocity_max for s in model.sections)
     amax = max(s.acceleration_max for s in model.sections)
-    for run in _runs(seqs):
+    for run in consecutive_runs(seqs):
         assert np.abs(np.diff(cables[run], axis=0) / dt).max(initial=0.0) <= vmax * 1.05
     # No jump at the switch: the acceleration across the splice stays within the limit.
     around = slice(max(switch - 4, 0), switch + 4)
@@ -191,12 +178,12 @@ def test_stop_brakes_smoothly_within_the_limits(rig):
     assert set(ids) == {"to-stop", "halt"} and not any(m["final"] for m in got if m["trajectory"] == "to-stop")
     assert got[-1]["trajectory"] == "halt" and got[-1]["final"]
     seqs = [m["seq"] for m in got]
-    _assert_in_order(seqs)
+    assert_in_order(seqs)
     cables = np.array([m["cable_lengths"] for m in got])
     assert limit_violations(model, cables) == []
     dt = 1.0 / service.rate_hz
     robot = planner.Robot(model)
-    for run in _runs(seqs):
+    for run in consecutive_runs(seqs):
         vel = np.diff(cables[run], axis=0) / dt
         acc = np.diff(vel, axis=0) / dt
         jerk = np.diff(acc, axis=0) / dt
