@@ -1,12 +1,12 @@
 """Braking the stream to rest: a stop request, the loss of the controller, the teleop dead-man.
 
 A brake first ends the stream's epoch (:meth:`SetpointStreamer.cancel`), so nothing planned before it
-executes after it, then splices :func:`planner.plan_stop` in a few control ticks ahead of the stream: at least
-:data:`BRAKE_TICKS`, and :data:`BRAKE_MARGIN` times as long as planning the last stop took (a busy
-machine plans slower); a retry goes twice as far, or the margin times the failed attempt's time. A brake that cannot
-stay inside the limits, or cannot be spliced in, halts the stream at once: the controller holds its last
-setpoint. It runs on whichever thread asks for it (a zenoh callback, the teleop thread), never behind
-the plan worker.
+executes after it, then splices :func:`planner.plan_stop` in a few control ticks ahead of the
+stream: at least :data:`BRAKE_TICKS`, and :data:`BRAKE_MARGIN` times as long as planning the last
+stop took (a busy machine plans slower); a retry goes twice as far, or the margin times the failed
+attempt's time. A brake that cannot stay inside the limits, or cannot be spliced in, halts the stream
+at once: the controller holds its last setpoint. It runs on whichever thread asks for it (a zenoh
+callback, the teleop thread), never behind the plan worker.
 """
 
 from __future__ import annotations
@@ -83,6 +83,11 @@ class Brake:
         self._lock = threading.Lock()  # one brake at a time
         self._plan_seconds = 0.005  # how long planning the last stop took
 
+    def _lead(self, fewest: int) -> int:
+        """Control ticks ahead of the stream to splice the brake in: ``fewest``, or the margin times the last
+        planning time when that is longer."""
+        return max(fewest, math.ceil(BRAKE_MARGIN * self._plan_seconds * self.motion.rate_hz))
+
     def __call__(self, label: str, reason: str) -> BrakeOutcome:
         """Brake to rest now; ``label`` names the braking trajectory, ``reason`` (logged) voids what was planned."""
         with self._lock:
@@ -90,7 +95,7 @@ class Brake:
             if self.on_brake is not None:
                 self.on_brake(label)
             rate = self.motion.rate_hz
-            ticks = max(BRAKE_TICKS, math.ceil(BRAKE_MARGIN * self._plan_seconds * rate))
+            ticks = self._lead(BRAKE_TICKS)
             for _attempt in range(BRAKE_ATTEMPTS):
                 at = self.streamer.point(ticks / rate)
                 if at.index is None:
@@ -113,7 +118,7 @@ class Brake:
                     return BrakeOutcome(
                         BrakeStatus.BRAKING, f"braking to rest in {traj.duration:.3f} s", traj, ticks=ticks
                     )
-                ticks = max(2 * ticks, math.ceil(BRAKE_MARGIN * self._plan_seconds * rate))
+                ticks = self._lead(2 * ticks)
             message = f"{label}: the brake could not be spliced into the stream; the stream was halted"
             self.streamer.stop(message)
             log.error("%s", message)
