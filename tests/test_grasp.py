@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 import pytest
+from streams import assert_in_order
 
 import planner
 from oracles import backbone_oracle, feasible_mask, sample_configs
@@ -336,7 +337,8 @@ def test_a_grasp_requested_over_zenoh_is_planned_and_streamed_inside_every_limit
                 break
             assert time.monotonic() < deadline, "the approach was not streamed to the end"
             time.sleep(0.05)
-        assert len(mine) == samples
+        # (all but a few on a starved machine: the stream is published with congestion control "drop")
+        assert_in_order([m["seq"] for m in mine], samples)
         cables = np.array([m["cable_lengths"] for m in mine])
         assert np.all(np.isfinite(cables)) and planner.limit_violations(model, cables) == []
         np.testing.assert_allclose(cables[-1], reply["cable_lengths"], atol=1e-9)

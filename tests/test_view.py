@@ -21,6 +21,7 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 from scipy.spatial.transform import Rotation
+from streams import assert_in_order
 
 import oracles
 import planner
@@ -482,10 +483,14 @@ def test_service_stream_over_zenoh_is_all_recorded(robot, tmp_path):
             client.wait_for_controller()
             reply = client.reach([0.25, -0.20, 0.62], execute=True, request_id="zenoh-1")
             assert reply["status"] == "solved", reply
-            deadline = time.monotonic() + reply["trajectory"]["duration"] + 5
-            while client.status()["state"] != "idle" and time.monotonic() < deadline:
+            deadline = time.monotonic() + reply["trajectory"]["duration"] + 10
+            while True:
+                with lock:
+                    done = bool(received) and received[-1]["final"]
+                if done and client.status()["state"] == "idle":
+                    break
+                assert time.monotonic() < deadline, "the stream never reached its final setpoint"
                 time.sleep(0.05)
-            time.sleep(0.2)
             published = client.status()["counters"]["published"]
             for sub in subs:
                 sub.undeclare()
@@ -493,15 +498,19 @@ def test_service_stream_over_zenoh_is_all_recorded(robot, tmp_path):
         for session in reversed(sessions):
             session.close()
     recorder.close()
-    assert len(received) == published == reply["trajectory"]["samples"]
-    assert [m["seq"] for m in received] == list(range(published))
+    assert published == reply["trajectory"]["samples"]
+    # the operator's session may miss a few on a starved machine (congestion control "drop"); the
+    # recorder, in the service, has every one
+    seqs = [m["seq"] for m in received]
+    assert_in_order(seqs, published)
     rec = read_rrd(tmp_path / "zenoh.rrd")
     values = np.array([m["cable_lengths"] for m in received])
     for j in range(robot.n_sections):
         for i in range(robot.n_cables):
             data = rec[f"plots/cables/section{j + 1}/cable{i + 1}"]
             assert data["seq"].tolist() == list(range(published))
-            np.testing.assert_array_equal([r[0] for r in data["Scalars:scalars"]], values[:, j, i])
+            recorded = np.array([r[0] for r in data["Scalars:scalars"]])
+            np.testing.assert_array_equal(recorded[seqs], values[:, j, i])
     assert recorder.counts()["plans"] == 1
     assert recorder.counts()["states"] > 0 and recorder.counts()["errors"] == 0
 
