@@ -40,16 +40,22 @@ from planner.trajectory._profile import (
     solve_ruckig,
 )
 from planner.trajectory._segments import Motion, Segment, make_segment
+from planner.trajectory._tracking import TARGET_SPEED_SHARE, Tracker, TrackStatus, TrackStep, TrackTarget
 from planner.trajectory._types import MotionState, Trajectory, TrajectoryState, Waypoints
 
 __all__ = [
     "END_GAP",
     "RATE_TOLERANCE",
+    "TARGET_SPEED_SHARE",
     "Motion",
     "MotionLimits",
     "MotionState",
     "PiecewiseCubic",
     "Segment",
+    "TrackStatus",
+    "TrackStep",
+    "TrackTarget",
+    "Tracker",
     "Trajectory",
     "TrajectoryError",
     "TrajectoryState",

@@ -1,0 +1,422 @@
+"""Per-tick tracking: Ruckig's online interface, one control tick at a time, never out of a box.
+
+A :class:`Tracker` holds the commanded state (tangled cable lengths, their velocity and acceleration)
+and moves it one control tick towards a target each :meth:`Tracker.step`: the target (a shape, and the
+cable velocity it moves with) may change every tick, and the motion is jerk-limited from whatever
+state the tracker is in, so an operator's new command is answered on the next tick and the stream
+never stops between commands.
+
+How it stays inside the boxes
+-----------------------------
+Ruckig's community edition has no position limits, and tracking a moving target from a moving state
+can overshoot it. Every tick therefore keeps one invariant: *from the commanded state, every actuator
+braking on its own as fast as its limits allow* (Ruckig's velocity interface, no synchronisation)
+*stays inside the actuator travel box and the section-length box*. The excursion of that brake is exact
+per actuator (Ruckig's position extrema); through the affine untangle it gives a bound on every section
+length (interval arithmetic: conservative, exact when at rest). A tracking step whose new state breaks
+the invariant is replaced by the brake's own next state, which keeps it (the rest of a time-optimal
+brake is the time-optimal brake from any of its states), so by induction no state ever leaves a box.
+Near a boundary the trunk therefore slows down and creeps onto a target at the boundary.
+
+With more than three cables per section the lengths must also stay on constant-curvature arcs (N - 3
+linear conditions per section). There the tracker moves three arc coordinates per section instead
+(``l_i = q_0 + q_1 cos psi_i + q_2 sin psi_i``), so every state is on its arcs by construction; the
+limits Ruckig sees are scaled down so that any motion within them keeps every actuator's limits
+(``|M| lim_q <= lim`` row by row, ``M`` the map to the tangled lengths), and the same bound holds. With
+three cables the coordinates are the tangled lengths themselves and the limits are the actuators' own.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+import ruckig
+
+from planner.errors import InvalidInputError, check_array, check_number
+from planner.robot import Robot, as_robot
+from planner.trajectory._limits import MotionLimits, checked_limits
+from planner.trajectory._types import MotionState, check_shapes_inside
+
+#: |v| (m/s) and |a| (m/s^2) below this count as rest.
+REST = 1e-9
+#: Target velocities are scaled into this fraction of the velocity limit (Ruckig needs some headroom to
+#: catch up with a target that moves).
+TARGET_SPEED_SHARE = 0.9
+
+
+@dataclass(frozen=True, eq=False)
+class TrackingCoordinates:
+    """The coordinates a :class:`Tracker` moves: ``cables = matrix @ q + offset`` (flattened, m).
+
+    Three cables per section: the tangled lengths (``matrix`` = I, ``offset`` = 0). More: three arc
+    coordinates per section, mapped through the tangle.
+
+    Attributes
+    ----------
+    matrix : ndarray, shape (D, Q)
+    inverse : ndarray, shape (Q, D)
+        Left inverse of ``matrix`` (exact on arcs).
+    offset : ndarray, shape (D,)
+    velocity, acceleration, jerk : ndarray, shape (Q,)
+        Limits in these coordinates that keep every actuator's limits.
+    """
+
+    matrix: np.ndarray
+    inverse: np.ndarray
+    offset: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+
+    @classmethod
+    def of(cls, robot: Robot, limits: MotionLimits) -> TrackingCoordinates:
+        """The coordinates and limits of ``robot`` under ``limits`` (checked)."""
+        amap = robot.actuators
+        D = amap.matrix.shape[0]
+        flat = limits.flat(robot)
+        if amap.residual is None:
+            return cls(np.eye(D), np.eye(D), np.zeros(D), *flat)
+        arcs = np.zeros((D, 3 * robot.n_sections))
+        for j, section in enumerate(robot.sections):
+            rows = slice(j * robot.n_cables, (j + 1) * robot.n_cables)
+            arcs[rows, 3 * j : 3 * j + 3] = np.stack(
+                [np.ones_like(section.psi), np.cos(section.psi), np.sin(section.psi)], 1
+            )
+        matrix = amap.matrix @ arcs
+        spread = np.abs(matrix) @ np.ones(matrix.shape[1])
+        scaled = tuple(np.full(matrix.shape[1], float(np.min(lim / spread))) for lim in flat)
+        return cls(matrix, np.linalg.pinv(matrix), np.array(amap.offset), *scaled)
+
+    def cables(self, q: np.ndarray) -> np.ndarray:
+        """Tangled lengths (D,) of coordinates (Q,)."""
+        return self.matrix @ q + self.offset
+
+    def rates(self, q_rate: np.ndarray) -> np.ndarray:
+        """Cable rates (D,) of coordinate rates (Q,)."""
+        return self.matrix @ q_rate
+
+
+class TrackStatus(enum.StrEnum):
+    """What the last :meth:`Tracker.step` did."""
+
+    TRACKING = "tracking"  # moving towards the target
+    ARRIVED = "arrived"  # in the target state (at rest at a shape, or moving with a moving target)
+    LIMITED = "limited"  # following the target would leave a box before the trunk could stop: braking instead
+    BRAKING = "braking"  # braking to rest, as asked
+    AT_REST = "at_rest"  # braked to rest
+
+
+@dataclass(frozen=True, eq=False)
+class TrackTarget:
+    """Where a :class:`Tracker` goes: a shape, and the cable velocity it moves with (zero: come to rest there).
+
+    Build it with :meth:`from_section_lengths`, which checks it once (the tracker trusts it every tick).
+
+    Attributes
+    ----------
+    cable_lengths : ndarray, shape (n_sections * N,)
+        Tangled lengths (m), inside every box: where the target is at the time of the setpoint the
+        :meth:`Tracker.step` it is given produces.
+    cable_velocity : ndarray, shape (n_sections * N,)
+        m/s, within :data:`TARGET_SPEED_SHARE` of the velocity limits.
+    speed_scale : float
+        1.0, or the factor the requested velocity was scaled down by to fit the limits.
+    position, velocity : ndarray, shape (Q,)
+        The same in the tracker's coordinates (:class:`TrackingCoordinates`).
+    """
+
+    cable_lengths: np.ndarray
+    cable_velocity: np.ndarray
+    speed_scale: float
+    position: np.ndarray
+    velocity: np.ndarray
+
+    @property
+    def moving(self) -> bool:
+        """Whether the target moves."""
+        return bool(np.any(self.velocity))
+
+    @classmethod
+    def from_section_lengths(
+        cls, robot, section_lengths, section_velocity=None, *, limits: MotionLimits | None = None
+    ) -> TrackTarget:
+        """A target shape (n_sections, N) of per-section lengths (m), moving with ``section_velocity`` (m/s).
+
+        Raises
+        ------
+        InvalidInputError
+            A shape outside a box or off its arcs, or a velocity that is not finite or not of the shape.
+        """
+        robot = as_robot(robot)
+        lengths = check_array(section_lengths, "target.section_lengths")
+        if lengths.shape != (robot.n_sections, robot.n_cables):
+            raise InvalidInputError(
+                f"target.section_lengths: expected shape ({robot.n_sections}, {robot.n_cables}), got {lengths.shape}"
+            )
+        cables = check_shapes_inside(robot, lengths, "target").ravel()
+        coords = TrackingCoordinates.of(robot, checked_limits(robot, limits))
+        velocity = np.zeros(coords.matrix.shape[1])
+        scale = 1.0
+        if section_velocity is not None:
+            rates = check_array(section_velocity, "target.section_velocity")
+            if rates.shape != lengths.shape:
+                raise InvalidInputError(f"target.section_velocity: expected shape {lengths.shape}, got {rates.shape}")
+            velocity = coords.inverse @ robot.actuators.cable_rates(rates).ravel()
+            peak = float(np.max(np.abs(velocity) / coords.velocity))
+            if peak > TARGET_SPEED_SHARE:
+                scale = TARGET_SPEED_SHARE / peak
+                velocity = velocity * scale
+        position = coords.inverse @ (cables - coords.offset)
+        return cls(coords.cables(position), coords.rates(velocity), scale, position, velocity)
+
+        return cls(cables, velocity, scale)
+
+
+@dataclass(frozen=True, eq=False)
+class TrackStep:
+    """One tick of a :class:`Tracker`.
+
+    Attributes
+    ----------
+    cable_lengths, cable_velocity, cable_acceleration : ndarray, shape (n_sections, N)
+        The new commanded state (m, m/s, m/s^2).
+    status : TrackStatus
+    limit : str or None
+        With :attr:`TrackStatus.LIMITED`: the box that would have been left.
+    """
+
+    cable_lengths: np.ndarray
+    cable_velocity: np.ndarray
+    cable_acceleration: np.ndarray
+    status: TrackStatus
+    limit: str | None = None
+
+
+class Tracker:
+    """Moves a commanded state one control tick at a time towards a target that may change every tick.
+
+    Parameters
+    ----------
+    robot : Robot or RobotModel
+    start : MotionState
+        The commanded state to start from (at rest, or the state of the last setpoint of a stream).
+    rate_hz : float
+        Control rate (Hz): one :meth:`step` per tick.
+    limits : MotionLimits, optional
+        Actuator limits (may only tighten the robot's).
+
+    Raises
+    ------
+    InvalidInputError
+        A start outside a box, or one from which braking would leave a box (it cannot be followed safely).
+    """
+
+    def __init__(self, robot, start: MotionState, *, rate_hz: float, limits: MotionLimits | None = None):
+        robot = as_robot(robot)
+        if not isinstance(start, MotionState):
+            raise InvalidInputError(f"start: expected a planner.MotionState, got {type(start).__name__}")
+        self.robot: Robot = robot
+        self.rate_hz = check_number(rate_hz, "rate_hz", low=0.0, high=1e6, unit="Hz")
+        self.dt = 1.0 / self.rate_hz
+        self.limits = checked_limits(robot, limits)
+        self.coordinates = coords = TrackingCoordinates.of(robot, self.limits)
+        amap = robot.actuators
+        Q = coords.matrix.shape[1]
+        self._shape = (robot.n_sections, robot.n_cables)
+        self._rows, self._bounds, self._what = _box_rows(robot, coords)
+
+        self._online = ruckig.Ruckig(Q, self.dt)
+        self._inp = ruckig.InputParameter(Q)
+        self._out = ruckig.OutputParameter(Q)
+        self._offline = ruckig.Ruckig(Q)
+        self._brake_inp = ruckig.InputParameter(Q)
+        self._brake_traj = ruckig.Trajectory(Q)
+        for inp in (self._inp, self._brake_inp):
+            inp.max_velocity = coords.velocity.tolist()
+            inp.max_acceleration = coords.acceleration.tolist()
+            inp.max_jerk = coords.jerk.tolist()
+        self._vmax = coords.velocity
+        self._last_target: TrackTarget | None = None
+        self._continues = False
+        self._inp.target_position = self._inp.target_velocity = [0.0] * Q
+        self._inp.target_acceleration = [0.0] * Q
+        self._brake_inp.control_interface = ruckig.ControlInterface.Velocity
+        self._brake_inp.synchronization = ruckig.Synchronization.No
+        self._brake_inp.target_velocity = [0.0] * Q
+        self._brake_inp.target_acceleration = [0.0] * Q
+        self._zeros = [0.0] * Q
+
+        lengths = np.array(start.section_lengths, dtype=float)
+        cables = check_shapes_inside(robot, lengths, "start").ravel()
+        v = amap.cable_rates(np.asarray(start.section_velocity, dtype=float)).ravel()
+        a = amap.cable_rates(np.asarray(start.section_acceleration, dtype=float)).ravel()
+        q, qv, qa = coords.inverse @ (cables - coords.offset), coords.inverse @ v, coords.inverse @ a
+        if np.any(np.abs(qv) > self._vmax * (1 + 1e-9)):
+            raise InvalidInputError("start: it moves faster than the tracker's velocity limits")
+        self._p, self._v, self._a = q, qv, qa
+        why = self._violation(*self._brake_extent(q, qv, qa))
+        if why is not None:
+            raise InvalidInputError(f"start: braking from it would leave a box ({why}); it cannot be followed")
+        self.status = TrackStatus.AT_REST if not self.moving else TrackStatus.TRACKING
+
+    # ------------------------------------------------------------------ state
+
+    @property
+    def moving(self) -> bool:
+        """Whether any cable moves or accelerates."""
+        return bool(np.max(np.abs(self._v)) > REST or np.max(np.abs(self._a)) > REST)
+
+    def cable_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(lengths, velocity, acceleration) of the commanded cables, each (n_sections, N) (m, m/s, m/s^2)."""
+        c = self.coordinates
+        return c.cables(self._p).reshape(self._shape), *(c.rates(x).reshape(self._shape) for x in (self._v, self._a))
+
+    def state(self) -> MotionState:
+        """The commanded state in per-section coordinates."""
+        amap = self.robot.actuators
+        p, v, a = self.cable_state()
+        return MotionState(amap.sections(p), amap.section_rates(v), amap.section_rates(a))
+
+    def rest_position(self) -> np.ndarray:
+        """Where braking now would come to rest: tangled lengths (n_sections, N) (m)."""
+        if not self.moving:
+            return self.coordinates.cables(self._p).reshape(self._shape)
+        self._brake_extent(self._p, self._v, self._a)
+        p, _, _ = self._brake_traj.at_time(self._brake_traj.duration)
+        return self.coordinates.cables(self._p + np.asarray(p, dtype=float)).reshape(self._shape)
+
+    # ------------------------------------------------------------------ one tick
+
+    def step(self, target: TrackTarget | None) -> TrackStep:
+        """Advance one tick towards ``target`` (``None``: brake to rest).
+
+        Returns
+        -------
+        TrackStep
+            The new commanded state, inside every box; also kept as the tracker's state.
+        """
+        if target is None:
+            return self._brake(TrackStatus.BRAKING)
+        if not isinstance(target, TrackTarget):
+            raise InvalidInputError(f"target: expected a planner.TrackTarget, got {type(target).__name__}")
+        if target.position.shape != self._p.shape:
+            raise InvalidInputError("target: built for another robot")
+        # Ruckig in the frame that moves with the target (Ruckig targets a state, not a moving one): there the
+        # target is at rest at 0 and the velocity limits are shifted by its velocity, so the trunk intercepts
+        # it time-optimally instead of lagging behind (a target moving at constant velocity is met exactly).
+        vt = target.velocity
+        inp = self._inp
+        if target is self._last_target and not target.moving and self._continues:
+            self._out.pass_to_input(inp)  # the same fixed target: Ruckig goes on along its own trajectory, exactly
+        else:
+            before = target.position - vt * self.dt  # where the target is at the current state's time
+            # (lists: pybind11 converts them ten times faster than arrays)
+            inp.current_position = (self._p - before).tolist()
+            inp.current_velocity = (self._v - vt).tolist()
+            inp.current_acceleration = self._a.tolist()
+            inp.max_velocity = (self._vmax - vt).tolist()
+            inp.min_velocity = (-self._vmax - vt).tolist()
+        self._last_target = target
+        try:
+            result = self._online.update(inp, self._out)
+        except ruckig.RuckigError as exc:  # (a target built for other limits)
+            return self._brake(TrackStatus.LIMITED, f"no tracking motion (Ruckig: {str(exc).strip()})")
+        if result not in (ruckig.Result.Working, ruckig.Result.Finished):
+            return self._brake(TrackStatus.LIMITED, f"no tracking motion (Ruckig: {result.name})")
+        out = self._out
+        p = target.position + np.asarray(out.new_position, dtype=float)
+        v = vt + np.asarray(out.new_velocity, dtype=float)
+        a = np.asarray(out.new_acceleration, dtype=float)
+        why = self._violation(*self._brake_extent(p, v, a))
+        if why is not None:
+            return self._brake(TrackStatus.LIMITED, why)
+        self._continues = True
+        status = TrackStatus.ARRIVED if result == ruckig.Result.Finished else TrackStatus.TRACKING
+        return self._take(p, v, a, status)
+
+    def _brake(self, status: TrackStatus, why: str | None = None) -> TrackStep:
+        if not self.moving:
+            self._v = np.zeros_like(self._v)
+            self._a = np.zeros_like(self._a)
+            return self._take(self._p, self._v, self._a, status, why)
+        self._brake_extent(self._p, self._v, self._a)
+        p, v, a = (np.asarray(x, dtype=float) for x in self._brake_traj.at_time(self.dt))
+        if self._brake_traj.duration <= self.dt:  # exactly at rest from here
+            v, a = np.zeros_like(v), np.zeros_like(a)
+        return self._take(self._p + p, v, a, status, why)
+
+    def _take(self, p, v, a, status: TrackStatus, why: str | None = None) -> TrackStep:
+        if status not in (TrackStatus.TRACKING, TrackStatus.ARRIVED):
+            self._continues = False  # braked: Ruckig's trajectory is not where the trunk is
+        self._p, self._v, self._a = p, v, a
+        if status == TrackStatus.BRAKING and not self.moving:
+            status = TrackStatus.AT_REST
+        self.status = status
+        c = self.coordinates
+        return TrackStep(
+            c.cables(p).reshape(self._shape),
+            c.rates(v).reshape(self._shape),
+            c.rates(a).reshape(self._shape),
+            status,
+            why,
+        )
+
+    # ------------------------------------------------------------------ the invariant
+
+    def _brake_extent(self, p, v, a) -> tuple[np.ndarray, np.ndarray]:
+        """Per coordinate, the lowest and highest value while every coordinate brakes on its own."""
+        if np.max(np.abs(v)) <= REST and np.max(np.abs(a)) <= REST:
+            return p, p
+        inp = self._brake_inp
+        # relative to the current values: Ruckig's extrema of a velocity-interface trajectory start from 0
+        # (not from its first position), which is right when the first position is 0
+        inp.current_position, inp.current_velocity, inp.current_acceleration = self._zeros, v.tolist(), a.tolist()
+        self._offline.calculate(inp, self._brake_traj)
+        extrema = self._brake_traj.position_extrema
+        return p + np.array([e.min for e in extrema]), p + np.array([e.max for e in extrema])
+
+    def _violation(self, lo: np.ndarray, hi: np.ndarray) -> str | None:
+        """Which box the coordinate range [lo, hi] can leave (the lengths and cables it allows); None inside all."""
+        excess = self._rows @ np.concatenate((hi, lo)) - self._bounds
+        if excess.max() <= 0.0:
+            return None
+        return self._what[int(np.argmax(excess > 0.0))]
+
+
+def _box_rows(robot: Robot, coords: TrackingCoordinates) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """The box check as one product: ``rows @ [hi, lo] <= bounds`` bounds every section length and every
+    tangled length over the coordinate range [lo, hi] (interval arithmetic through the linear maps), with
+    what each row is."""
+    amap = robot.actuators
+    n = robot.n_cables
+    names = [f"section {j + 1} cable {i + 1}" for j in range(robot.n_sections) for i in range(n)]
+    maps = [  # (matrix, offset, low, high, what) of each linear function of the coordinates
+        (
+            amap.inverse @ coords.matrix,
+            amap.inverse @ (coords.offset - amap.offset),
+            np.repeat(robot.length_min, n),
+            np.repeat(robot.length_max, n),
+            "length limit of",
+        )
+    ]
+    if robot.has_actuator_limits:
+        maps.append(
+            (
+                coords.matrix,
+                coords.offset,
+                np.repeat(robot.actuator_min, n),
+                np.repeat(robot.actuator_max, n),
+                "actuator travel of",
+            )
+        )
+    rows, bounds, what = [], [], []
+    for matrix, offset, low, high, label in maps:
+        pos, neg = np.maximum(matrix, 0.0), np.minimum(matrix, 0.0)
+        rows += [np.hstack([pos, neg]), np.hstack([-neg, -pos])]  # max, -min over the range
+        bounds += [high - offset, -(low - offset)]
+        what += [f"{label} {x}" for x in names] * 2
+    rows, bounds = np.concatenate(rows), np.concatenate(bounds)
+    keep = np.isfinite(bounds)
+    return rows[keep], bounds[keep], [w for w, k in zip(what, keep, strict=True) if k]

@@ -1,0 +1,191 @@
+"""Per-tick tracking (planner.Tracker): jerk-limited from any state, inside every box, onto moving targets.
+
+Oracles: finite differences of the stream for the rates, an offline Ruckig solve for the arrival time,
+the independent feasibility judge of tests/oracles.py for the boxes, closed-form motion for moving targets.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import ruckig
+
+import planner
+from oracles import feasible_mask, sample_configs
+from planner.robot import as_robot
+
+MODELS = ["tendon-3s", "octarm", "air-octor", "tendon-4c"]
+RATE = 500.0
+
+
+def _robot(name):
+    return as_robot(planner.load_robot(name))
+
+
+def _lengths(robot, configs):
+    return planner.section_lengths_from_configs(robot, configs)
+
+
+def _rates_within(robot, cables, rate=RATE, slack=1e-6):
+    """Finite-difference velocity, acceleration and jerk of a stream (K, n, N) over the robot's limits."""
+    vmax, amax, jmax = planner.limits_from_robot(robot).flat(robot)
+    x = cables.reshape(len(cables), -1)
+    worst = []
+    for _k, limit in enumerate((vmax, amax, jmax), start=1):
+        x = np.diff(x, axis=0) * rate
+        worst.append(float(np.max(np.abs(x) / limit)) if len(x) else 0.0)
+    assert max(worst) <= 1.0 + slack, f"rates over the limits: v {worst[0]:.4f} a {worst[1]:.4f} j {worst[2]:.4f}"
+    return worst
+
+
+def _inside(robot, cables):
+    assert planner.limit_violations(robot, cables) == []
+    configs = planner.configs_from_section_lengths(robot, planner.untangle(robot, cables))
+    assert feasible_mask(robot.model, configs).all()
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_random_targets_switched_at_random_ticks_keep_every_limit(name):
+    """Adversarial target streams: a new shape every 1 to 400 ticks, some moving with random velocities; every
+    sample inside every box (and on its arcs), every finite-difference rate within its limit."""
+    robot = _robot(name)
+    rng = np.random.default_rng(7)
+    shapes = _lengths(robot, sample_configs(robot.model, rng, 30))
+    tracker = planner.Tracker(robot, planner.MotionState.at_rest(shapes[0]), rate_hz=RATE)
+    vmax = planner.limits_from_robot(robot).velocity
+    stream, statuses = [], set()
+    while len(stream) < 6000:
+        lengths = shapes[rng.integers(len(shapes))]
+        velocity = None
+        if rng.random() < 0.4:
+            velocity = rng.normal(size=lengths.shape) * vmax * rng.uniform(0.1, 2.0)
+        target = planner.TrackTarget.from_section_lengths(robot, lengths, velocity)
+        for _ in range(int(rng.integers(1, 400))):
+            step = tracker.step(target)
+            stream.append(step.cable_lengths)
+            statuses.add(step.status)
+    stream = np.array(stream)
+    _inside(robot, stream)
+    _rates_within(robot, stream)
+    assert planner.TrackStatus.TRACKING in statuses
+
+
+@pytest.mark.parametrize("name", ["tendon-3s", "air-octor"])
+def test_a_fixed_target_is_reached_at_rest_in_ruckig_time(name):
+    """From rest to a shape: exactly there, at rest, after as many ticks as an offline Ruckig solve takes."""
+    robot = _robot(name)
+    rng = np.random.default_rng(3)
+    a, b = _lengths(robot, sample_configs(robot.model, rng, 2))
+    tracker = planner.Tracker(robot, planner.MotionState.at_rest(a), rate_hz=RATE)
+    target = planner.TrackTarget.from_section_lengths(robot, b)
+    D = robot.n_sections * robot.n_cables
+    inp = ruckig.InputParameter(D)
+    inp.current_position = planner.tangle(robot, a).ravel()
+    inp.target_position = planner.tangle(robot, b).ravel()
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = planner.limits_from_robot(robot).flat(robot)
+    offline = ruckig.Trajectory(D)
+    ruckig.Ruckig(D).calculate(inp, offline)
+    ticks = 0
+    while tracker.step(target).status != planner.TrackStatus.ARRIVED:
+        ticks += 1
+        assert ticks < 10 * offline.duration * RATE
+    assert abs(ticks + 1 - offline.duration * RATE) <= 2
+    p, v, acc = tracker.cable_state()
+    np.testing.assert_allclose(p, planner.tangle(robot, b), atol=1e-9)
+    assert np.abs(v).max() < 1e-9 and np.abs(acc).max() < 1e-9
+
+
+def test_a_target_moving_at_constant_speed_is_caught_and_followed_at_its_speed():
+    """A target sliding along a line between two shapes at a tenth of the velocity limit: after the catch-up
+    the commanded state moves with it (same velocity, position within a micrometre of the closed form)."""
+    robot = _robot("tendon-3s")
+    rng = np.random.default_rng(11)
+    a, b = _lengths(robot, sample_configs(robot.model, rng, 2))
+    ca, cb = planner.tangle(robot, a), planner.tangle(robot, b)
+    vmax = float(planner.limits_from_robot(robot).velocity.min())
+    duration = float(np.abs(cb - ca).max()) / (0.1 * vmax)
+    sections = (b - a) / duration  # per-section rates of the straight line (the tangle is affine)
+    tracker = planner.Tracker(robot, planner.MotionState.at_rest(a), rate_hz=RATE)
+    errors = []
+    for k in range(1, int(duration * RATE)):
+        t = k / RATE
+        target = planner.TrackTarget.from_section_lengths(robot, a + sections * t, sections)
+        step = tracker.step(target)
+        errors.append((np.abs(step.cable_lengths - target.cable_lengths.reshape(ca.shape)).max(), t))
+    late = [e for e, t in errors if t > 0.5 * duration]
+    assert max(late) < 1e-6
+    np.testing.assert_allclose(step.cable_velocity * duration, cb - ca, atol=1e-6)
+
+
+@pytest.mark.parametrize("name", ["tendon-3s", "octarm", "tendon-4c"])
+def test_a_target_on_the_boundary_pushed_outwards_never_leaves_the_box_and_says_which_limit(name):
+    """The most bent shape, with a velocity pointing further out at full speed: the trunk brakes at the boundary
+    instead of overshooting it (LIMITED, naming the limit) and stays inside every box."""
+    robot = _robot(name)
+    section = robot.sections[0]
+    phi = 0.4
+    kappa = float(planner.kappa_max_at(section, phi)) * (1 - 1e-9)
+    s = float(np.mean(planner.s_range(section, kappa, phi)))
+    config = np.array(robot.straight_config, dtype=float)
+    config[0] = [s, kappa, phi]
+    edge = _lengths(robot, config)
+    bent = _lengths(robot, np.array([config[0] * [1, 1.02, 1], *list(config[1:])]))
+    outwards = (bent - edge) * 50.0
+    tracker = planner.Tracker(robot, planner.MotionState.at_rest(robot.straight_lengths), rate_hz=RATE)
+    target = planner.TrackTarget.from_section_lengths(robot, edge, outwards)
+    stream, limits = [], set()
+    for _ in range(3000):
+        step = tracker.step(target)
+        stream.append(step.cable_lengths)
+        if step.status == planner.TrackStatus.LIMITED:
+            limits.add(step.limit)
+    stream = np.array(stream)
+    _inside(robot, stream)
+    _rates_within(robot, stream)
+    assert limits and all(isinstance(x, str) and "section" in x for x in limits)
+
+
+def test_braking_comes_to_rest_inside_the_limits_where_it_said():
+    robot = _robot("octarm")
+    rng = np.random.default_rng(5)
+    a, b = _lengths(robot, sample_configs(robot.model, rng, 2))
+    tracker = planner.Tracker(robot, planner.MotionState.at_rest(a), rate_hz=RATE)
+    target = planner.TrackTarget.from_section_lengths(robot, b)
+    for _ in range(150):
+        tracker.step(target)
+    assert tracker.moving
+    rest = tracker.rest_position()
+    stream = []
+    for _ in range(5000):
+        step = tracker.step(None)
+        stream.append(step.cable_lengths)
+        if step.status == planner.TrackStatus.AT_REST:
+            break
+    assert step.status == planner.TrackStatus.AT_REST and not tracker.moving
+    np.testing.assert_allclose(step.cable_lengths, rest, atol=1e-9)
+    _inside(robot, np.array(stream))
+    _rates_within(robot, np.array(stream))
+
+
+def test_a_start_that_cannot_stop_inside_and_a_bad_target_are_refused():
+    robot = _robot("tendon-3s")
+    lengths = np.array(robot.straight_lengths, dtype=float)
+    lengths[0, 0] = robot.length_max[0] - 1e-6  # a hair inside, moving outwards at full speed
+    velocity = np.zeros_like(lengths)
+    velocity[0, 0] = 0.04
+    start = planner.MotionState(lengths, velocity, np.zeros_like(lengths))
+    with pytest.raises(planner.InvalidInputError, match="braking from it would leave a box"):
+        planner.Tracker(robot, start, rate_hz=RATE)
+    with pytest.raises(planner.InvalidInputError, match="target"):
+        planner.TrackTarget.from_section_lengths(robot, lengths + 1.0)
+    tracker = planner.Tracker(robot, planner.MotionState.at_rest(robot.straight_lengths), rate_hz=RATE)
+    with pytest.raises(planner.InvalidInputError, match="TrackTarget"):
+        tracker.step(robot.straight_lengths)
+
+
+def test_a_target_velocity_beyond_the_limits_is_scaled_into_them_and_says_so():
+    robot = _robot("tendon-3s")
+    vmax = planner.limits_from_robot(robot).velocity
+    target = planner.TrackTarget.from_section_lengths(robot, robot.straight_lengths, 3.0 * vmax)
+    assert target.speed_scale < 1.0
+    assert np.abs(target.cable_velocity).max() <= planner.trajectory.TARGET_SPEED_SHARE * vmax.max() + 1e-12
