@@ -49,9 +49,10 @@ def test_random_targets_switched_at_random_ticks_keep_every_limit(name):
     """Adversarial target streams: a new shape every 1 to 400 ticks, some moving with random velocities; every
     sample inside every box (and on its arcs), every finite-difference rate within its limit."""
     robot = _robot(name)
+    coords = planner.TrackingCoordinates.of(robot)
     rng = np.random.default_rng(7)
     shapes = _lengths(robot, sample_configs(robot.model, rng, 30))
-    tracker = planner.Tracker(robot, planner.MotionState.at_rest(shapes[0]), rate_hz=RATE)
+    tracker = planner.Tracker(coords, planner.MotionState.at_rest(shapes[0]), rate_hz=RATE)
     vmax = planner.limits_from_robot(robot).velocity
     stream, statuses = [], set()
     while len(stream) < 6000:
@@ -59,7 +60,7 @@ def test_random_targets_switched_at_random_ticks_keep_every_limit(name):
         velocity = None
         if rng.random() < 0.4:
             velocity = rng.normal(size=lengths.shape) * vmax * rng.uniform(0.1, 2.0)
-        target = planner.TrackTarget.from_section_lengths(robot, lengths, velocity)
+        target = planner.TrackTarget.from_section_lengths(coords, lengths, velocity)
         for _ in range(int(rng.integers(1, 400))):
             step = tracker.step(target)
             stream.append(step.cable_lengths)
@@ -74,10 +75,11 @@ def test_random_targets_switched_at_random_ticks_keep_every_limit(name):
 def test_a_fixed_target_is_reached_at_rest_in_ruckig_time(name):
     """From rest to a shape: exactly there, at rest, after as many ticks as an offline Ruckig solve takes."""
     robot = _robot(name)
+    coords = planner.TrackingCoordinates.of(robot)
     rng = np.random.default_rng(3)
     a, b = _lengths(robot, sample_configs(robot.model, rng, 2))
-    tracker = planner.Tracker(robot, planner.MotionState.at_rest(a), rate_hz=RATE)
-    target = planner.TrackTarget.from_section_lengths(robot, b)
+    tracker = planner.Tracker(coords, planner.MotionState.at_rest(a), rate_hz=RATE)
+    target = planner.TrackTarget.from_section_lengths(coords, b)
     D = robot.n_sections * robot.n_cables
     inp = ruckig.InputParameter(D)
     inp.current_position = planner.tangle(robot, a).ravel()
@@ -99,17 +101,18 @@ def test_a_target_moving_at_constant_speed_is_caught_and_followed_at_its_speed()
     """A target sliding along a line between two shapes at a tenth of the velocity limit: after the catch-up
     the commanded state moves with it (same velocity, position within a micrometre of the closed form)."""
     robot = _robot("tendon-3s")
+    coords = planner.TrackingCoordinates.of(robot)
     rng = np.random.default_rng(11)
     a, b = _lengths(robot, sample_configs(robot.model, rng, 2))
     ca, cb = planner.tangle(robot, a), planner.tangle(robot, b)
     vmax = float(planner.limits_from_robot(robot).velocity.min())
     duration = float(np.abs(cb - ca).max()) / (0.1 * vmax)
     sections = (b - a) / duration  # per-section rates of the straight line (the tangle is affine)
-    tracker = planner.Tracker(robot, planner.MotionState.at_rest(a), rate_hz=RATE)
+    tracker = planner.Tracker(coords, planner.MotionState.at_rest(a), rate_hz=RATE)
     errors = []
     for k in range(1, int(duration * RATE)):
         t = k / RATE
-        target = planner.TrackTarget.from_section_lengths(robot, a + sections * t, sections)
+        target = planner.TrackTarget.from_section_lengths(coords, a + sections * t, sections)
         step = tracker.step(target)
         errors.append((np.abs(step.cable_lengths - target.cable_lengths.reshape(ca.shape)).max(), t))
     late = [e for e, t in errors if t > 0.5 * duration]
@@ -122,6 +125,7 @@ def test_a_target_on_the_boundary_pushed_outwards_never_leaves_the_box_and_says_
     """The most bent shape, with a velocity pointing further out at full speed: the trunk brakes at the boundary
     instead of overshooting it (LIMITED, naming the limit) and stays inside every box."""
     robot = _robot(name)
+    coords = planner.TrackingCoordinates.of(robot)
     section = robot.sections[0]
     phi = 0.4
     kappa = float(planner.kappa_max_at(section, phi)) * (1 - 1e-9)
@@ -131,8 +135,8 @@ def test_a_target_on_the_boundary_pushed_outwards_never_leaves_the_box_and_says_
     edge = _lengths(robot, config)
     bent = _lengths(robot, np.array([config[0] * [1, 1.02, 1], *list(config[1:])]))
     outwards = (bent - edge) * 50.0
-    tracker = planner.Tracker(robot, planner.MotionState.at_rest(robot.straight_lengths), rate_hz=RATE)
-    target = planner.TrackTarget.from_section_lengths(robot, edge, outwards)
+    tracker = planner.Tracker(coords, planner.MotionState.at_rest(robot.straight_lengths), rate_hz=RATE)
+    target = planner.TrackTarget.from_section_lengths(coords, edge, outwards)
     stream, limits = [], set()
     for _ in range(3000):
         step = tracker.step(target)
@@ -147,10 +151,11 @@ def test_a_target_on_the_boundary_pushed_outwards_never_leaves_the_box_and_says_
 
 def test_braking_comes_to_rest_inside_the_limits_where_it_said():
     robot = _robot("octarm")
+    coords = planner.TrackingCoordinates.of(robot)
     rng = np.random.default_rng(5)
     a, b = _lengths(robot, sample_configs(robot.model, rng, 2))
-    tracker = planner.Tracker(robot, planner.MotionState.at_rest(a), rate_hz=RATE)
-    target = planner.TrackTarget.from_section_lengths(robot, b)
+    tracker = planner.Tracker(coords, planner.MotionState.at_rest(a), rate_hz=RATE)
+    target = planner.TrackTarget.from_section_lengths(coords, b)
     for _ in range(150):
         tracker.step(target)
     assert tracker.moving
@@ -169,23 +174,25 @@ def test_braking_comes_to_rest_inside_the_limits_where_it_said():
 
 def test_a_start_that_cannot_stop_inside_and_a_bad_target_are_refused():
     robot = _robot("tendon-3s")
+    coords = planner.TrackingCoordinates.of(robot)
     lengths = np.array(robot.straight_lengths, dtype=float)
     lengths[0, 0] = robot.length_max[0] - 1e-6  # a hair inside, moving outwards at full speed
     velocity = np.zeros_like(lengths)
     velocity[0, 0] = 0.04
     start = planner.MotionState(lengths, velocity, np.zeros_like(lengths))
     with pytest.raises(planner.InvalidInputError, match="braking from it would leave a box"):
-        planner.Tracker(robot, start, rate_hz=RATE)
+        planner.Tracker(coords, start, rate_hz=RATE)
     with pytest.raises(planner.InvalidInputError, match="target"):
-        planner.TrackTarget.from_section_lengths(robot, lengths + 1.0)
-    tracker = planner.Tracker(robot, planner.MotionState.at_rest(robot.straight_lengths), rate_hz=RATE)
+        planner.TrackTarget.from_section_lengths(coords, lengths + 1.0)
+    tracker = planner.Tracker(coords, planner.MotionState.at_rest(robot.straight_lengths), rate_hz=RATE)
     with pytest.raises(planner.InvalidInputError, match="TrackTarget"):
         tracker.step(robot.straight_lengths)
 
 
 def test_a_target_velocity_beyond_the_limits_is_scaled_into_them_and_says_so():
     robot = _robot("tendon-3s")
+    coords = planner.TrackingCoordinates.of(robot)
     vmax = planner.limits_from_robot(robot).velocity
-    target = planner.TrackTarget.from_section_lengths(robot, robot.straight_lengths, 3.0 * vmax)
+    target = planner.TrackTarget.from_section_lengths(coords, robot.straight_lengths, 3.0 * vmax)
     assert target.speed_scale < 1.0
     assert np.abs(target.cable_velocity).max() <= planner.trajectory.TARGET_SPEED_SHARE * vmax.max() + 1e-12

@@ -40,7 +40,14 @@ from planner.trajectory._profile import (
     solve_ruckig,
 )
 from planner.trajectory._segments import Motion, Segment, make_segment
-from planner.trajectory._tracking import TARGET_SPEED_SHARE, Tracker, TrackStatus, TrackStep, TrackTarget
+from planner.trajectory._tracking import (
+    TARGET_SPEED_SHARE,
+    Tracker,
+    TrackingCoordinates,
+    TrackStatus,
+    TrackStep,
+    TrackTarget,
+)
 from planner.trajectory._types import MotionState, Trajectory, TrajectoryState, Waypoints
 
 __all__ = [
@@ -56,6 +63,7 @@ __all__ = [
     "TrackStep",
     "TrackTarget",
     "Tracker",
+    "TrackingCoordinates",
     "Trajectory",
     "TrajectoryError",
     "TrajectoryState",

@@ -28,6 +28,7 @@ three cables the coordinates are the tangled lengths themselves and the limits a
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 from dataclasses import dataclass
 
@@ -61,6 +62,10 @@ class TrackingCoordinates:
     offset : ndarray, shape (D,)
     velocity, acceleration, jerk : ndarray, shape (Q,)
         Limits in these coordinates that keep every actuator's limits.
+    robot, limits : Robot, MotionLimits
+        What they were built for.
+    rows, bounds, what
+        The box check: ``rows @ [hi, lo] <= bounds`` for a coordinate range [lo, hi], and what each row is.
     """
 
     matrix: np.ndarray
@@ -69,10 +74,24 @@ class TrackingCoordinates:
     velocity: np.ndarray
     acceleration: np.ndarray
     jerk: np.ndarray
+    robot: Robot | None = None
+    limits: MotionLimits | None = None
+    rows: np.ndarray | None = None
+    bounds: np.ndarray | None = None
+    what: tuple[str, ...] = ()
 
     @classmethod
-    def of(cls, robot: Robot, limits: MotionLimits) -> TrackingCoordinates:
-        """The coordinates and limits of ``robot`` under ``limits`` (checked)."""
+    def of(cls, robot, limits: MotionLimits | None = None) -> TrackingCoordinates:
+        """The coordinates of ``robot`` (Robot or RobotModel) and their limits under ``limits`` (default the
+        robot's; they may only tighten them). Build once per robot: trackers and targets share it."""
+        robot = as_robot(robot)
+        limits = checked_limits(robot, limits)
+        coords = cls._of(robot, limits)
+        rows, bounds, what = _box_rows(robot, coords)
+        return dataclasses.replace(coords, robot=robot, limits=limits, rows=rows, bounds=bounds, what=tuple(what))
+
+    @classmethod
+    def _of(cls, robot: Robot, limits: MotionLimits) -> TrackingCoordinates:
         amap = robot.actuators
         D = amap.matrix.shape[0]
         flat = limits.flat(robot)
@@ -132,6 +151,16 @@ class TrackTarget:
     speed_scale: float
     position: np.ndarray
     velocity: np.ndarray
+    coordinates: TrackingCoordinates = dataclasses.field(repr=False, default=None)
+
+    def advanced(self, seconds: float) -> TrackTarget:
+        """The same target ``seconds`` later: moved on with its velocity (no check: a tracker never leaves a
+        box whatever its target)."""
+        return dataclasses.replace(
+            self,
+            position=self.position + self.velocity * seconds,
+            cable_lengths=self.cable_lengths + self.cable_velocity * seconds,
+        )
 
     @property
     def moving(self) -> bool:
@@ -140,7 +169,7 @@ class TrackTarget:
 
     @classmethod
     def from_section_lengths(
-        cls, robot, section_lengths, section_velocity=None, *, limits: MotionLimits | None = None
+        cls, coordinates: TrackingCoordinates, section_lengths, section_velocity=None
     ) -> TrackTarget:
         """A target shape (n_sections, N) of per-section lengths (m), moving with ``section_velocity`` (m/s).
 
@@ -149,14 +178,18 @@ class TrackTarget:
         InvalidInputError
             A shape outside a box or off its arcs, or a velocity that is not finite or not of the shape.
         """
-        robot = as_robot(robot)
+        if not isinstance(coordinates, TrackingCoordinates):
+            raise InvalidInputError(
+                f"coordinates: expected planner.TrackingCoordinates (TrackingCoordinates.of(robot)), got "
+                f"{type(coordinates).__name__}"
+            )
+        coords, robot = coordinates, coordinates.robot
         lengths = check_array(section_lengths, "target.section_lengths")
         if lengths.shape != (robot.n_sections, robot.n_cables):
             raise InvalidInputError(
                 f"target.section_lengths: expected shape ({robot.n_sections}, {robot.n_cables}), got {lengths.shape}"
             )
         cables = check_shapes_inside(robot, lengths, "target").ravel()
-        coords = TrackingCoordinates.of(robot, checked_limits(robot, limits))
         velocity = np.zeros(coords.matrix.shape[1])
         scale = 1.0
         if section_velocity is not None:
@@ -169,7 +202,7 @@ class TrackTarget:
                 scale = TARGET_SPEED_SHARE / peak
                 velocity = velocity * scale
         position = coords.inverse @ (cables - coords.offset)
-        return cls(coords.cables(position), coords.rates(velocity), scale, position, velocity)
+        return cls(coords.cables(position), coords.rates(velocity), scale, position, velocity, coords)
 
         return cls(cables, velocity, scale)
 
@@ -199,13 +232,12 @@ class Tracker:
 
     Parameters
     ----------
-    robot : Robot or RobotModel
+    coordinates : TrackingCoordinates
+        Of the robot and its limits (:meth:`TrackingCoordinates.of`).
     start : MotionState
         The commanded state to start from (at rest, or the state of the last setpoint of a stream).
     rate_hz : float
         Control rate (Hz): one :meth:`step` per tick.
-    limits : MotionLimits, optional
-        Actuator limits (may only tighten the robot's).
 
     Raises
     ------
@@ -213,19 +245,24 @@ class Tracker:
         A start outside a box, or one from which braking would leave a box (it cannot be followed safely).
     """
 
-    def __init__(self, robot, start: MotionState, *, rate_hz: float, limits: MotionLimits | None = None):
-        robot = as_robot(robot)
+    def __init__(self, coordinates: TrackingCoordinates, start: MotionState, *, rate_hz: float):
+        if not isinstance(coordinates, TrackingCoordinates):
+            raise InvalidInputError(
+                f"coordinates: expected planner.TrackingCoordinates (TrackingCoordinates.of(robot)), got "
+                f"{type(coordinates).__name__}"
+            )
         if not isinstance(start, MotionState):
             raise InvalidInputError(f"start: expected a planner.MotionState, got {type(start).__name__}")
+        self.coordinates = coords = coordinates
+        robot = coords.robot
         self.robot: Robot = robot
+        self.limits = coords.limits
         self.rate_hz = check_number(rate_hz, "rate_hz", low=0.0, high=1e6, unit="Hz")
         self.dt = 1.0 / self.rate_hz
-        self.limits = checked_limits(robot, limits)
-        self.coordinates = coords = TrackingCoordinates.of(robot, self.limits)
         amap = robot.actuators
         Q = coords.matrix.shape[1]
         self._shape = (robot.n_sections, robot.n_cables)
-        self._rows, self._bounds, self._what = _box_rows(robot, coords)
+        self._rows, self._bounds, self._what = coords.rows, coords.bounds, coords.what
 
         self._online = ruckig.Ruckig(Q, self.dt)
         self._inp = ruckig.InputParameter(Q)
@@ -301,8 +338,8 @@ class Tracker:
             return self._brake(TrackStatus.BRAKING)
         if not isinstance(target, TrackTarget):
             raise InvalidInputError(f"target: expected a planner.TrackTarget, got {type(target).__name__}")
-        if target.position.shape != self._p.shape:
-            raise InvalidInputError("target: built for another robot")
+        if target.coordinates is not self.coordinates:
+            raise InvalidInputError("target: built with other tracking coordinates (another robot or other limits)")
         # Ruckig in the frame that moves with the target (Ruckig targets a state, not a moving one): there the
         # target is at rest at 0 and the velocity limits are shifted by its velocity, so the trunk intercepts
         # it time-optimally instead of lagging behind (a target moving at constant velocity is met exactly).
