@@ -53,7 +53,7 @@ from planner.reach import ReachOptions, ReachPlanner, ReachResult, ReachStatus, 
 from planner.robot import ActuatorMap, Robot
 from planner.safety import limit_violations
 from planner.tangle import tangle, untangle
-from planner.teleop import Teleop, TeleopCommand
+from planner.teleop import Teleop, TeleopCommand, TeleopFollower, TeleopTarget
 from planner.tolerances import ARC_TOLERANCE, LENGTH_TOLERANCE
 from planner.trajectory import (
     MotionLimits,
@@ -125,6 +125,8 @@ __all__ = [
     "Sphere",
     "Teleop",
     "TeleopCommand",
+    "TeleopFollower",
+    "TeleopTarget",
     "TipGoal",
     "TrackStatus",
     "TrackStep",

@@ -251,7 +251,7 @@ class MotionPlanner:
                     start,
                     exc.status,
                 )
-            hit, clearance = _first_collision(robot, env, traj)
+            hit, clearance = first_collision(robot, env, traj.config)
             if hit is None:
                 if via:
                     message += f"; around the obstacles through {via} intermediate shape{'s' * (via > 1)}"
@@ -308,12 +308,29 @@ def _abandoned(reaches, goals: int, start: MotionState, via: int, doing: str) ->
     return MotionPlan(ReachStatus.TIMEOUT, None, tuple(reaches), 0, message, start, via=via)
 
 
-def _first_collision(robot, environment: Environment, traj: Trajectory):
-    """``((sample index, obstacle label, depth m) or None, least clearance m)`` of the trajectory's samples: the
-    deepest sample of the first stretch of samples inside the environment."""
+def first_collision(robot, environment: Environment, configs) -> tuple[tuple[int, str, float] | None, float]:
+    """Where a motion first enters the environment: the check of every planned motion (goal requests' trajectories,
+    teleop's targets and the way to them).
+
+    Parameters
+    ----------
+    robot : Robot
+    environment : Environment
+    configs : ndarray, shape (K, n_sections, 3)
+        The motion's shapes, in order.
+
+    Returns
+    -------
+    hit : tuple or None
+        ``(index, obstacle label, depth m)`` of the deepest shape of the first stretch of shapes inside the
+        environment ("the mount plane" for the mount); None when the motion stays clear.
+    clearance : float
+        The least clearance over the motion (m; inf without obstacles or mount).
+    """
     if environment.mount is None and not environment.obstacles:
         return None, float("inf")
-    least = least_clearances(robot, environment, traj.config)
+    configs = np.asarray(configs, dtype=float)
+    least = least_clearances(robot, environment, configs)
     bad = np.flatnonzero(least < 0.0)
     if not bad.size:
         return None, float(least.min())
@@ -321,7 +338,7 @@ def _first_collision(robot, environment: Environment, traj: Trajectory):
     first = int(bad[0])
     stretch = first + int(np.argmax(least[first:] >= 0.0)) if np.any(least[first:] >= 0.0) else len(least)
     k = first + int(np.argmin(least[first:stretch]))
-    values = clearances(robot, environment, traj.config[k])
+    values = clearances(robot, environment, configs[k])
     label = min(values, key=lambda key: float(values[key]))
     name = "the mount plane" if label == "mount" else label
     return (k, name, float(-values[label])), float(least.min())

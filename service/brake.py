@@ -4,8 +4,9 @@ A brake first ends the stream's epoch (:meth:`SetpointStreamer.cancel`), so noth
 executes after it, then splices :func:`planner.plan_stop` in a few control ticks ahead of the
 stream: at least :data:`BRAKE_TICKS`, and :data:`BRAKE_MARGIN` times as long as planning the last
 stop took (a busy machine plans slower); a retry goes twice as far, or the margin times the failed
-attempt's time. A brake that cannot stay inside the limits, or cannot be spliced in, halts the stream
-at once: the controller holds its last setpoint. It runs on whichever thread asks for it (a zenoh
+attempt's time. A live stream (teleop) brakes itself from the next tick on, inside the limits. A
+brake that cannot stay inside the limits, or cannot be spliced in, halts the stream at once: the
+controller holds its last setpoint. It runs on whichever thread asks for it (a zenoh
 callback, the teleop thread), never behind the plan worker.
 """
 
@@ -94,6 +95,10 @@ class Brake:
             self.streamer.cancel(reason)
             if self.on_brake is not None:
                 self.on_brake(label)
+            live = self.streamer.brake_live(reason)
+            if live is not None:  # a live stream brakes itself, from the next tick on
+                log.info("%s: %s brakes to rest (%s)", label, live, reason)
+                return BrakeOutcome(BrakeStatus.BRAKING, f"{live} brakes to rest from the next tick", ticks=1)
             rate = self.motion.rate_hz
             ticks = self._lead(BRAKE_TICKS)
             for _attempt in range(BRAKE_ATTEMPTS):

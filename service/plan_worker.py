@@ -37,6 +37,8 @@ log = logging.getLogger(__name__)
 QUEUE_LENGTH = 64
 #: Attempts to splice a new trajectory into a running stream before giving up.
 SPLICE_ATTEMPTS = 4
+#: Longest wait (s) for a live stream (teleop) to brake to rest before a plan that executes starts.
+LIVE_BRAKE_WAIT = 2.0
 #: Longest a reach request may plan (s), whatever its deadline (routes around obstacles take the longest).
 REACH_BUDGET = 5.0
 #: Longest a grasp request may plan (s), whatever its deadline.
@@ -262,6 +264,17 @@ class PlanWorker:
             except InvalidInputError as exc:
                 return rejected(request.id, str(exc))
 
+    def _point(self, lead: float, request: messages.PlanRequest) -> StreamPoint:
+        """Where a plan starts, ``lead`` s ahead of the stream; a live stream (teleop) is braked to rest first
+        when the plan is to execute (nothing is spliced into a live stream)."""
+        point = self.streamer.point(lead)
+        if point.live is None or not request.execute:
+            return point
+        self.streamer.brake_live(f"a goal request ({request.id})")
+        if not self.streamer.wait_live_end(LIVE_BRAKE_WAIT):
+            log.warning("%s did not come to rest in %g s", point.live, LIVE_BRAKE_WAIT)
+        return self.streamer.point(lead)
+
     def start_for(self, point: StreamPoint, execute: bool) -> tuple[MotionState | None, str | None, str]:
         """The one start rule (:func:`start_for`) with this worker's intake and stream."""
         return start_for(point, self.intake, self.streamer, execute)
@@ -271,7 +284,7 @@ class PlanWorker:
             t0 = time.perf_counter()
             # each attempt the stream outran splices twice as far ahead as the one before
             lead = max(0.02, 3.0 * self._last_plan_seconds) * 2.0**attempt
-            point = self.streamer.point(lead)
+            point = self._point(lead, request)
             start, controller, why = self.start_for(point, request.execute)
             if start is None:
                 return unavailable(request.id, f"{why}; nothing was executed; plan-only requests still work")
@@ -324,7 +337,7 @@ class PlanWorker:
             )
         for attempt in range(SPLICE_ATTEMPTS):
             t0 = time.perf_counter()
-            point = self.streamer.point(max(0.05, 3.0 * self._last_grasp_seconds) * 2.0**attempt)
+            point = self._point(max(0.05, 3.0 * self._last_grasp_seconds) * 2.0**attempt, request)
             start, controller, why = self.start_for(point, request.execute)
             if start is None:
                 return unavailable(request.id, f"{why}; nothing was executed; plan-only requests still work")

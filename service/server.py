@@ -27,6 +27,7 @@ stream at once and reports it (:attr:`PlannerService.lost`).
 from __future__ import annotations
 
 import logging
+import sys
 import threading
 import time
 
@@ -55,6 +56,8 @@ log = logging.getLogger(__name__)
 
 #: How long (s) a starting service looks for another live owner of its prefix.
 OWNER_SEARCH = 1.0
+#: The interpreter's thread switch interval while a service runs (s; Python's default is 5 ms).
+SWITCH_INTERVAL = 0.0005
 #: How long (s) the service waits at start for a publisher to answer with the map it holds.
 ENVIRONMENT_FETCH = 0.5
 
@@ -179,6 +182,9 @@ class PlannerService:
             Another service's liveliness token is alive on the prefix (when two start at once,
             both see each other and the one with the larger session id gives way).
         """
+        # The streaming thread needs the interpreter at every control tick; with Python's default 5 ms switch
+        # interval a busy planning or teleop thread would hold it for several ticks.
+        sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL))
         s = self._session
         others = live_tokens(s, f"{self.prefix}/alive/*", timeout=OWNER_SEARCH)
         if others:

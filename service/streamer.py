@@ -22,10 +22,36 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner import MotionState, Robot, Trajectory, TrajectoryState, limit_violations
+from planner import (
+    InvalidInputError,
+    MotionState,
+    Robot,
+    Tracker,
+    TrackStatus,
+    TrackStep,
+    TrackTarget,
+    Trajectory,
+    TrajectoryState,
+    limit_violations,
+)
 from service import messages
 
 log = logging.getLogger(__name__)
+
+#: A live target moves on with its velocity for at most this long (s) after it was set; then it holds
+#: (a source that stalls does not drag the trunk along).
+MAX_EXTRAPOLATION = 0.1
+
+
+@dataclass
+class _Live:
+    """A stream computed tick by tick: a tracker following a target that its source changes at will."""
+
+    tracker: Tracker
+    target: TrackTarget | None  # None: brake to rest
+    set_at: int = 0  # the sample index the target was set for (it moves on with its velocity from there)
+    braking: str | None = None  # why it brakes to rest (and then ends)
+    last: TrackStep | None = None
 
 
 @dataclass
@@ -33,10 +59,11 @@ class _Active:
     """A trajectory being streamed (mutable, guarded by the streamer's lock)."""
 
     trajectory_id: str
-    trajectory: Trajectory
+    trajectory: Trajectory | None  # None for a live stream
     controller: str | None
     index: int = 0  # next sample to publish
     pending: tuple[int, _Active] | None = None  # (splice index, replacement)
+    live: _Live | None = None
 
 
 @dataclass(frozen=True)
@@ -54,12 +81,16 @@ class StreamPoint:
         The number of stops so far: a stop after this point was read makes it void.
     controller : str or None
         The controller the running stream is addressed to (``None`` when idle).
+    live : str or None
+        The id of a live stream (:meth:`SetpointStreamer.follow`) running now: its future is not known, so
+        ``index`` and ``state`` are None and nothing can be spliced into it (brake it, and start from rest).
     """
 
     index: int | None
     state: TrajectoryState | None
     epoch: int
     controller: str | None = None
+    live: str | None = None
 
 
 def _starts_at(new: Trajectory, old: Trajectory, index: int) -> bool:
@@ -68,6 +99,20 @@ def _starts_at(new: Trajectory, old: Trajectory, index: int) -> bool:
         np.allclose(new.cable_lengths[0], old.cable_lengths[index], rtol=0.0, atol=1e-12)
         and np.allclose(new.cable_velocity[0], old.cable_velocity[index], rtol=0.0, atol=1e-9)
         and np.allclose(new.cable_acceleration[0], old.cable_acceleration[index], rtol=0.0, atol=1e-6)
+    )
+
+
+def _state_of_step(robot: Robot, step: TrackStep) -> TrajectoryState:
+    """The commanded state of a live tick."""
+    amap = robot.actuators
+    return TrajectoryState(
+        section_lengths=amap.sections(step.cable_lengths),
+        section_velocity=amap.section_rates(step.cable_velocity),
+        section_acceleration=amap.section_rates(step.cable_acceleration),
+        t=0.0,
+        cable_lengths=step.cable_lengths,
+        cable_velocity=step.cable_velocity,
+        cable_acceleration=step.cable_acceleration,
     )
 
 
@@ -123,6 +168,7 @@ class SetpointStreamer:
         self._cancel_reason = ""
         self._halted: str | None = None  # why the stream was closed for good
         self._publish_lock = threading.Lock()
+        self._in_flight = False  # a tick has taken a sample and not yet made it the commanded state
 
     # ------------------------------------------------------------------ state read by the others
 
@@ -148,7 +194,10 @@ class SetpointStreamer:
     def commanded(self) -> MotionState:
         """The state of the last published setpoint (the rest pose before any)."""
         with self._lock:
-            return self._commanded
+            commanded = self._commanded
+        if isinstance(commanded, TrackStep):  # (a live tick keeps its step: the state is built when asked for)
+            commanded = _state_of_step(self.robot, commanded)
+        return commanded
 
     def point(self, lead: float) -> StreamPoint:
         """Where a replacement can start: a sample ``lead`` s ahead of the stream and its state, or rest.
@@ -161,6 +210,8 @@ class SetpointStreamer:
             active = self._active
             if active is None:
                 return StreamPoint(None, None, self._epoch)
+            if active.live is not None:
+                return StreamPoint(None, None, self._epoch, active.controller, active.trajectory_id)
             ahead = int(np.ceil(lead * self.rate_hz))
             at, index = active, active.index + ahead
             # follow the replacements still waiting: the stream will run through them
@@ -227,6 +278,8 @@ class SetpointStreamer:
             if self._halted is not None or (epoch is not None and epoch != self._epoch):
                 return False
             active = self._active
+            if active is not None and active.live is not None:
+                return False  # nothing is spliced into a live stream: it brakes, and the next starts from rest
             if splice is None:
                 if active is not None:
                     return False
@@ -261,6 +314,100 @@ class SetpointStreamer:
             self._on_change()
         return True
 
+    # ------------------------------------------------------------------ live streams (teleop)
+
+    def follow(
+        self,
+        trajectory_id: str,
+        tracker: Tracker,
+        target: TrackTarget,
+        at: StreamPoint,
+        start: MotionState | None = None,
+        controller: str | None = None,
+    ) -> tuple[bool, str]:
+        """Stream a live target from the next tick on: every tick ``tracker`` moves the commanded state one tick
+        towards the target :meth:`retarget` set last (jerk-limited, inside every box).
+
+        From rest (``at`` read while idle) it starts at ``start`` for ``controller``; while a trajectory runs it
+        takes over at the next tick from the state of the last published setpoint (the stream never jumps) and
+        keeps its controller. The tracker is reset to that state and belongs to the stream until it ends (one
+        per source, reused). ``(False, why)`` when the point is void (a stop came after it), the stream is
+        halted, live already or no longer idle, or the running motion cannot be followed from here.
+        """
+        if not isinstance(tracker, Tracker) or tracker.rate_hz != self.rate_hz:
+            raise InvalidInputError(f"tracker: expected a planner.Tracker at {self.rate_hz:g} Hz")
+        with self._lock:
+            if self._halted is not None or at.epoch != self._epoch:
+                return False, self._halted or self._cancel_reason or "a stop came after the point"
+            active = self._active
+            if active is not None and active.live is not None:
+                return False, f"{active.trajectory_id} streams live"
+            if at.index is None and active is not None:
+                return False, "the stream started meanwhile"
+            if at.index is not None and active is None:
+                return False, "the stream ended meanwhile"
+            if active is None and start is None:
+                return False, "no start state for a stream from rest"
+            if active is not None and self._in_flight:
+                return False, "the stream moved on meanwhile"  # (the caller tries again)
+            origin = start if active is None else self._commanded
+            if isinstance(origin, TrackStep):
+                origin = _state_of_step(self.robot, origin)
+            try:  # (a reset is a few tens of microseconds: it does not hold up a tick)
+                tracker.reset(origin)
+            except InvalidInputError as exc:
+                return False, f"the motion cannot be followed from here: {exc}"
+            if active is not None:
+                controller = active.controller
+            self._active = _Active(trajectory_id, None, controller, live=_Live(tracker, target))
+            started = active is None
+        if started and self._on_change is not None:
+            self._on_change()
+        return True, ""
+
+    def retarget(self, trajectory_id: str, target: TrackTarget | None) -> bool:
+        """Give the live stream ``trajectory_id`` a new target from the next tick on (None: brake to rest and
+        end); False when it is not streaming (braked, preempted, stopped)."""
+        with self._lock:
+            active = self._active
+            if active is None or active.live is None or active.trajectory_id != trajectory_id:
+                return False
+            if active.live.braking is not None:
+                return False
+            active.live.target, active.live.set_at = target, active.index
+            if target is None:
+                active.live.braking = "its source"
+            return True
+
+    def brake_live(self, reason: str) -> str | None:
+        """Brake the live stream to rest (it ends there); its id, or None when no live stream runs."""
+        with self._lock:
+            active = self._active
+            if active is None or active.live is None:
+                return None
+            if active.live.braking is None:
+                active.live.braking = reason
+            return active.trajectory_id
+
+    def live_step(self, trajectory_id: str) -> TrackStep | None:
+        """The last tick of the live stream ``trajectory_id`` (None when it is not streaming or has not ticked)."""
+        with self._lock:
+            active = self._active
+            if active is None or active.live is None or active.trajectory_id != trajectory_id:
+                return None
+            return active.live.last
+
+    def wait_live_end(self, timeout: float) -> bool:
+        """Wait (polling each tick, at most ``timeout`` s) until no live stream runs; whether none does."""
+        deadline = time.monotonic() + timeout
+        while True:
+            with self._lock:
+                if self._active is None or self._active.live is None:
+                    return True
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(1.0 / self.rate_hz)
+
     def stop(self, reason: str) -> None:
         """Stop streaming at once (the controller holds its last setpoint); also ends the epoch."""
         with self._lock:
@@ -285,14 +432,18 @@ class SetpointStreamer:
             active = self._active
             if active is None:
                 return False
-            # switch to the replacement spliced at this sample (and to its own, if that one is spliced in at
-            # its first sample: each replacement starts in the state of the sample it replaces)
-            while active.pending is not None and active.index >= active.pending[0]:
-                active = self._active = active.pending[1]
-            traj, i, seq = active.trajectory, active.index, self._seq
-            final = i == traj.n_samples - 1
+            if active.live is not None:
+                i, t, cables, final, state = self._step_live(active)
+            else:
+                # switch to the replacement spliced at this sample (and to its own, if that one is spliced in at
+                # its first sample: each replacement starts in the state of the sample it replaces)
+                while active.pending is not None and active.index >= active.pending[0]:
+                    active = self._active = active.pending[1]
+                traj, i = active.trajectory, active.index
+                t, cables, final, state = float(traj.t[i]), traj.cable_lengths[i], i == traj.n_samples - 1, None
+            seq = self._seq
             active.index = i + 1
-        cables = traj.cable_lengths[i]
+            self._in_flight = True  # (until the commanded state is this sample's: a live takeover waits)
         problems = limit_violations(self.robot, cables)
         if problems:
             error = f"setpoint {i} of trajectory {active.trajectory_id} refused: {problems[0]}"
@@ -301,20 +452,17 @@ class SetpointStreamer:
                 if self._active is active:
                     self._active = None
                 self._last_error = error
+                self._in_flight = False
             if self._on_change is not None:
                 self._on_change()
             return False
         payload = messages.setpoint_message(
-            active.trajectory_id,
-            seq,
-            float(traj.t[i]),
-            cables,
-            final,
-            session=self.session,
-            controller=active.controller,
+            active.trajectory_id, seq, t, cables, final, session=self.session, controller=active.controller
         )
         with self._publish_lock:  # (halt() waits for a put in progress: none follows it)
             if self._halted is not None:
+                with self._lock:
+                    self._in_flight = False
                 return False
             self._publish(payload)
         if self._recorder is not None:  # outside the lock: it only copies onto a queue
@@ -322,13 +470,30 @@ class SetpointStreamer:
         with self._lock:
             self._seq = seq + 1
             self._published += 1
-            self._commanded = traj.state_at_sample(i)
+            self._commanded = state if state is not None else active.trajectory.state_at_sample(i)
             self._last_sent = (active.controller, cables)
+            self._in_flight = False
             if final and self._active is active:
                 self._active = None
         if final and self._on_change is not None:
             self._on_change()
         return True
+
+    def _step_live(self, active: _Active):
+        """One tick of a live stream (under the lock): ``(index, time, cables, final, state)``."""
+        live, i = active.live, active.index
+        target = None
+        if live.braking is None and live.target is not None:
+            target = live.target
+            if target.moving and i > live.set_at:
+                ahead = (i - live.set_at) / self.rate_hz
+                target = target.advanced(ahead) if ahead <= MAX_EXTRAPOLATION else live.held
+                if target is None:  # the source stalled: hold where the target got to
+                    target = live.held = live.target.advanced(MAX_EXTRAPOLATION).stopped()
+        step = live.tracker.step(target)
+        live.last = step
+        final = target is None and step.status == TrackStatus.AT_REST
+        return i, i / self.rate_hz, step.cable_lengths, final, step
 
     def run(self, stop: threading.Event) -> None:
         """Tick at the control rate until ``stop`` is set (the streaming thread's body)."""

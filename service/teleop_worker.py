@@ -1,19 +1,20 @@
-"""Teleop worker: operator commands from ``<prefix>/teleop`` to spliced, jerk-limited motion.
+"""Teleop worker: operator commands from ``<prefix>/teleop`` to a live target the stream tracks every tick.
 
-The subscriber callback only parses and keeps the latest command (never raises; bad ones are counted).
-The worker thread takes the latest command at up to :data:`TELEOP_RATE` Hz (faster bursts are coalesced:
-only the newest matters), maps it to a shape (:class:`planner.Teleop`), checks the shape against the
-environment in force, plans a jerk-limited trajectory to it from the commanded state a few ticks ahead
-of the stream (Ruckig, from that state's velocity and acceleration, so a deflection jump is as smooth as
-the limits make it) and splices it in. The trajectory passes the same checks as any other (limits,
-rates, every sample against the environment) and the streamer's gate.
+The subscriber callback only parses and keeps the newest command (never raises; bad ones are counted).
+The worker thread, woken by every command and at :data:`TELEOP_RATE` Hz otherwise, turns the held
+command into the next target (:class:`planner.TeleopFollower`: the mode's shape, a rate command moving
+the target, the environment check every planned motion gets) and hands it to the live stream
+(:meth:`SetpointStreamer.follow` once, then :meth:`SetpointStreamer.retarget`): every control tick a
+:class:`planner.Tracker` moves the commanded state one tick towards it, jerk-limited from whatever state
+it is in and inside every box, so a new command is answered on the next tick and the trunk never stops
+between commands. Every sample still passes the streamer's gate.
 
 A goal or grasp request that executes, and every brake (a stop request, the controller's loss),
-preempts teleop: commands received before it are dropped (for a request: when it starts planning and
-again when its trajectory is handed to the stream), the next one takes over again (spliced just the
-same). When no command arrives for ``deadman`` seconds while teleop is moving the trunk, it brakes to
-rest within the limits and holds there. Teleop never waits for the plan worker: it plans on its own
-thread, from the same start rule (:func:`service.plan_worker.start_for`).
+preempts teleop: the live stream brakes to rest from the next tick and ends, and commands received
+before it are dropped; the next command takes over again, from the stream's last setpoint (a running
+trajectory is left at the next tick without a jump) or, from rest, by the start rule of every plan
+(:func:`service.plan_worker.start_for`). When no command arrives for ``deadman`` seconds while teleop
+drives the trunk, the live stream brakes to rest and ends.
 """
 
 from __future__ import annotations
@@ -23,9 +24,10 @@ import threading
 import time
 from collections.abc import Callable
 
-from planner import InvalidInputError, MotionPlanner, Teleop, TrajectoryError, Waypoints, plan_trajectory
-from planner.environment import environment_clearance, least_clearances
-from planner.kinematics import configs_from_section_lengths
+import numpy as np
+
+from planner import InvalidInputError, MotionPlanner, MotionState, TeleopFollower, Tracker, TrackingCoordinates
+from planner.kinematics import configs_from_section_lengths, tip_position
 from service import messages
 from service.brake import Brake
 from service.environment_intake import EnvironmentIntake, StaleEnvironmentError
@@ -35,18 +37,16 @@ from service.streamer import SetpointStreamer
 
 log = logging.getLogger(__name__)
 
-#: Most shapes per second the worker plans from operator commands.
+#: Teleop steps per second while a command is held (each moves the target; the stream tracks it every tick).
 TELEOP_RATE = 100.0
 #: Default dead-man timeout (s).
 DEADMAN = 0.5
-#: A command's trajectory is spliced in this far ahead of the stream: the margin (s) plus this many times
-#: the last command's planning time (planning must finish before the stream reaches the splice).
-LEAD_MARGIN = 0.004
-LEAD_FACTOR = 1.5
+#: Attempts to take over a running trajectory before the command is refused (the stream moved on meanwhile).
+FOLLOW_ATTEMPTS = 5
 
 
 class TeleopWorker:
-    """Turns the newest operator command into a spliced trajectory.
+    """Turns the held operator command into the target of a live stream.
 
     Parameters
     ----------
@@ -80,7 +80,12 @@ class TeleopWorker:
             raise InvalidInputError(f"deadman: must be in (0, 60] s, got {deadman!r}")
         self.motion = motion
         self.robot = motion.robot
-        self.teleop = Teleop(self.robot, reach=motion.reach)
+        self.coordinates = TrackingCoordinates.of(self.robot, motion.limits)
+        self.follower = TeleopFollower(motion, self.coordinates)
+        # one tracker, reused by every engagement (the stream owns it while teleop streams)
+        self.tracker = Tracker(
+            self.coordinates, MotionState.at_rest(self.robot.straight_lengths), rate_hz=motion.rate_hz
+        )
         self.streamer = streamer
         self.environment = environment
         self.intake = intake
@@ -88,21 +93,22 @@ class TeleopWorker:
         self.deadman = float(deadman)
         self._clock = clock
         self._lock = threading.Lock()
-        # Held across "was teleop preempted?" and the install that depends on it, and by a preemption:
-        # a goal or a brake that takes the stream is either before both or after both. (Not ``_lock``:
-        # an install from rest publishes the status, which reads this worker's snapshot.)
+        # Held across "was teleop preempted?" and the stream change that depends on it, and by a preemption:
+        # a goal or a brake that takes the stream is either before both or after both. (Not ``_lock``: a
+        # stream that starts from rest publishes the status, which reads this worker's snapshot.)
         self._handover = threading.Lock()
         self._wake = threading.Event()
-        self._latest = None  # (received at, command)
-        self._target = None  # the shape teleop last commanded (velocity commands integrate on it)
-        self._last_command_at = None
-        self._active = False  # teleop trajectories are being streamed
+        self._latest = None  # (received at, command): the newest, not yet taken
+        self._held = None  # (received at, command): the one being followed
+        self._live: str | None = None  # id of the live stream teleop drives
         self._preempted_at = -float("inf")
-        self._plan_seconds = 0.005
         self._count = 0
-        self._counters = {"teleop": 0, "bad_teleop": 0, "teleop_refused": 0, "teleop_holds": 0}
+        self._counters = {"teleop": 0, "bad_teleop": 0, "teleop_refused": 0, "teleop_holds": 0, "teleop_limited": 0}
         self._last_refusal: str | None = None
         self._mode = None
+        self._tracking: dict | None = None
+        self._last_tip = None  # (time, tip of the commanded state) for the achieved speed
+        self._followed = None  # the command the live target was last computed from
 
     # ------------------------------------------------------------------ zenoh side
 
@@ -123,24 +129,35 @@ class TeleopWorker:
         self._wake.set()
 
     def preempt(self) -> None:
-        """A goal request took the stream: drop what teleop was doing and commands received until now."""
-        with self._handover, self._lock:
-            self._preempted_at = self._clock()
-            self._latest = None
-            self._target = None
-            self._active = False
+        """A goal request or a brake took the stream: the live stream brakes to rest, and commands received
+        until now are dropped."""
+        with self._handover:
+            with self._lock:
+                self._preempted_at = self._clock()
+                self._latest = self._held = None
+                live, self._live = self._live, None
+            if live is not None:
+                self.streamer.brake_live("teleop preempted")
 
     def snapshot(self) -> dict:
-        """For the status message."""
+        """For the status message: ``tracking`` has the tracker's last status (``tracking``, ``arrived``,
+        ``limited``, ``braking``, ``at_rest``) and, with ``limited``, the box that would have been left."""
         with self._lock:
-            age = None if self._last_command_at is None else self._clock() - self._last_command_at
-            return {
-                "active": self._active,
+            held, live = self._held, self._live
+            age = None if held is None else self._clock() - held[0]
+            out = {
+                "active": live is not None,
                 "mode": self._mode,
                 "deadman": self.deadman,
                 "last_command_age": None if age is None else round(age, 3),
                 "last_refusal": self._last_refusal,
+                "tracking": None if self._tracking is None else dict(self._tracking),
             }
+        step = None if live is None else self.streamer.live_step(live)
+        if out["tracking"] is not None:
+            out["tracking"]["status"] = None if step is None else str(step.status)
+            out["tracking"]["box"] = None if step is None else step.limit
+        return out
 
     def counters(self) -> dict:
         with self._lock:
@@ -149,96 +166,140 @@ class TeleopWorker:
     # ------------------------------------------------------------------ the worker thread
 
     def run(self, stop: threading.Event) -> None:
-        """Plan from the newest command at up to TELEOP_RATE Hz, and brake on the dead-man, until ``stop``."""
+        """Step on every new command at once and at TELEOP_RATE Hz while one is held, until ``stop``."""
         period = 1.0 / TELEOP_RATE
+        next_step = time.monotonic()
         while not stop.is_set():
-            self._wake.wait(timeout=period)
+            self._wake.wait(timeout=max(0.0, next_step - time.monotonic()))
             self._wake.clear()
-            began = time.perf_counter()
+            next_step = time.monotonic() + period
             try:
                 self.step()
             except Exception:  # a bug must not end teleop for the session: log it, keep serving
                 log.exception("teleop step failed")
-            rest = period - (time.perf_counter() - began)
-            if rest > 0:
-                stop.wait(rest)
 
     def step(self) -> None:
-        """One round: the newest command if there is one, else the dead-man check."""
+        """One round: take the newest command, move the target of the held one, or brake on the dead-man."""
         with self._lock:
             latest, self._latest = self._latest, None
-            preempted_at = self._preempted_at
-        now = self._clock()
-        if latest is not None and latest[0] > preempted_at:
-            self._follow(latest[1], latest[0])
-        elif self._active and self._last_command_at is not None and now - self._last_command_at > self.deadman:
-            self._hold()
-
-    def _follow(self, command, received_at: float) -> None:
-        t0 = time.perf_counter()
-        point = self.streamer.point(LEAD_MARGIN + LEAD_FACTOR * self._plan_seconds)
-        start, controller, why = start_for(point, self.intake, self.streamer, execute=True)
-        with self._lock:
-            base = self._target
-            previous = self._last_command_at
-            dt = 0.0 if previous is None else received_at - previous
-            self._last_command_at = received_at
-            self._mode = command.mode
-        if start is None:
-            self._refuse(f"{why}; teleop moves nothing")
+            if latest is not None and latest[0] > self._preempted_at:
+                self._held = latest
+                self._mode = latest[1].mode
+            held = self._held
+        if held is None:
             return
-        if base is None:
-            base = configs_from_section_lengths(self.robot, start.section_lengths)
-        target, _ = self.teleop.shape(command, base, dt)
+        if self._clock() - held[0] > self.deadman:
+            self._hold()
+            return
+        command = held[1]
+        self._measure()
+        if command.mode not in ("velocity", "tip") and command == self._followed and self._live is not None:
+            return  # the same shape as last time: the stream is tracking it already
+        self._follow(*held)
+
+    def _follow(self, received_at: float, command) -> None:
+        now = self._clock()
         try:
             environment = self.environment.current()
         except StaleEnvironmentError as exc:
             self._refuse(f"{exc}; teleop waits for a fresh map")
             return
-        if environment_clearance(self.robot, environment, target) < 0.0:
-            self._refuse("the commanded shape would enter the environment; holding the last one")
+        with self._lock:
+            live = self._live
+        if live is None:
+            self._engage(received_at, command, now, environment)
             return
         try:
-            traj = plan_trajectory(
-                self.robot,
-                Waypoints.from_configs(self.robot, target[None]),
-                start=start,
-                rate_hz=self.motion.rate_hz,
-                limits=self.motion.limits,
-            )
-        except (TrajectoryError, InvalidInputError) as exc:
-            self._refuse(f"no trajectory to the commanded shape: {exc}")
+            update = self.follower.update(command, received_at, now, environment)
+        except InvalidInputError as exc:
+            self._refuse(str(exc))
             return
-        if float(least_clearances(self.robot, environment, traj.config).min()) < 0.0:
-            self._refuse("the motion to the commanded shape would enter the environment; holding")
-            return
-        self._count += 1
-        self._plan_seconds = time.perf_counter() - t0
-        with self._handover:  # (a preemption is either before the check and the install, or after both)
+        self._note(update, now)
+        with self._handover:
             with self._lock:
-                if received_at <= self._preempted_at:
-                    return  # a goal, a grasp or a brake took the stream after this command arrived
-            installed = self.streamer.install(f"teleop-{self._count}", traj, point, controller)
-            with self._lock:
-                if installed:
-                    self._target = target
-                    self._active = True
-                    self._last_refusal = None
-                elif self.streamer.cancelled(point) is None and self._latest is None:
-                    # the stream passed the splice point while planning: try again unless a newer one came
-                    self._latest = (received_at, command)
-                    self._last_command_at = previous  # (its velocity step is integrated on the retry)
+                if received_at <= self._preempted_at or self._live != live:
+                    return
+            self._followed = command
+            if not self.streamer.retarget(live, update.target):  # it ended (braked, stopped): a new command
+                with self._lock:  # starts again
+                    if self._live == live:
+                        self._live = None
+                    self._held = None
+
+    def _engage(self, received_at: float, command, now: float, environment) -> None:
+        """Start a live stream for the held command: from rest by the start rule, or taking a running
+        trajectory over at the next tick."""
+        for _attempt in range(FOLLOW_ATTEMPTS):
+            point = self.streamer.point(0.0)
+            if point.live is not None:
+                self._refuse(f"{point.live} is still braking; teleop takes over when it is at rest")
+                return
+            start, controller, why = start_for(point, self.intake, self.streamer, execute=True)
+            if start is None:
+                self._refuse(f"{why}; teleop moves nothing")
+                return
+            origin = self.streamer.commanded() if point.index is not None else start
+            self.follower.engage(configs_from_section_lengths(self.robot, origin.section_lengths), now)
+            try:
+                update = self.follower.update(command, received_at, now, environment)
+            except InvalidInputError as exc:
+                self._refuse(str(exc))
+                return
+            self._note(update, now)
+            self._count += 1
+            live = f"teleop-{self._count}"
+            with self._handover:
+                with self._lock:
+                    if received_at <= self._preempted_at:
+                        return  # a goal, a grasp or a brake took the stream after this command arrived
+                ok, why = self.streamer.follow(
+                    live, self.tracker, update.target, point, None if point.index is not None else start, controller
+                )
+                if ok:
+                    with self._lock:
+                        self._live = live
+                        self._last_refusal = None
+                    self._followed = command
+                    return
+            if self.streamer.cancelled(point) is not None or "cannot be followed" in why:
+                self._refuse(f"teleop could not take the stream: {why}")
+                return
+        self._refuse(f"teleop could not take the stream: {why}")
+
+    def _measure(self) -> None:
+        """The tip speed the stream achieves, between two teleop steps (for the status)."""
+        now = self._clock()
+        commanded = self.streamer.commanded()
+        tip = tip_position(self.robot, configs_from_section_lengths(self.robot, commanded.section_lengths))
+        with self._lock:
+            last, self._last_tip = self._last_tip, (now, tip)
+            if last is not None and now > last[0] and self._tracking is not None:
+                self._tracking["tip_speed"] = round(float(np.linalg.norm(tip - last[1]) / (now - last[0])), 6)
+
+    def _note(self, update, now: float) -> None:
+        """Keep what the status says of the tracking (the commanded speed, the limit in the way)."""
+        with self._lock:
+            if update.limited_by is not None:
+                self._counters["teleop_limited"] += 1
+            if update.refused is not None:
+                self._counters["teleop_refused"] += 1
+            self._last_refusal = update.refused
+            speed = update.commanded_tip_speed
+            self._tracking = {
+                "commanded_tip_speed": None if speed is None else round(speed, 6),
+                "tip_speed": None if self._tracking is None else self._tracking.get("tip_speed"),
+                "limited_by": update.limited_by,
+            }
 
     def _hold(self) -> None:
-        """The dead-man: brake to rest where the trunk is (it holds there)."""
+        """The dead-man: the live stream brakes to rest (and ends there)."""
         with self._lock:
-            self._active = False
-            self._target = None
+            live, self._live = self._live, None
+            self._held = None
             self._counters["teleop_holds"] += 1
-        if self.streamer.point(0.0).index is None:
+        if live is None or self.streamer.brake_live("the teleop dead-man") is None:
             return
         log.info("teleop: no command for %.2f s; braking to rest", self.deadman)
-        self.brake("teleop-hold", "the teleop dead-man")
 
     def _refuse(self, why: str) -> None:
         with self._lock:

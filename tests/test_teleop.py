@@ -287,12 +287,17 @@ def _stick(pub, mode, section, x, y, seconds):
         time.sleep(0.02)
 
 
+def _tracker(client):
+    tracking = client.status()["teleop"]["tracking"]
+    return None if tracking is None else tracking["status"]
+
+
 def _stick_until_there(pub, client, mode, section, x, y, timeout=20.0):
-    """Hold the stick at (x, y) until the trunk has arrived (the stream is idle while the stick is held)."""
-    _stick(pub, mode, section, x, y, 0.3)
+    """Hold the stick at (x, y) until the trunk has arrived at the shape it commands (the tracker says so)."""
+    _stick(pub, mode, section, x, y, 0.1)
     deadline = time.monotonic() + timeout
-    while client.status()["state"] != "idle":
-        assert time.monotonic() < deadline, "the trunk never arrived"
+    while _tracker(client) != "arrived":
+        assert time.monotonic() < deadline, f"the trunk never arrived: {client.status()}"
         _stick(pub, mode, section, x, y, 0.1)
 
 
@@ -389,7 +394,8 @@ def test_the_dead_man_brakes_a_moving_trunk_and_it_holds(rig):
     assert time.monotonic() - stopped_sending < 0.3 + 2.0  # the dead-man plus the braking
     assert client.status()["counters"]["teleop_holds"] == holds + 1
     items = setpoints.since(start)
-    assert items[-1]["trajectory"] == "teleop-hold" and items[-1]["final"]
+    assert items[-1]["trajectory"].startswith("teleop-") and items[-1]["final"]  # the live stream braked and ended
+    assert {m["trajectory"] for m in items} == {items[-1]["trajectory"]}  # one stream from the first command on
     _assert_smooth_and_inside(rig["model"], items)
     time.sleep(0.3)
     assert len(setpoints) == start + len(items)  # holding: nothing more is streamed

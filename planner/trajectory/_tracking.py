@@ -153,6 +153,11 @@ class TrackTarget:
     velocity: np.ndarray
     coordinates: TrackingCoordinates = dataclasses.field(repr=False, default=None)
 
+    def stopped(self) -> TrackTarget:
+        """The same shape, at rest."""
+        zero = np.zeros_like(self.velocity)
+        return dataclasses.replace(self, velocity=zero, cable_velocity=np.zeros_like(self.cable_velocity))
+
     def advanced(self, seconds: float) -> TrackTarget:
         """The same target ``seconds`` later: moved on with its velocity (no check: a tracker never leaves a
         box whatever its target)."""
@@ -259,7 +264,6 @@ class Tracker:
         self.limits = coords.limits
         self.rate_hz = check_number(rate_hz, "rate_hz", low=0.0, high=1e6, unit="Hz")
         self.dt = 1.0 / self.rate_hz
-        amap = robot.actuators
         Q = coords.matrix.shape[1]
         self._shape = (robot.n_sections, robot.n_cables)
         self._rows, self._bounds, self._what = coords.rows, coords.bounds, coords.what
@@ -284,7 +288,19 @@ class Tracker:
         self._brake_inp.target_velocity = [0.0] * Q
         self._brake_inp.target_acceleration = [0.0] * Q
         self._zeros = [0.0] * Q
+        self.reset(start)
 
+    def reset(self, start: MotionState) -> None:
+        """Start again from ``start`` (a tracker is reused: building one takes longer than a control tick).
+
+        Raises
+        ------
+        InvalidInputError
+            A start outside a box, or one from which braking would leave a box.
+        """
+        if not isinstance(start, MotionState):
+            raise InvalidInputError(f"start: expected a planner.MotionState, got {type(start).__name__}")
+        robot, coords, amap = self.robot, self.coordinates, self.robot.actuators
         lengths = np.array(start.section_lengths, dtype=float)
         cables = check_shapes_inside(robot, lengths, "start").ravel()
         v = amap.cable_rates(np.asarray(start.section_velocity, dtype=float)).ravel()
@@ -292,10 +308,12 @@ class Tracker:
         q, qv, qa = coords.inverse @ (cables - coords.offset), coords.inverse @ v, coords.inverse @ a
         if np.any(np.abs(qv) > self._vmax * (1 + 1e-9)):
             raise InvalidInputError("start: it moves faster than the tracker's velocity limits")
-        self._p, self._v, self._a = q, qv, qa
         why = self._violation(*self._brake_extent(q, qv, qa))
         if why is not None:
             raise InvalidInputError(f"start: braking from it would leave a box ({why}); it cannot be followed")
+        self._p, self._v, self._a = q, qv, qa
+        self._last_target = None
+        self._continues = False
         self.status = TrackStatus.AT_REST if not self.moving else TrackStatus.TRACKING
 
     # ------------------------------------------------------------------ state
