@@ -192,10 +192,9 @@ class TeleopWorker:
             self._hold()
             return
         command = held[1]
-        self._measure()
-        if command.mode not in ("velocity", "tip") and command == self._followed and self._live is not None:
-            return  # the same shape as last time: the stream is tracking it already
-        self._follow(*held)
+        if command.mode in ("velocity", "tip") or command != self._followed or self._live is None:
+            self._follow(*held)  # (else the same shape as last time: the stream is tracking it already)
+        self._measure()  # (after: a new command is not held up by it)
 
     def _follow(self, received_at: float, command) -> None:
         now = self._clock()

@@ -25,7 +25,7 @@ from planner.trajectory import TrackingCoordinates, TrackTarget
 
 #: Points on the straight way (in length space) from one target to the next that are checked against the
 #: environment, besides the new target.
-PATH_CHECKS = 4
+PATH_CHECKS = 1
 
 
 @dataclass(frozen=True, eq=False)
