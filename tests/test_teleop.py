@@ -234,8 +234,10 @@ class Setpoints:
         self.items = []
 
     def __call__(self, sample):
+        message = messages.decode(sample.payload.to_bytes())
+        message["_received"] = time.monotonic()
         with self.lock:
-            self.items.append(messages.decode(sample.payload.to_bytes()))
+            self.items.append(message)
 
     def since(self, n):
         with self.lock:
@@ -297,7 +299,7 @@ def _stick_until_there(pub, client, mode, section, x, y, timeout=20.0):
     _stick(pub, mode, section, x, y, 0.1)
     deadline = time.monotonic() + timeout
     while _tracker(client) != "arrived":
-        assert time.monotonic() < deadline, f"the trunk never arrived: {client.status()}"
+        assert time.monotonic() < deadline, f"the trunk never arrived: {client.status()['teleop']}"
         _stick(pub, mode, section, x, y, 0.1)
 
 
@@ -500,3 +502,145 @@ def test_the_teleop_command_sends_a_script(rig, tmp_path):
     bad = tmp_path / "bad.txt"
     bad.write_text("0.0 0.9 0.9\n")
     assert main(["teleop", "position", "--section", "2", "--script", str(bad), "--connect", rig["endpoint"]]) == 2
+
+
+# ---------------------------------------------------------------------------
+# per-tick tracking: the commanded motion is delivered
+# ---------------------------------------------------------------------------
+
+
+def _last_shape(rig):
+    """The shape of the last setpoint streamed (the rest pose before any)."""
+    model, items = rig["model"], rig["setpoints"].since(len(rig["setpoints"]) - 1)
+    if not items:
+        return planner.Robot(model).straight_config
+    return planner.configs_from_section_lengths(model, planner.untangle(model, np.array(items[-1]["cable_lengths"])))
+
+
+def _tip(model, message):
+    cables = np.array(message["cable_lengths"])
+    return planner.tip_position(model, planner.configs_from_section_lengths(model, planner.untangle(model, cables)))
+
+
+def _tip_commands(pub, velocity_at, seconds, rate=50.0):
+    """Tip commands at ``rate`` Hz for ``seconds`` (``velocity_at(t)`` gives the deflection), then the stick
+    let go; the send times of the first command and of the release."""
+    t0 = time.monotonic()
+    while (t := time.monotonic() - t0) < seconds:
+        x, y, z = velocity_at(t)
+        pub.put(json.dumps({"mode": "tip", "x": x, "y": y, "z": z}).encode())
+        time.sleep(1.0 / rate)
+    released = time.monotonic()
+    for _ in range(5):
+        pub.put(json.dumps({"mode": "tip", "x": 0.0, "y": 0.0, "z": 0.0}).encode())
+        time.sleep(1.0 / rate)
+    return t0, released
+
+
+def _busy_core():
+    """Another process keeping one core busy (killed by the caller)."""
+    import subprocess
+    import sys
+
+    return subprocess.Popen([sys.executable, "-c", "while True: pass"])
+
+
+@pytest.fixture(params=["quiet", "one core busy"])
+def load(request):
+    hog = _busy_core() if request.param != "quiet" else None
+    yield request.param
+    if hog is not None:
+        hog.kill()
+        hog.wait()
+
+
+@pytest.mark.integration
+@pytest.mark.slow
+def test_a_tip_circle_at_half_deflection_covers_the_commanded_path_without_drift(rig, load):
+    """The tip round a horizontal circle at half deflection for 4 s: the tip's path is TIP_SPEED / 2 x 4 s within
+    5 %, z stays within 1 mm, the trunk never stops while the stick is held, and every setpoint is smooth and
+    inside the limits."""
+    pub, setpoints, client, model = rig["pub"], rig["setpoints"], rig["client"], rig["model"]
+    _idle(client)
+    start = len(setpoints)
+    seconds = 4.0
+    first, released = _tip_commands(
+        pub,
+        lambda t: (0.5 * math.cos(2 * math.pi * t / seconds), 0.5 * math.sin(2 * math.pi * t / seconds), 0.0),
+        seconds,
+    )
+    _idle(client)
+    items = setpoints.since(start)
+    _assert_smooth_and_inside(model, items)
+    assert len({m["trajectory"] for m in items}) == 1 and items[-1]["final"]  # one live stream, braked at the end
+    tips = np.array([_tip(model, m) for m in items])
+    path = float(np.linalg.norm(np.diff(tips, axis=0), axis=1).sum())
+    commanded = 0.5 * TIP_SPEED * (released - first)
+    assert abs(path / commanded - 1.0) <= 0.05, (path, commanded)
+    assert np.abs(tips[:, 2] - tips[0, 2]).max() < 1e-3
+    # never stopping while the stick is held: from 0.3 s after the first command to the release, every 25
+    # setpoints move the tip (at the commanded speed, 25 ticks of it are 2.5 mm)
+    received = np.array([m["_received"] for m in items])
+    inside = np.flatnonzero((received > first + 0.3) & (received < released))
+    moved = np.linalg.norm(tips[inside[25:]] - tips[inside[:-25]], axis=1)
+    assert moved.min() > 0.25 * 0.5 * TIP_SPEED * 25 / RATE, moved.min()
+
+
+@pytest.mark.integration
+@pytest.mark.slow
+def test_a_second_of_full_deflection_moves_the_tip_tip_speed_times_the_time_held(rig, load):
+    """Full deflection along +y for 1 s: the tip moves TIP_SPEED x the time the stick was held within 2 %, within
+    2 deg of the stick, and stops when the stick is let go (the live stream brakes and ends)."""
+    pub, setpoints, client, model = rig["pub"], rig["setpoints"], rig["client"], rig["model"]
+    _idle(client)
+    before = planner.tip_position(model, _last_shape(rig))
+    start = len(setpoints)
+    first, released = _tip_commands(pub, lambda t: (0.0, 1.0, 0.0), 1.0)
+    _idle(client)
+    items = setpoints.since(start)
+    moved = _tip(model, items[-1]) - before
+    distance = float(np.linalg.norm(moved))
+    assert abs(distance / (TIP_SPEED * (released - first)) - 1.0) <= 0.02, (distance, released - first)
+    assert abs(distance / TIP_SPEED - 1.0) <= 0.15
+    assert math.degrees(math.acos(moved[1] / distance)) <= 2.0
+    assert items[-1]["final"]
+    _assert_smooth_and_inside(model, items)
+
+
+@pytest.mark.integration
+def test_full_stick_in_position_mode_bends_as_far_as_eq_11_allows_and_phi_follows_the_stick(rig):
+    """Position mode, full deflection at 60 deg on the distal section: at arrival its curvature is eq. (11)'s at
+    that direction (or the status names the limit that reduced it) and phi is the stick's."""
+    pub, client, model = rig["pub"], rig["client"], rig["model"]
+    _idle(client)
+    angle = math.radians(60.0)
+    _stick_until_there(pub, client, "position", 2, math.cos(angle), math.sin(angle))
+    status = client.status()["teleop"]
+    shape = _last_shape(rig)
+    section = planner.Robot(model).sections[1]
+    promised = float(planner.kappa_max_at(section, angle))
+    assert shape[1, 2] == pytest.approx(angle, abs=1e-6)
+    if status["tracking"]["limited_by"] is None:
+        assert shape[1, 1] == pytest.approx(promised, rel=1e-6)
+    else:
+        assert "limit" in status["tracking"]["limited_by"] and shape[1, 1] < promised
+
+
+@pytest.mark.integration
+def test_a_command_from_rest_reaches_the_wire_within_a_few_ticks(rig):
+    """From rest, the first setpoint that answers a command arrives a few control ticks after it was sent (median
+    of 8; the tracking itself answers on the next tick, the rest is mapping the command to a checked target)."""
+    pub, client, setpoints = rig["pub"], rig["client"], rig["setpoints"]
+    latencies = []
+    for k in range(8):
+        _idle(client)
+        n = len(setpoints)
+        sent = time.perf_counter()
+        _send(pub, "position", 2, 0.3, 0.05 * k)
+        deadline = time.monotonic() + 5
+        while len(setpoints) == n:
+            assert time.monotonic() < deadline
+            time.sleep(0.0002)
+        latencies.append(time.perf_counter() - sent)
+        _stick(pub, "position", 2, 0.3, 0.0, 0.05)
+    assert float(np.median(latencies)) < 25 / RATE, latencies

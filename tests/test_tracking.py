@@ -196,3 +196,22 @@ def test_a_target_velocity_beyond_the_limits_is_scaled_into_them_and_says_so():
     target = planner.TrackTarget.from_section_lengths(coords, robot.straight_lengths, 3.0 * vmax)
     assert target.speed_scale < 1.0
     assert np.abs(target.cable_velocity).max() <= planner.trajectory.TARGET_SPEED_SHARE * vmax.max() + 1e-12
+
+
+@pytest.mark.parametrize("name", ["tendon-3s", "octarm", "tendon-4c"])
+def test_a_trunk_at_rest_on_a_boundary_moves_away_from_it(name):
+    """At rest on the most bent shape (on a box's boundary), a target elsewhere is reached: the braking check
+    never locks the trunk onto the boundary it is on."""
+    robot = _robot(name)
+    coords = planner.TrackingCoordinates.of(robot)
+    section = robot.sections[0]
+    config = np.array(robot.straight_config, dtype=float)
+    phi = 1.1
+    kappa = float(planner.kappa_max_at(section, phi)) * (1 - 1e-9)
+    config[0] = [float(planner.s_range(section, kappa, phi)[1]) - 1e-9, kappa, phi]
+    tracker = planner.Tracker(coords, planner.MotionState.at_rest(_lengths(robot, config)), rate_hz=RATE)
+    target = planner.TrackTarget.from_section_lengths(coords, robot.straight_lengths)
+    for _ in range(int(20 * RATE)):
+        if tracker.step(target).status == planner.TrackStatus.ARRIVED:
+            break
+    assert tracker.status == planner.TrackStatus.ARRIVED

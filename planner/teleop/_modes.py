@@ -70,6 +70,8 @@ DEFLECTION_SLACK = 1e-6
 #: Curvatures are kept this fraction inside eq. (11) and lengths 1 nm inside eq. (14): a shape at a limit in
 #: exact arithmetic may round outside it.
 INSET = 1e-9
+#: A curvature reduced by less than this share (rounding at the limit) is not reported as limited.
+LIMITED_SHARE = 1e-6
 # Bisection steps when the robot's limits cap a section's curvature.
 _BISECTIONS = 30
 
@@ -268,4 +270,4 @@ class Teleop:
                 hi = mid
             else:
                 lo, best = mid, shape
-        return best, True
+        return best, lo < kappa * (1.0 - LIMITED_SHARE)  # (a hair less, lost to rounding, is not a limit)

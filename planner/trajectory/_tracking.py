@@ -9,14 +9,15 @@ never stops between commands.
 How it stays inside the boxes
 -----------------------------
 Ruckig's community edition has no position limits, and tracking a moving target from a moving state
-can overshoot it. Every tick therefore keeps one invariant: *from the commanded state, every actuator
+can overshoot it. Every tick therefore keeps one invariant: *from the commanded state, every coordinate
 braking on its own as fast as its limits allow* (Ruckig's velocity interface, no synchronisation)
-*stays inside the actuator travel box and the section-length box*. The excursion of that brake is exact
-per actuator (Ruckig's position extrema); through the affine untangle it gives a bound on every section
-length (interval arithmetic: conservative, exact when at rest). A tracking step whose new state breaks
-the invariant is replaced by the brake's own next state, which keeps it (the rest of a time-optimal
-brake is the time-optimal brake from any of its states), so by induction no state ever leaves a box.
-Near a boundary the trunk therefore slows down and creeps onto a target at the boundary.
+*stays inside the actuator travel box and the section-length box*. The brake is checked at
+:data:`BRAKE_SAMPLES` + 1 times over its duration, and between them by the most any length can move at
+the brake's peak speeds (a rigorous bound, tight at low speed: a trunk at rest on a boundary can always
+move away from it). A tracking step whose new state breaks the invariant is replaced by the brake's own
+next state, which keeps it (the rest of a time-optimal brake is the time-optimal brake from any of its
+states), so by induction no state ever leaves a box. Near a boundary the trunk therefore slows down and
+creeps onto a target at the boundary.
 
 With more than three cables per section the lengths must also stay on constant-curvature arcs (N - 3
 linear conditions per section). There the tracker moves three arc coordinates per section instead
@@ -37,11 +38,14 @@ import ruckig
 
 from planner.errors import InvalidInputError, check_array, check_number
 from planner.robot import Robot, as_robot
+from planner.tolerances import LENGTH_TOLERANCE
 from planner.trajectory._limits import MotionLimits, checked_limits
 from planner.trajectory._types import MotionState, check_shapes_inside
 
 #: |v| (m/s) and |a| (m/s^2) below this count as rest.
 REST = 1e-9
+#: Times at which a brake is checked against the boxes (besides its start); see Tracker._brake_violation.
+BRAKE_SAMPLES = 8
 #: Target velocities are scaled into this fraction of the velocity limit (Ruckig needs some headroom to
 #: catch up with a target that moves).
 TARGET_SPEED_SHARE = 0.9
@@ -65,7 +69,7 @@ class TrackingCoordinates:
     robot, limits : Robot, MotionLimits
         What they were built for.
     rows, bounds, what
-        The box check: ``rows @ [hi, lo] <= bounds`` for a coordinate range [lo, hi], and what each row is.
+        The boxes as ``rows @ q <= bounds`` for coordinates q, and what each row is.
     """
 
     matrix: np.ndarray
@@ -279,6 +283,9 @@ class Tracker:
             inp.max_acceleration = coords.acceleration.tolist()
             inp.max_jerk = coords.jerk.tolist()
         self._vmax = coords.velocity
+        self._amax = coords.acceleration
+        self._jmax = coords.jerk
+        self._abs_rows = np.abs(self._rows)
         self._last_target: TrackTarget | None = None
         self._continues = False
         self._inp.target_position = self._inp.target_velocity = [0.0] * Q
@@ -308,7 +315,7 @@ class Tracker:
         q, qv, qa = coords.inverse @ (cables - coords.offset), coords.inverse @ v, coords.inverse @ a
         if np.any(np.abs(qv) > self._vmax * (1 + 1e-9)):
             raise InvalidInputError("start: it moves faster than the tracker's velocity limits")
-        why = self._violation(*self._brake_extent(q, qv, qa))
+        why = self._brake_violation(q, qv, qa)
         if why is not None:
             raise InvalidInputError(f"start: braking from it would leave a box ({why}); it cannot be followed")
         self._p, self._v, self._a = q, qv, qa
@@ -338,7 +345,7 @@ class Tracker:
         """Where braking now would come to rest: tangled lengths (n_sections, N) (m)."""
         if not self.moving:
             return self.coordinates.cables(self._p).reshape(self._shape)
-        self._brake_extent(self._p, self._v, self._a)
+        self._brake_profile(self._v, self._a)
         p, _, _ = self._brake_traj.at_time(self._brake_traj.duration)
         return self.coordinates.cables(self._p + np.asarray(p, dtype=float)).reshape(self._shape)
 
@@ -384,7 +391,7 @@ class Tracker:
         p = target.position + np.asarray(out.new_position, dtype=float)
         v = vt + np.asarray(out.new_velocity, dtype=float)
         a = np.asarray(out.new_acceleration, dtype=float)
-        why = self._violation(*self._brake_extent(p, v, a))
+        why = self._brake_violation(p, v, a)
         if why is not None:
             return self._brake(TrackStatus.LIMITED, why)
         self._continues = True
@@ -396,7 +403,7 @@ class Tracker:
             self._v = np.zeros_like(self._v)
             self._a = np.zeros_like(self._a)
             return self._take(self._p, self._v, self._a, status, why)
-        self._brake_extent(self._p, self._v, self._a)
+        self._brake_profile(self._v, self._a)
         p, v, a = (np.asarray(x, dtype=float) for x in self._brake_traj.at_time(self.dt))
         if self._brake_traj.duration <= self.dt:  # exactly at rest from here
             v, a = np.zeros_like(v), np.zeros_like(a)
@@ -420,30 +427,45 @@ class Tracker:
 
     # ------------------------------------------------------------------ the invariant
 
-    def _brake_extent(self, p, v, a) -> tuple[np.ndarray, np.ndarray]:
-        """Per coordinate, the lowest and highest value while every coordinate brakes on its own."""
+    def _brake_profile(self, v, a) -> bool:
+        """Compute the brake from velocity ``v`` and acceleration ``a`` (every coordinate on its own, relative to
+        where it starts) into ``self._brake_traj``; False when already at rest."""
         if np.max(np.abs(v)) <= REST and np.max(np.abs(a)) <= REST:
-            return p, p
+            return False
         inp = self._brake_inp
-        # relative to the current values: Ruckig's extrema of a velocity-interface trajectory start from 0
-        # (not from its first position), which is right when the first position is 0
         inp.current_position, inp.current_velocity, inp.current_acceleration = self._zeros, v.tolist(), a.tolist()
         self._offline.calculate(inp, self._brake_traj)
-        extrema = self._brake_traj.position_extrema
-        return p + np.array([e.min for e in extrema]), p + np.array([e.max for e in extrema])
+        return True
 
-    def _violation(self, lo: np.ndarray, hi: np.ndarray) -> str | None:
-        """Which box the coordinate range [lo, hi] can leave (the lengths and cables it allows); None inside all."""
-        excess = self._rows @ np.concatenate((hi, lo)) - self._bounds
+    def _brake_violation(self, p, v, a) -> str | None:
+        """Which box braking from (p, v, a) can leave; None when it stays inside every one.
+
+        The brake is sampled at :data:`BRAKE_SAMPLES` + 1 times over its duration T. Between two samples h apart
+        a linear function g of the coordinates exceeds the larger of its two sampled values by at most
+        ``max|g''| h^2 / 8`` (the error of linear interpolation), and ``|g''| <= |rows| @ a_peak`` with each
+        coordinate's peak acceleration during the brake ``min(amax, max(|a|, sqrt(j V)))``, V its peak speed
+        ``|v| + a^2 / 2 j`` (a jerk-limited stop of V needs at most ``sqrt(j V)``).
+        """
+        if not self._brake_profile(v, a):
+            excess = self._rows @ p - self._bounds
+        else:
+            traj = self._brake_traj
+            times = np.linspace(0.0, traj.duration, BRAKE_SAMPLES + 1)
+            at = np.array([traj.at_time(t)[0] for t in times]) + p  # (K + 1, Q)
+            speed = np.abs(v) + a * a / (2.0 * self._jmax)
+            peak = np.minimum(np.maximum(np.abs(a), np.sqrt(self._jmax * speed)), self._amax)
+            h = traj.duration / BRAKE_SAMPLES
+            values = self._rows @ at.T  # (R, K + 1)
+            edges = np.maximum(values[:, :-1], values[:, 1:]).max(axis=1)
+            excess = edges + self._abs_rows @ peak * (h * h / 8.0) - self._bounds
         if excess.max() <= 0.0:
             return None
         return self._what[int(np.argmax(excess > 0.0))]
 
 
 def _box_rows(robot: Robot, coords: TrackingCoordinates) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """The box check as one product: ``rows @ [hi, lo] <= bounds`` bounds every section length and every
-    tangled length over the coordinate range [lo, hi] (interval arithmetic through the linear maps), with
-    what each row is."""
+    """The boxes as ``rows @ q <= bounds`` for coordinates q: every section length and (with travel limits) every
+    tangled length, from above and from below, with what each row is."""
     amap = robot.actuators
     n = robot.n_cables
     names = [f"section {j + 1} cable {i + 1}" for j in range(robot.n_sections) for i in range(n)]
@@ -468,9 +490,8 @@ def _box_rows(robot: Robot, coords: TrackingCoordinates) -> tuple[np.ndarray, np
         )
     rows, bounds, what = [], [], []
     for matrix, offset, low, high, label in maps:
-        pos, neg = np.maximum(matrix, 0.0), np.minimum(matrix, 0.0)
-        rows += [np.hstack([pos, neg]), np.hstack([-neg, -pos])]  # max, -min over the range
-        bounds += [high - offset, -(low - offset)]
+        rows += [matrix, -matrix]
+        bounds += [high - offset + LENGTH_TOLERANCE, -(low - offset) + LENGTH_TOLERANCE]  # (the gate's slack)
         what += [f"{label} {x}" for x in names] * 2
     rows, bounds = np.concatenate(rows), np.concatenate(bounds)
     keep = np.isfinite(bounds)
