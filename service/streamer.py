@@ -52,6 +52,7 @@ class _Live:
     set_at: int = 0  # the sample index the target was set for (it moves on with its velocity from there)
     braking: str | None = None  # why it brakes to rest (and then ends)
     last: TrackStep | None = None
+    held: TrackTarget | None = None  # the target stopped where it got to, once its source stalls
 
 
 @dataclass
@@ -374,7 +375,7 @@ class SetpointStreamer:
                 return False
             if active.live.braking is not None:
                 return False
-            active.live.target, active.live.set_at = target, active.index
+            active.live.target, active.live.set_at, active.live.held = target, active.index, None
             if target is None:
                 active.live.braking = "its source"
             return True

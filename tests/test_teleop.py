@@ -509,6 +509,15 @@ def test_the_teleop_command_sends_a_script(rig, tmp_path):
 # ---------------------------------------------------------------------------
 
 
+def _straighten(rig):
+    """Both sections straight (inside every box, clear of the mount), and the stream at rest."""
+    pub, client = rig["pub"], rig["client"]
+    _idle(client)
+    for section in (2, 1):
+        _stick_until_there(pub, client, "position", section, 0.0, 0.0)
+    _idle(client)
+
+
 def _last_shape(rig):
     """The shape of the last setpoint streamed (the rest pose before any)."""
     model, items = rig["model"], rig["setpoints"].since(len(rig["setpoints"]) - 1)
@@ -561,7 +570,7 @@ def test_a_tip_circle_at_half_deflection_covers_the_commanded_path_without_drift
     5 %, z stays within 1 mm, the trunk never stops while the stick is held, and every setpoint is smooth and
     inside the limits."""
     pub, setpoints, client, model = rig["pub"], rig["setpoints"], rig["client"], rig["model"]
-    _idle(client)
+    _straighten(rig)
     start = len(setpoints)
     seconds = 4.0
     first, released = _tip_commands(
@@ -592,7 +601,7 @@ def test_a_second_of_full_deflection_moves_the_tip_tip_speed_times_the_time_held
     """Full deflection along +y for 1 s: the tip moves TIP_SPEED x the time the stick was held within 2 %, within
     2 deg of the stick, and stops when the stick is let go (the live stream brakes and ends)."""
     pub, setpoints, client, model = rig["pub"], rig["setpoints"], rig["client"], rig["model"]
-    _idle(client)
+    _straighten(rig)
     before = planner.tip_position(model, _last_shape(rig))
     start = len(setpoints)
     first, released = _tip_commands(pub, lambda t: (0.0, 1.0, 0.0), 1.0)
