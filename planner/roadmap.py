@@ -37,7 +37,7 @@ STEP = 0.002
 #: Seed of the roadmap's sample (reproducible routes).
 SEED = 20061212
 #: Roadmap shapes checked against the environment between two looks at the deadline.
-CHUNK = 64
+CHUNK = 8
 
 
 @dataclass(frozen=True, eq=False)
