@@ -43,7 +43,7 @@ import numpy as np
 from tqdm import tqdm
 
 import planner
-from planner.environment import environment_clearance
+from planner.environment import least_clearances
 from planner.kinematics import tip_position
 from planner.reach import ReachPlanner, TipGoal, default_environment
 from planner.sampling import random_feasible_configs
@@ -60,7 +60,7 @@ def random_goals(model, count, rng):
     goals = []
     while len(goals) < count:
         configs = random_feasible_configs(model, count, rng)
-        goals += [tip_position(model, c) for c in configs if environment_clearance(model, mount, c) >= 0.0]
+        goals += list(tip_position(model, configs[least_clearances(model, mount, configs) >= 0.0]))
     return goals[:count]
 
 
