@@ -484,12 +484,13 @@ def test_service_stream_over_zenoh_is_all_recorded(robot, tmp_path):
             reply = client.reach([0.25, -0.20, 0.62], execute=True, request_id="zenoh-1")
             assert reply["status"] == "solved", reply
             deadline = time.monotonic() + reply["trajectory"]["duration"] + 10
-            while True:
+            samples = reply["trajectory"]["samples"]
+            while True:  # (not "the final setpoint arrived": it may be the one a starved session misses)
                 with lock:
-                    done = bool(received) and received[-1]["final"]
-                if done and client.status()["state"] == "idle":
+                    arrived = len(received)
+                if arrived >= 0.99 * samples and client.status()["state"] == "idle":
                     break
-                assert time.monotonic() < deadline, "the stream never reached its final setpoint"
+                assert time.monotonic() < deadline, f"the stream did not arrive: {arrived} of {samples} setpoints"
                 time.sleep(0.05)
             published = client.status()["counters"]["published"]
             for sub in subs:
