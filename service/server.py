@@ -130,6 +130,7 @@ class PlannerService:
             session=self.session_id,
             on_change=self._publish_status,
             recorder=recorder,
+            publish_final=self._put_final_setpoint,
         )
         self.intake = StateIntake(self.robot, state_timeout=state_timeout, recorder=recorder)
         self.environment = EnvironmentIntake(self.robot, self.motion.reach.environment)
@@ -166,6 +167,7 @@ class PlannerService:
         self._withdrawable = []  # what a service that lost its prefix undeclares at once
         self._threads: list[threading.Thread] = []
         self._pub = None
+        self._final_pub = None
         self._status_pub = None
 
     # ------------------------------------------------------------------ life cycle
@@ -192,10 +194,20 @@ class PlannerService:
             priority=zenoh.Priority.REAL_TIME,
             express=True,
         )
+        # The final setpoint of a trajectory is the rest a controller holds: it is never dropped (blocking
+        # for one message at the end of a stream holds up nothing that follows it).
+        self._final_pub = s.declare_publisher(
+            f"{self.prefix}/setpoints",
+            encoding=JSON,
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            priority=zenoh.Priority.REAL_TIME,
+            express=True,
+        )
         self._status_pub = s.declare_publisher(f"{self.prefix}/status", encoding=JSON)
         plan = s.declare_queryable(f"{self.prefix}/plan", lambda q: self.worker.submit(q, self._reply_plan))
         self._entities = [
             self._pub,
+            self._final_pub,
             self._status_pub,
             plan,
             s.declare_queryable(f"{self.prefix}/status", self._on_status_query),
@@ -372,6 +384,9 @@ class PlannerService:
 
     def _put_setpoint(self, payload: bytes) -> None:
         self._pub.put(payload)
+
+    def _put_final_setpoint(self, payload: bytes) -> None:
+        self._final_pub.put(payload)
 
 
 def _taken(prefix: str, tokens: list[str]) -> str:

@@ -79,6 +79,10 @@ class SetpointStreamer:
     robot : Robot
     publish : callable
         ``publish(payload: bytes)``: puts one setpoint message on the wire.
+    publish_final : callable, optional
+        Puts the final setpoint of a trajectory (the one a controller holds at rest) on the wire;
+        ``publish`` if not given. The service sends it with congestion control BLOCK: a congested
+        subscriber may lose a sample of a moving stream, never the rest it ends in.
     rate_hz : float
         Control rate (Hz); every trajectory must be sampled at it.
     session : str
@@ -103,12 +107,14 @@ class SetpointStreamer:
         sleep: Callable[[float], None] = time.sleep,
         on_change: Callable[[], None] | None = None,
         recorder=None,
+        publish_final: Callable[[bytes], None] | None = None,
     ):
         self.robot = robot
         self.rate_hz = float(rate_hz)
         self.session = session
         self._recorder = recorder
         self._publish = publish
+        self._publish_final = publish if publish_final is None else publish_final
         self._clock = clock
         self._sleep = sleep
         self._on_change = on_change
@@ -316,7 +322,7 @@ class SetpointStreamer:
         with self._publish_lock:  # (halt() waits for a put in progress: none follows it)
             if self._halted is not None:
                 return False
-            self._publish(payload)
+            (self._publish_final if final else self._publish)(payload)
         if self._recorder is not None:  # outside the lock: it only copies onto a queue
             self._recorder.on_setpoint(self._recorder.clock(), seq, cables)
         with self._lock:
