@@ -82,8 +82,9 @@ def section_lengths(model, config):
     return np.stack([planner.lengths_from_config(sec, config[..., j, :]) for j, sec in enumerate(model.sections)], -2)
 
 
-def feasible_mask(model, configs):
-    """Mask (M,) of configurations (M, n, 3) inside every limit, with the comparisons written here."""
+def feasible_mask(model, configs, tolerance=0.0):
+    """Mask (M,) of configurations (M, n, 3) inside every limit (lengths within ``tolerance`` m of it), with the
+    comparisons written here."""
     configs = np.asarray(configs, dtype=float)
     ok = np.ones(configs.shape[0], dtype=bool)
     for j, sec in enumerate(model.sections):
@@ -94,11 +95,12 @@ def feasible_mask(model, configs):
     lengths = section_lengths(model, safe)
     cables = planner.tangle(model, lengths)
     for j, sec in enumerate(model.sections):
-        ok &= np.all((lengths[:, j] >= sec.length_min) & (lengths[:, j] <= sec.length_max), axis=1)
+        low, high = sec.length_min - tolerance, sec.length_max + tolerance
+        ok &= np.all((lengths[:, j] >= low) & (lengths[:, j] <= high), axis=1)
         if sec.actuator_min is not None:
-            ok &= np.all(cables[:, j] >= sec.actuator_min, axis=1)
+            ok &= np.all(cables[:, j] >= sec.actuator_min - tolerance, axis=1)
         if sec.actuator_max is not None:
-            ok &= np.all(cables[:, j] <= sec.actuator_max, axis=1)
+            ok &= np.all(cables[:, j] <= sec.actuator_max + tolerance, axis=1)
     return ok
 
 

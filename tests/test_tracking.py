@@ -41,7 +41,8 @@ def _rates_within(robot, cables, rate=RATE, slack=1e-6):
 def _inside(robot, cables):
     assert planner.limit_violations(robot, cables) == []
     configs = planner.configs_from_section_lengths(robot, planner.untangle(robot, cables))
-    assert feasible_mask(robot.model, configs).all()
+    # (a trunk sliding along a boundary is on it to rounding: the gate's 1e-9 m)
+    assert feasible_mask(robot.model, configs, tolerance=1e-9).all()
 
 
 @pytest.mark.parametrize("name", MODELS)
@@ -73,7 +74,8 @@ def test_random_targets_switched_at_random_ticks_keep_every_limit(name):
 
 @pytest.mark.parametrize("name", ["tendon-3s", "air-octor"])
 def test_a_fixed_target_is_reached_at_rest_in_ruckig_time(name):
-    """From rest to a shape: exactly there, at rest, after as many ticks as an offline Ruckig solve takes."""
+    """From rest to a shape: exactly there, at rest, after as many ticks as an offline Ruckig solve takes (in the
+    tracker's limits, phase-synchronised: a straight line)."""
     robot = _robot(name)
     coords = planner.TrackingCoordinates.of(robot)
     rng = np.random.default_rng(3)
@@ -84,7 +86,9 @@ def test_a_fixed_target_is_reached_at_rest_in_ruckig_time(name):
     inp = ruckig.InputParameter(D)
     inp.current_position = planner.tangle(robot, a).ravel()
     inp.target_position = planner.tangle(robot, b).ravel()
-    inp.max_velocity, inp.max_acceleration, inp.max_jerk = planner.limits_from_robot(robot).flat(robot)
+    _, inp.max_acceleration, inp.max_jerk = planner.limits_from_robot(robot).flat(robot)
+    inp.max_velocity = coords.tracking_velocity
+    inp.synchronization = ruckig.Synchronization.Phase
     offline = ruckig.Trajectory(D)
     ruckig.Ruckig(D).calculate(inp, offline)
     ticks = 0
@@ -215,3 +219,93 @@ def test_a_trunk_at_rest_on_a_boundary_moves_away_from_it(name):
         if tracker.step(target).status == planner.TrackStatus.ARRIVED:
             break
     assert tracker.status == planner.TrackStatus.ARRIVED
+
+
+def _section_on_a_face(robot, j, rng):
+    """Section lengths with cable 1 of section ``j`` on its lower length limit (the others inside)."""
+    lengths = np.array(robot.straight_lengths, dtype=float)
+    low, high = robot.length_min[j], robot.length_max[j]
+    lengths[j] = rng.uniform(low + 0.3 * (high - low), high - 0.3 * (high - low), robot.n_cables)
+    lengths[j, 0] = low
+    return lengths
+
+
+def test_a_trunk_slides_along_a_boundary_it_rests_on_to_a_target_on_it():
+    """Section 2 of tendon-3s (whose lengths are differences of the tangled coordinates: the box is not aligned
+    with them) with a cable on its lower limit, to another shape with the same cable there: reached along the
+    face, never off it (the brake a trunk keeps is linear in its state: it brakes along the face it slides on)."""
+    robot = _robot("tendon-3s")
+    coords = planner.TrackingCoordinates.of(robot)
+    rng = np.random.default_rng(21)
+    for _ in range(4):
+        a, b = _section_on_a_face(robot, 1, rng), _section_on_a_face(robot, 1, rng)
+        tracker = planner.Tracker(coords, planner.MotionState.at_rest(a), rate_hz=RATE)
+        target = planner.TrackTarget.from_section_lengths(coords, b)
+        stream = []
+        for _ in range(int(10 * RATE)):
+            step = tracker.step(target)
+            stream.append(step.cable_lengths)
+            if step.status == planner.TrackStatus.ARRIVED:
+                break
+        assert step.status == planner.TrackStatus.ARRIVED, step.limit
+        stream = np.array(stream)
+        _inside(robot, stream)
+        _rates_within(robot, stream)
+        on_face = planner.untangle(robot, stream)[:, 1, 0] - robot.length_min[1]
+        assert np.abs(on_face).max() < 1e-9
+
+
+def test_a_target_moving_along_a_boundary_is_followed_along_it():
+    """The same face, a target sliding along it at a fifth of the speed limit: the trunk follows (it does not
+    stall at the face) and never leaves the box."""
+    robot = _robot("tendon-3s")
+    coords = planner.TrackingCoordinates.of(robot)
+    rng = np.random.default_rng(22)
+    a, b = _section_on_a_face(robot, 1, rng), _section_on_a_face(robot, 1, rng)
+    tangled = planner.tangle(robot, b) - planner.tangle(robot, a)
+    vmax = float(planner.limits_from_robot(robot).velocity.min())
+    duration = float(np.abs(tangled).max()) / (0.2 * vmax)
+    rates = (b - a) / duration
+    tracker = planner.Tracker(coords, planner.MotionState.at_rest(a), rate_hz=RATE)
+    stream, lag = [], []
+    for k in range(1, int(duration * RATE)):
+        target = planner.TrackTarget.from_section_lengths(coords, a + rates * k / RATE, rates)
+        step = tracker.step(target)
+        stream.append(step.cable_lengths)
+        lag.append(np.abs(step.cable_lengths - target.cable_lengths.reshape(step.cable_lengths.shape)).max())
+    stream = np.array(stream)
+    _inside(robot, stream)
+    _rates_within(robot, stream)
+    assert max(lag[len(lag) // 2 :]) < 1e-6  # caught up and moving with it
+
+
+def test_the_cubic_brake_keeps_every_limit_and_comes_to_rest_where_its_closed_form_says():
+    """Seeded random states: the brake's velocity, acceleration and jerk (finite differences of its positions)
+    within the limits, at rest at its end, and its positions the integral of its velocity (trapezoid rule);
+    a brake that exists from a state exists from every later state of it."""
+    from planner.trajectory import brake_duration, brake_state
+
+    rng = np.random.default_rng(8)
+    vmax, amax, jmax = np.full(4, 0.05), np.full(4, 0.25), np.full(4, 2.5)
+    dt, found = 1e-4, 0
+    for _ in range(60):
+        v0 = rng.uniform(-1, 1, 4) * vmax * 0.9
+        a0 = rng.uniform(-1, 1, 4) * amax * rng.uniform(0, 1)
+        T = brake_duration(v0, a0, vmax, amax, jmax)
+        if not np.isfinite(T):
+            continue
+        found += 1
+        t = np.arange(0.0, T + 3 * dt, dt)
+        p = np.array([brake_state(v0, a0, T, x)[0] for x in t])
+        v = np.array([brake_state(v0, a0, T, x)[1] for x in t])
+        np.testing.assert_allclose(v[0], v0, atol=1e-15)
+        np.testing.assert_allclose(brake_state(v0, a0, T, 0.0)[2], a0, atol=1e-12)
+        assert np.all(v[-3:] == 0.0)
+        integral = np.concatenate([[np.zeros(4)], np.cumsum(0.5 * (v[1:] + v[:-1]) * dt, axis=0)])
+        np.testing.assert_allclose(p, integral, atol=1e-9)
+        for k, limit in enumerate((vmax, amax, jmax), start=1):
+            d = np.diff(p, n=k, axis=0) / dt**k
+            assert np.all(np.abs(d) <= limit * 1.01 + 1e-9), (k, np.abs(d).max(axis=0) / limit)
+        mid = brake_state(v0, a0, T, 0.5 * T)
+        assert np.isfinite(brake_duration(mid[1], mid[2], vmax, amax, jmax))
+    assert found > 40

@@ -47,6 +47,9 @@ from planner.trajectory._tracking import (
     TrackStatus,
     TrackStep,
     TrackTarget,
+    brake_duration,
+    brake_state,
+    brakeable_share,
 )
 from planner.trajectory._types import MotionState, Trajectory, TrajectoryState, Waypoints
 
@@ -69,6 +72,9 @@ __all__ = [
     "TrajectoryState",
     "TrajectoryStatus",
     "Waypoints",
+    "brake_duration",
+    "brake_state",
+    "brakeable_share",
     "limits_from_robot",
     "line_limits",
     "make_segment",

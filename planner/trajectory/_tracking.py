@@ -9,15 +9,17 @@ never stops between commands.
 How it stays inside the boxes
 -----------------------------
 Ruckig's community edition has no position limits, and tracking a moving target from a moving state
-can overshoot it. Every tick therefore keeps one invariant: *from the commanded state, every coordinate
-braking on its own as fast as its limits allow* (Ruckig's velocity interface, no synchronisation)
-*stays inside the actuator travel box and the section-length box*. The brake is checked at
-:data:`BRAKE_SAMPLES` + 1 times over its duration, and between them by the most any length can move at
-the brake's peak speeds (a rigorous bound, tight at low speed: a trunk at rest on a boundary can always
-move away from it). A tracking step whose new state breaks the invariant is replaced by the brake's own
-next state, which keeps it (the rest of a time-optimal brake is the time-optimal brake from any of its
-states), so by induction no state ever leaves a box. Near a boundary the trunk therefore slows down and
-creeps onto a target at the boundary.
+can overshoot it. Every tick therefore keeps one invariant: *from the commanded state, a brake exists
+that stays inside the actuator travel box and the section-length box*. The brake is the common-time
+cubic one (:func:`brake_duration`): every coordinate's velocity ``v(t) = v0 h00(t/T) + a0 T h10(t/T)``
+with the cubic Hermite basis, all of them coming to rest at the same time T (the shortest on a grid that
+keeps every velocity, acceleration and jerk limit, checked at their exact extremes). It is linear in the
+state, so every box row ``r . q`` moves by ``(r . v0) A(t) + (r . a0) B(t)`` and its largest value has a
+closed form: the check is exact, and a trunk sliding along a boundary (``r . v0 = r . a0 = 0``) stays on
+it while it brakes. A tracking step whose new state breaks the invariant is replaced by the next state of
+the brake last found to keep it (the rest of a cubic brake is the cubic brake of the rest), so by
+induction no state ever leaves a box. Near a boundary the trunk therefore slows down and creeps onto a
+target at the boundary.
 
 With more than three cables per section the lengths must also stay on constant-curvature arcs (N - 3
 linear conditions per section). There the tracker moves three arc coordinates per section instead
@@ -44,8 +46,8 @@ from planner.trajectory._types import MotionState, check_shapes_inside
 
 #: |v| (m/s) and |a| (m/s^2) below this count as rest.
 REST = 1e-9
-#: Times at which a brake is checked against the boxes (besides its start); see Tracker._brake_violation.
-BRAKE_SAMPLES = 8
+#: The brake durations tried (s): the shortest that keeps every limit is taken (a 5 % grid from 0.1 ms).
+BRAKE_DURATIONS = 1e-4 * 1.05 ** np.arange(260)
 #: Target velocities are scaled into this fraction of the velocity limit (Ruckig needs some headroom to
 #: catch up with a target that moves).
 TARGET_SPEED_SHARE = 0.9
@@ -66,6 +68,9 @@ class TrackingCoordinates:
     offset : ndarray, shape (D,)
     velocity, acceleration, jerk : ndarray, shape (Q,)
         Limits in these coordinates that keep every actuator's limits.
+    tracking_velocity : ndarray, shape (Q,)
+        The velocity limit a tracker moves within (a share of ``velocity``, :func:`brakeable_share`): from every
+        state of such a motion the cubic brake keeps every limit.
     robot, limits : Robot, MotionLimits
         What they were built for.
     rows, bounds, what
@@ -78,6 +83,7 @@ class TrackingCoordinates:
     velocity: np.ndarray
     acceleration: np.ndarray
     jerk: np.ndarray
+    tracking_velocity: np.ndarray | None = None
     robot: Robot | None = None
     limits: MotionLimits | None = None
     rows: np.ndarray | None = None
@@ -92,7 +98,21 @@ class TrackingCoordinates:
         limits = checked_limits(robot, limits)
         coords = cls._of(robot, limits)
         rows, bounds, what = _box_rows(robot, coords)
-        return dataclasses.replace(coords, robot=robot, limits=limits, rows=rows, bounds=bounds, what=tuple(what))
+        share = {}
+        for limit in zip(coords.velocity, coords.acceleration, coords.jerk, strict=True):
+            if limit not in share:
+                share[limit] = brakeable_share(*limit)
+        limits_of = zip(coords.velocity, coords.acceleration, coords.jerk, strict=True)
+        tracking = np.array([x[0] * share[x] for x in limits_of])
+        return dataclasses.replace(
+            coords,
+            tracking_velocity=tracking,
+            robot=robot,
+            limits=limits,
+            rows=rows,
+            bounds=bounds,
+            what=tuple(what),
+        )
 
     @classmethod
     def _of(cls, robot: Robot, limits: MotionLimits) -> TrackingCoordinates:
@@ -206,7 +226,7 @@ class TrackTarget:
             if rates.shape != lengths.shape:
                 raise InvalidInputError(f"target.section_velocity: expected shape {lengths.shape}, got {rates.shape}")
             velocity = coords.inverse @ robot.actuators.cable_rates(rates).ravel()
-            peak = float(np.max(np.abs(velocity) / coords.velocity))
+            peak = float(np.max(np.abs(velocity) / coords.tracking_velocity))
             if peak > TARGET_SPEED_SHARE:
                 scale = TARGET_SPEED_SHARE / peak
                 velocity = velocity * scale
@@ -275,26 +295,22 @@ class Tracker:
         self._online = ruckig.Ruckig(Q, self.dt)
         self._inp = ruckig.InputParameter(Q)
         self._out = ruckig.OutputParameter(Q)
-        self._offline = ruckig.Ruckig(Q)
-        self._brake_inp = ruckig.InputParameter(Q)
-        self._brake_traj = ruckig.Trajectory(Q)
-        for inp in (self._inp, self._brake_inp):
-            inp.max_velocity = coords.velocity.tolist()
-            inp.max_acceleration = coords.acceleration.tolist()
-            inp.max_jerk = coords.jerk.tolist()
+        self._inp.max_velocity = coords.tracking_velocity.tolist()
+        self._inp.max_acceleration = coords.acceleration.tolist()
+        self._inp.max_jerk = coords.jerk.tolist()
+        # straight lines where Ruckig can (from rest to a shape at rest: a target on a boundary is reached
+        # along it, not over it)
+        self._inp.synchronization = ruckig.Synchronization.Phase
         self._vmax = coords.velocity
+        self._vtrack = coords.tracking_velocity
         self._amax = coords.acceleration
         self._jmax = coords.jerk
-        self._abs_rows = np.abs(self._rows)
         self._last_target: TrackTarget | None = None
         self._continues = False
         self._inp.target_position = self._inp.target_velocity = [0.0] * Q
         self._inp.target_acceleration = [0.0] * Q
-        self._brake_inp.control_interface = ruckig.ControlInterface.Velocity
-        self._brake_inp.synchronization = ruckig.Synchronization.No
-        self._brake_inp.target_velocity = [0.0] * Q
-        self._brake_inp.target_acceleration = [0.0] * Q
-        self._zeros = [0.0] * Q
+        # the brake last found to keep every box: (position, velocity, acceleration, duration, time into it)
+        self._brake_plan: tuple[np.ndarray, np.ndarray, np.ndarray, float, float] | None = None
         self.reset(start)
 
     def reset(self, start: MotionState) -> None:
@@ -315,10 +331,11 @@ class Tracker:
         q, qv, qa = coords.inverse @ (cables - coords.offset), coords.inverse @ v, coords.inverse @ a
         if np.any(np.abs(qv) > self._vmax * (1 + 1e-9)):
             raise InvalidInputError("start: it moves faster than the tracker's velocity limits")
-        why = self._brake_violation(q, qv, qa)
+        why, duration = self._brake_violation(q, qv, qa)
         if why is not None:
             raise InvalidInputError(f"start: braking from it would leave a box ({why}); it cannot be followed")
         self._p, self._v, self._a = q, qv, qa
+        self._brake_plan = (q, qv, qa, duration, 0.0)
         self._last_target = None
         self._continues = False
         self.status = TrackStatus.AT_REST if not self.moving else TrackStatus.TRACKING
@@ -343,11 +360,9 @@ class Tracker:
 
     def rest_position(self) -> np.ndarray:
         """Where braking now would come to rest: tangled lengths (n_sections, N) (m)."""
-        if not self.moving:
-            return self.coordinates.cables(self._p).reshape(self._shape)
-        self._brake_profile(self._v, self._a)
-        p, _, _ = self._brake_traj.at_time(self._brake_traj.duration)
-        return self.coordinates.cables(self._p + np.asarray(p, dtype=float)).reshape(self._shape)
+        p0, v0, a0, duration, _ = self._brake_plan
+        p, _, _ = brake_state(v0, a0, duration, duration)
+        return self.coordinates.cables(p0 + p).reshape(self._shape)
 
     # ------------------------------------------------------------------ one tick
 
@@ -378,8 +393,8 @@ class Tracker:
             inp.current_position = (self._p - before).tolist()
             inp.current_velocity = (self._v - vt).tolist()
             inp.current_acceleration = self._a.tolist()
-            inp.max_velocity = (self._vmax - vt).tolist()
-            inp.min_velocity = (-self._vmax - vt).tolist()
+            inp.max_velocity = (self._vtrack - vt).tolist()
+            inp.min_velocity = (-self._vtrack - vt).tolist()
         self._last_target = target
         try:
             result = self._online.update(inp, self._out)
@@ -391,23 +406,21 @@ class Tracker:
         p = target.position + np.asarray(out.new_position, dtype=float)
         v = vt + np.asarray(out.new_velocity, dtype=float)
         a = np.asarray(out.new_acceleration, dtype=float)
-        why = self._brake_violation(p, v, a)
+        why, duration = self._brake_violation(p, v, a)
         if why is not None:
             return self._brake(TrackStatus.LIMITED, why)
+        self._brake_plan = (p, v, a, duration, 0.0)
         self._continues = True
         status = TrackStatus.ARRIVED if result == ruckig.Result.Finished else TrackStatus.TRACKING
         return self._take(p, v, a, status)
 
     def _brake(self, status: TrackStatus, why: str | None = None) -> TrackStep:
-        if not self.moving:
-            self._v = np.zeros_like(self._v)
-            self._a = np.zeros_like(self._a)
-            return self._take(self._p, self._v, self._a, status, why)
-        self._brake_profile(self._v, self._a)
-        p, v, a = (np.asarray(x, dtype=float) for x in self._brake_traj.at_time(self.dt))
-        if self._brake_traj.duration <= self.dt:  # exactly at rest from here
-            v, a = np.zeros_like(v), np.zeros_like(a)
-        return self._take(self._p + p, v, a, status, why)
+        """One tick further along the brake last found to keep every box."""
+        p0, v0, a0, duration, elapsed = self._brake_plan
+        elapsed += self.dt
+        self._brake_plan = (p0, v0, a0, duration, elapsed)
+        p, v, a = brake_state(v0, a0, duration, elapsed)
+        return self._take(p0 + p, v, a, status, why)
 
     def _take(self, p, v, a, status: TrackStatus, why: str | None = None) -> TrackStep:
         if status not in (TrackStatus.TRACKING, TrackStatus.ARRIVED):
@@ -427,40 +440,124 @@ class Tracker:
 
     # ------------------------------------------------------------------ the invariant
 
-    def _brake_profile(self, v, a) -> bool:
-        """Compute the brake from velocity ``v`` and acceleration ``a`` (every coordinate on its own, relative to
-        where it starts) into ``self._brake_traj``; False when already at rest."""
-        if np.max(np.abs(v)) <= REST and np.max(np.abs(a)) <= REST:
-            return False
-        inp = self._brake_inp
-        inp.current_position, inp.current_velocity, inp.current_acceleration = self._zeros, v.tolist(), a.tolist()
-        self._offline.calculate(inp, self._brake_traj)
-        return True
+    def _brake_violation(self, p, v, a) -> tuple[str | None, float]:
+        """Which box the cubic brake from (p, v, a) can leave (None when it stays inside every one), and the
+        brake's duration (s; 0 at rest).
 
-    def _brake_violation(self, p, v, a) -> str | None:
-        """Which box braking from (p, v, a) can leave; None when it stays inside every one.
-
-        The brake is sampled at :data:`BRAKE_SAMPLES` + 1 times over its duration T. Between two samples h apart
-        a linear function g of the coordinates exceeds the larger of its two sampled values by at most
-        ``max|g''| h^2 / 8`` (the error of linear interpolation), and ``|g''| <= |rows| @ a_peak`` with each
-        coordinate's peak acceleration during the brake ``min(amax, max(|a|, sqrt(j V)))``, V its peak speed
-        ``|v| + a^2 / 2 j`` (a jerk-limited stop of V needs at most ``sqrt(j V)``).
+        Along the brake each box row ``g = r . q`` is ``r . p + T [(r . v) H00(s) + (r . a) T H10(s)]`` at
+        ``s = t / T`` (H the integrals of the Hermite basis), whose derivative
+        ``T (1 - s)^2 [(r . v)(1 + 2 s) + (r . a) T s]`` vanishes at most once inside: its largest value is at
+        s = 0, s = 1 or there, exactly.
         """
-        if not self._brake_profile(v, a):
-            excess = self._rows @ p - self._bounds
+        base = self._rows @ p - self._bounds
+        if np.max(np.abs(v)) <= REST and np.max(np.abs(a)) <= REST:
+            duration = 0.0
+            excess = base
         else:
-            traj = self._brake_traj
-            times = np.linspace(0.0, traj.duration, BRAKE_SAMPLES + 1)
-            at = np.array([traj.at_time(t)[0] for t in times]) + p  # (K + 1, Q)
-            speed = np.abs(v) + a * a / (2.0 * self._jmax)
-            peak = np.minimum(np.maximum(np.abs(a), np.sqrt(self._jmax * speed)), self._amax)
-            h = traj.duration / BRAKE_SAMPLES
-            values = self._rows @ at.T  # (R, K + 1)
-            edges = np.maximum(values[:, :-1], values[:, 1:]).max(axis=1)
-            excess = edges + self._abs_rows @ peak * (h * h / 8.0) - self._bounds
+            duration = brake_duration(v, a, self._vmax, self._amax, self._jmax)
+            if not np.isfinite(duration):
+                return "no brake within the velocity, acceleration and jerk limits from here", duration
+            alpha, beta = self._rows @ v, self._rows @ a
+            bt = beta * duration
+            end = duration * (alpha / 2.0 + bt / 12.0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                turn = -alpha / (2.0 * alpha + bt)
+            turn = np.where(np.isfinite(turn) & (turn > 0.0) & (turn < 1.0), turn, 0.0)
+            inner = duration * (alpha * _int_h00(turn) + bt * _int_h10(turn))
+            excess = base + np.maximum(np.maximum(end, inner), 0.0)
         if excess.max() <= 0.0:
-            return None
-        return self._what[int(np.argmax(excess > 0.0))]
+            return None, duration
+        return self._what[int(np.argmax(excess))], duration
+
+
+# ---------------------------------------------------------------------- the cubic brake
+
+
+def _int_h00(s):
+    """The integral of the Hermite basis h00 from 0 to s."""
+    return s - s**3 + 0.5 * s**4
+
+
+def _int_h10(s):
+    """The integral of the Hermite basis h10 from 0 to s."""
+    return 0.5 * s**2 - (2.0 / 3.0) * s**3 + 0.25 * s**4
+
+
+def brake_duration(velocity, acceleration, vmax, amax, jmax) -> float:
+    """The shortest duration (s) on :data:`BRAKE_DURATIONS` of a common-time cubic brake from ``velocity`` and
+    ``acceleration`` (each (Q,)) that keeps every ``|v| <= vmax``, ``|a| <= amax``, ``|j| <= jmax`` (each (Q,));
+    inf when none does.
+
+    The brake: ``v(s) = v0 (1 - s)^2 (1 + 2 s) + a0 T s (1 - s)^2`` at ``s = t / T``, so that
+    ``a(s) = (1 - s)(a0 T (1 - 3 s) - 6 v0 s) / T`` and ``j(s) = (v0 (12 s - 6) + a0 T (6 s - 4)) / T^2``
+    (linear: extreme at the ends). The extremes of v are at the ends and where a = 0, those of a at the ends
+    and where j = 0: all in closed form.
+    """
+    k = np.flatnonzero(np.all(_brake_keeps_limits(velocity, acceleration, vmax, amax, jmax), axis=1))
+    return float(BRAKE_DURATIONS[k[0]]) if k.size else float("inf")
+
+
+def _brake_keeps_limits(velocity, acceleration, vmax, amax, jmax) -> np.ndarray:
+    """Whether the cubic brake of each duration of :data:`BRAKE_DURATIONS` keeps each coordinate's limits:
+    (len(BRAKE_DURATIONS), Q) booleans."""
+    T = BRAKE_DURATIONS[:, None]
+    v0, a0 = np.asarray(velocity, dtype=float)[None, :], np.asarray(acceleration, dtype=float)[None, :]
+    vmax, amax, jmax = (np.asarray(x, dtype=float) for x in (vmax, amax, jmax))
+    aT = a0 * T
+    slack = 1.0 + 1e-9
+    jerk = np.maximum(np.abs(6.0 * v0 + 4.0 * aT), np.abs(6.0 * v0 + 2.0 * aT)) / T**2
+    ok = jerk <= jmax * slack
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_a = (6.0 * v0 + 4.0 * aT) / (12.0 * v0 + 6.0 * aT)  # j = 0
+        s_v = aT / (6.0 * v0 + 3.0 * aT)  # a = 0
+    s_a = np.where(np.isfinite(s_a) & (s_a > 0.0) & (s_a < 1.0), s_a, 0.0)
+    s_v = np.where(np.isfinite(s_v) & (s_v > 0.0) & (s_v < 1.0), s_v, 0.0)
+    acc = np.abs((1.0 - s_a) * (aT * (1.0 - 3.0 * s_a) - 6.0 * v0 * s_a) / T)
+    vel = np.abs((1.0 - s_v) ** 2 * (v0 * (1.0 + 2.0 * s_v) + aT * s_v))
+    ok &= (acc <= amax * slack) & (np.abs(a0) <= amax * slack)
+    ok &= (vel <= vmax * slack) & (np.abs(v0) <= vmax * slack)
+    return ok
+
+
+def brakeable_share(vmax: float, amax: float, jmax: float) -> float:
+    """The largest share (0.5-1, to 0.01) of ``vmax`` within which every state of a jerk-limited motion can be
+    braked by the cubic brake inside (vmax, amax, jmax): checked over the states of greatest speed for their
+    acceleration (``|v| + a^2 / 2 j`` at the share), accelerating and decelerating."""
+    a0 = np.linspace(0.0, amax, 41)
+
+    def brakeable(share: float) -> bool:
+        top = share * vmax
+        v0 = top - a0 * a0 / (2.0 * jmax)
+        keep = v0 >= 0.0
+        v = np.concatenate([v0[keep], v0[keep], [top]])
+        a = np.concatenate([a0[keep], -a0[keep], [0.0]])
+        n = v.size
+        ok = _brake_keeps_limits(v, a, np.full(n, vmax), np.full(n, amax), np.full(n, jmax))
+        return bool(np.all(np.any(ok, axis=0)))
+
+    low, high = 0.5, 1.0
+    if brakeable(high):
+        return high
+    while high - low > 0.01:
+        mid = 0.5 * (low + high)
+        low, high = (mid, high) if brakeable(mid) else (low, mid)
+    return low
+
+
+def brake_state(velocity, acceleration, duration: float, time: float):
+    """The cubic brake of :func:`brake_duration` at ``time`` (s) into it: (displacement, velocity, acceleration),
+    each (Q,) (at rest at its end and after)."""
+    v0, a0 = np.asarray(velocity, dtype=float), np.asarray(acceleration, dtype=float)
+    if duration <= 0.0 or time >= duration:
+        s, T = 1.0, max(duration, 0.0)
+    else:
+        s, T = time / duration, duration
+    p = T * (v0 * _int_h00(s) + a0 * T * _int_h10(s))
+    if s >= 1.0:
+        return p, np.zeros_like(v0), np.zeros_like(a0)
+    v = (1.0 - s) ** 2 * (v0 * (1.0 + 2.0 * s) + a0 * T * s)
+    a = (1.0 - s) * (a0 * T * (1.0 - 3.0 * s) - 6.0 * v0 * s) / T
+    return p, v, a
 
 
 def _box_rows(robot: Robot, coords: TrackingCoordinates) -> tuple[np.ndarray, np.ndarray, list[str]]:
