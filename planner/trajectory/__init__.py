@@ -29,6 +29,7 @@ like Ruckig's result codes. Nothing is ever returned that is not finite or that
 :func:`planner.safety.limit_violations` rejects.
 """
 
+from planner.trajectory._brake import brake_duration, brake_excess, brake_state, brakeable_share
 from planner.trajectory._limits import MotionLimits, limits_from_robot
 from planner.trajectory._plan import END_GAP, RATE_TOLERANCE, plan_stop, plan_trajectory, rate_violations, time_grid
 from planner.trajectory._profile import (
@@ -47,9 +48,6 @@ from planner.trajectory._tracking import (
     TrackStatus,
     TrackStep,
     TrackTarget,
-    brake_duration,
-    brake_state,
-    brakeable_share,
 )
 from planner.trajectory._types import MotionState, Trajectory, TrajectoryState, Waypoints
 
@@ -73,6 +71,7 @@ __all__ = [
     "TrajectoryStatus",
     "Waypoints",
     "brake_duration",
+    "brake_excess",
     "brake_state",
     "brakeable_share",
     "limits_from_robot",

@@ -41,13 +41,14 @@ import ruckig
 from planner.errors import InvalidInputError, check_array, check_number
 from planner.robot import Robot, as_robot
 from planner.tolerances import LENGTH_TOLERANCE
+from planner.trajectory._brake import brake_duration, brake_excess, brake_state, brakeable_share
 from planner.trajectory._limits import MotionLimits, checked_limits
 from planner.trajectory._types import MotionState, check_shapes_inside
 
 #: |v| (m/s) and |a| (m/s^2) below this count as rest.
 REST = 1e-9
-#: The brake durations tried (s): the shortest that keeps every limit is taken (a 5 % grid from 0.1 ms).
-BRAKE_DURATIONS = 1e-4 * 1.05 ** np.arange(260)
+#: How far (m) a state may be off the straight line to its target and still follow that line.
+LINE_TOLERANCE = 1e-12
 #: Target velocities are scaled into this fraction of the velocity limit (Ruckig needs some headroom to
 #: catch up with a target that moves).
 TARGET_SPEED_SHARE = 0.9
@@ -309,8 +310,14 @@ class Tracker:
         self._continues = False
         self._inp.target_position = self._inp.target_velocity = [0.0] * Q
         self._inp.target_acceleration = [0.0] * Q
-        # the brake last found to keep every box: (position, velocity, acceleration, duration, time into it)
-        self._brake_plan: tuple[np.ndarray, np.ndarray, np.ndarray, float, float] | None = None
+        # straight lines onto a fixed target: one coordinate along the line, offline (the whole rest is checked)
+        self._line = ruckig.Ruckig(1)
+        self._line_inp = ruckig.InputParameter(1)
+        self._line_inp.target_position = self._line_inp.target_velocity = self._line_inp.target_acceleration = [0.0]
+        #: The continuation last found to keep every box, followed when a tick's own motion is not:
+        #: ``_Brake`` or ``_Line``, and how far into it the trunk is.
+        self._plan: _Brake | _Line | None = None
+        self._on_plan = False  # whether the last step was the plan's own next state
         self.reset(start)
 
     def reset(self, start: MotionState) -> None:
@@ -331,13 +338,14 @@ class Tracker:
         q, qv, qa = coords.inverse @ (cables - coords.offset), coords.inverse @ v, coords.inverse @ a
         if np.any(np.abs(qv) > self._vmax * (1 + 1e-9)):
             raise InvalidInputError("start: it moves faster than the tracker's velocity limits")
-        why, duration = self._brake_violation(q, qv, qa)
+        why, plan = self._brake_violation(q, qv, qa)
         if why is not None:
             raise InvalidInputError(f"start: braking from it would leave a box ({why}); it cannot be followed")
         self._p, self._v, self._a = q, qv, qa
-        self._brake_plan = (q, qv, qa, duration, 0.0)
+        self._plan = plan
         self._last_target = None
         self._continues = False
+        self._on_plan = False
         self.status = TrackStatus.AT_REST if not self.moving else TrackStatus.TRACKING
 
     # ------------------------------------------------------------------ state
@@ -360,9 +368,14 @@ class Tracker:
 
     def rest_position(self) -> np.ndarray:
         """Where braking now would come to rest: tangled lengths (n_sections, N) (m)."""
-        p0, v0, a0, duration, _ = self._brake_plan
-        p, _, _ = brake_state(v0, a0, duration, duration)
-        return self.coordinates.cables(p0 + p).reshape(self._shape)
+        plan = self._braking_plan()
+        if not self.moving:
+            q = self._p
+        elif isinstance(plan, _Line):
+            q = plan.origin + plan.direction * float(plan.trajectory.at_time(plan.trajectory.duration)[0][0])
+        else:
+            q = plan.start + brake_state(plan.velocity, plan.acceleration, plan.duration, plan.duration)[0]
+        return self.coordinates.cables(q).reshape(self._shape)
 
     # ------------------------------------------------------------------ one tick
 
@@ -375,11 +388,16 @@ class Tracker:
             The new commanded state, inside every box; also kept as the tracker's state.
         """
         if target is None:
-            return self._brake(TrackStatus.BRAKING)
+            self._plan = self._braking_plan()
+            return self._follow_plan(TrackStatus.BRAKING)
         if not isinstance(target, TrackTarget):
             raise InvalidInputError(f"target: expected a planner.TrackTarget, got {type(target).__name__}")
         if target.coordinates is not self.coordinates:
             raise InvalidInputError("target: built with other tracking coordinates (another robot or other limits)")
+        if not target.moving:
+            line = self._line_to(target)
+            if line is not None:
+                return line
         # Ruckig in the frame that moves with the target (Ruckig targets a state, not a moving one): there the
         # target is at rest at 0 and the velocity limits are shifted by its velocity, so the trunk intercepts
         # it time-optimally instead of lagging behind (a target moving at constant velocity is met exactly).
@@ -399,30 +417,96 @@ class Tracker:
         try:
             result = self._online.update(inp, self._out)
         except ruckig.RuckigError as exc:  # (a target built for other limits)
-            return self._brake(TrackStatus.LIMITED, f"no tracking motion (Ruckig: {str(exc).strip()})")
+            return self._follow_plan(TrackStatus.LIMITED, f"no tracking motion (Ruckig: {str(exc).strip()})")
         if result not in (ruckig.Result.Working, ruckig.Result.Finished):
-            return self._brake(TrackStatus.LIMITED, f"no tracking motion (Ruckig: {result.name})")
+            return self._follow_plan(TrackStatus.LIMITED, f"no tracking motion (Ruckig: {result.name})")
         out = self._out
         p = target.position + np.asarray(out.new_position, dtype=float)
         v = vt + np.asarray(out.new_velocity, dtype=float)
         a = np.asarray(out.new_acceleration, dtype=float)
-        why, duration = self._brake_violation(p, v, a)
+        why, plan = self._brake_violation(p, v, a)
         if why is not None:
-            return self._brake(TrackStatus.LIMITED, why)
-        self._brake_plan = (p, v, a, duration, 0.0)
+            return self._follow_plan(TrackStatus.LIMITED, why)
+        self._plan = plan
         self._continues = True
         status = TrackStatus.ARRIVED if result == ruckig.Result.Finished else TrackStatus.TRACKING
         return self._take(p, v, a, status)
 
-    def _brake(self, status: TrackStatus, why: str | None = None) -> TrackStep:
-        """One tick further along the brake last found to keep every box."""
-        p0, v0, a0, duration, elapsed = self._brake_plan
-        elapsed += self.dt
-        self._brake_plan = (p0, v0, a0, duration, elapsed)
-        p, v, a = brake_state(v0, a0, duration, elapsed)
-        return self._take(p0 + p, v, a, status, why)
+    def _braking_plan(self) -> _Brake | _Line:
+        """What braking follows: the cubic brake from here when it keeps every box, else the continuation in
+        hand (which does)."""
+        if isinstance(self._plan, _Brake) and self._on_plan:
+            return self._plan
+        why, plan = self._brake_violation(self._p, self._v, self._a)
+        return self._plan if why is not None else plan
 
-    def _take(self, p, v, a, status: TrackStatus, why: str | None = None) -> TrackStep:
+    def _line_to(self, target: TrackTarget) -> TrackStep | None:
+        """A tick along the straight line to a fixed target, when the state is on it (position, velocity and
+        acceleration along one direction, as from rest): the whole rest of the motion is on the segment that
+        the time-optimal motion along the line sweeps, so it is checked exactly at that segment's two ends.
+        None when the state is off the line, or that motion is not inside every box."""
+        if isinstance(self._plan, _Line) and self._plan.target is target and self._on_plan:
+            return self._follow_plan(TrackStatus.TRACKING, arrived=True)  # (on its way: on along it, exactly)
+        rel = self._p - target.position
+        size = float(np.linalg.norm(rel))
+        if size > LINE_TOLERANCE:
+            direction = rel / size
+        else:
+            speed = float(np.linalg.norm(self._v))
+            if speed <= REST:
+                return None  # (at the target: Ruckig says it has arrived)
+            direction = self._v / speed
+        u, du, ddu = float(rel @ direction), float(self._v @ direction), float(self._a @ direction)
+        off = max(
+            float(np.abs(rel - u * direction).max()),
+            float(np.abs(self._v - du * direction).max()) * self.dt,
+            float(np.abs(self._a - ddu * direction).max()) * self.dt * self.dt,
+        )
+        if off > LINE_TOLERANCE:
+            return None
+        weight = np.abs(direction)
+        moving = weight > 0.0
+        inp = self._line_inp
+        inp.max_velocity = [float(np.min(self._vtrack[moving] / weight[moving]))]
+        inp.max_acceleration = [float(np.min(self._amax[moving] / weight[moving]))]
+        inp.max_jerk = [float(np.min(self._jmax[moving] / weight[moving]))]
+        inp.current_position, inp.current_velocity, inp.current_acceleration = [u], [du], [ddu]
+        trajectory = ruckig.Trajectory(1)
+        try:
+            result = self._line.calculate(inp, trajectory)
+        except ruckig.RuckigError:
+            return None
+        if result not in (ruckig.Result.Working, ruckig.Result.Finished):
+            return None
+        extrema = trajectory.position_extrema[0]
+        ends = np.array([extrema.min, extrema.max])
+        values = (self._rows @ target.position)[:, None] + np.outer(self._rows @ direction, ends)
+        if np.any(values.max(axis=1) > self._bounds):
+            return None
+        self._plan = _Line(target.position, direction, trajectory, 0.0, target)
+        self._last_target, self._continues = None, False
+        return self._follow_plan(TrackStatus.TRACKING, arrived=True)
+
+    def _follow_plan(self, status: TrackStatus, why: str | None = None, arrived: bool = False) -> TrackStep:
+        """One tick further along the continuation last found to keep every box (``arrived``: say ARRIVED when
+        it ends at its target, at rest)."""
+        plan = self._plan
+        elapsed = plan.elapsed + self.dt
+        if isinstance(plan, _Line):
+            self._plan = dataclasses.replace(plan, elapsed=elapsed)
+            at = min(elapsed, plan.trajectory.duration)
+            u, du, ddu = (float(x[0]) for x in plan.trajectory.at_time(at))
+            d = plan.direction
+            if elapsed >= plan.trajectory.duration:
+                du = ddu = 0.0
+                status = TrackStatus.ARRIVED if arrived else status
+            return self._take(plan.origin + d * u, d * du, d * ddu, status, why, on_plan=True)
+        self._plan = dataclasses.replace(plan, elapsed=elapsed)
+        p, v, a = brake_state(plan.velocity, plan.acceleration, plan.duration, elapsed)
+        return self._take(plan.start + p, v, a, status, why, on_plan=True)
+
+    def _take(self, p, v, a, status: TrackStatus, why: str | None = None, on_plan: bool = False) -> TrackStep:
+        self._on_plan = on_plan  # (whether this is the next state of the continuation in hand)
         if status not in (TrackStatus.TRACKING, TrackStatus.ARRIVED):
             self._continues = False  # braked: Ruckig's trajectory is not where the trunk is
         self._p, self._v, self._a = p, v, a
@@ -440,124 +524,41 @@ class Tracker:
 
     # ------------------------------------------------------------------ the invariant
 
-    def _brake_violation(self, p, v, a) -> tuple[str | None, float]:
+    def _brake_violation(self, p, v, a) -> tuple[str | None, _Brake]:
         """Which box the cubic brake from (p, v, a) can leave (None when it stays inside every one), and the
-        brake's duration (s; 0 at rest).
-
-        Along the brake each box row ``g = r . q`` is ``r . p + T [(r . v) H00(s) + (r . a) T H10(s)]`` at
-        ``s = t / T`` (H the integrals of the Hermite basis), whose derivative
-        ``T (1 - s)^2 [(r . v)(1 + 2 s) + (r . a) T s]`` vanishes at most once inside: its largest value is at
-        s = 0, s = 1 or there, exactly.
-        """
-        base = self._rows @ p - self._bounds
+        brake (:func:`planner.trajectory.brake_excess`: the check is exact)."""
         if np.max(np.abs(v)) <= REST and np.max(np.abs(a)) <= REST:
             duration = 0.0
-            excess = base
         else:
             duration = brake_duration(v, a, self._vmax, self._amax, self._jmax)
             if not np.isfinite(duration):
-                return "no brake within the velocity, acceleration and jerk limits from here", duration
-            alpha, beta = self._rows @ v, self._rows @ a
-            bt = beta * duration
-            end = duration * (alpha / 2.0 + bt / 12.0)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                turn = -alpha / (2.0 * alpha + bt)
-            turn = np.where(np.isfinite(turn) & (turn > 0.0) & (turn < 1.0), turn, 0.0)
-            inner = duration * (alpha * _int_h00(turn) + bt * _int_h10(turn))
-            excess = base + np.maximum(np.maximum(end, inner), 0.0)
+                return "no brake within the velocity, acceleration and jerk limits from here", None
+        excess = brake_excess(self._rows, p, v, a, duration) - self._bounds
         if excess.max() <= 0.0:
-            return None, duration
-        return self._what[int(np.argmax(excess))], duration
+            return None, _Brake(p, v, a, duration, 0.0)
+        return self._what[int(np.argmax(excess))], None
 
 
-# ---------------------------------------------------------------------- the cubic brake
+@dataclass(frozen=True)
+class _Brake:
+    """The cubic brake from (start, velocity, acceleration), ``elapsed`` s into it."""
+
+    start: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    duration: float
+    elapsed: float
 
 
-def _int_h00(s):
-    """The integral of the Hermite basis h00 from 0 to s."""
-    return s - s**3 + 0.5 * s**4
+@dataclass(frozen=True)
+class _Line:
+    """The time-optimal motion ``origin + direction * u(t)`` along a line (``trajectory``: u), ``elapsed`` s in."""
 
-
-def _int_h10(s):
-    """The integral of the Hermite basis h10 from 0 to s."""
-    return 0.5 * s**2 - (2.0 / 3.0) * s**3 + 0.25 * s**4
-
-
-def brake_duration(velocity, acceleration, vmax, amax, jmax) -> float:
-    """The shortest duration (s) on :data:`BRAKE_DURATIONS` of a common-time cubic brake from ``velocity`` and
-    ``acceleration`` (each (Q,)) that keeps every ``|v| <= vmax``, ``|a| <= amax``, ``|j| <= jmax`` (each (Q,));
-    inf when none does.
-
-    The brake: ``v(s) = v0 (1 - s)^2 (1 + 2 s) + a0 T s (1 - s)^2`` at ``s = t / T``, so that
-    ``a(s) = (1 - s)(a0 T (1 - 3 s) - 6 v0 s) / T`` and ``j(s) = (v0 (12 s - 6) + a0 T (6 s - 4)) / T^2``
-    (linear: extreme at the ends). The extremes of v are at the ends and where a = 0, those of a at the ends
-    and where j = 0: all in closed form.
-    """
-    k = np.flatnonzero(np.all(_brake_keeps_limits(velocity, acceleration, vmax, amax, jmax), axis=1))
-    return float(BRAKE_DURATIONS[k[0]]) if k.size else float("inf")
-
-
-def _brake_keeps_limits(velocity, acceleration, vmax, amax, jmax) -> np.ndarray:
-    """Whether the cubic brake of each duration of :data:`BRAKE_DURATIONS` keeps each coordinate's limits:
-    (len(BRAKE_DURATIONS), Q) booleans."""
-    T = BRAKE_DURATIONS[:, None]
-    v0, a0 = np.asarray(velocity, dtype=float)[None, :], np.asarray(acceleration, dtype=float)[None, :]
-    vmax, amax, jmax = (np.asarray(x, dtype=float) for x in (vmax, amax, jmax))
-    aT = a0 * T
-    slack = 1.0 + 1e-9
-    jerk = np.maximum(np.abs(6.0 * v0 + 4.0 * aT), np.abs(6.0 * v0 + 2.0 * aT)) / T**2
-    ok = jerk <= jmax * slack
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s_a = (6.0 * v0 + 4.0 * aT) / (12.0 * v0 + 6.0 * aT)  # j = 0
-        s_v = aT / (6.0 * v0 + 3.0 * aT)  # a = 0
-    s_a = np.where(np.isfinite(s_a) & (s_a > 0.0) & (s_a < 1.0), s_a, 0.0)
-    s_v = np.where(np.isfinite(s_v) & (s_v > 0.0) & (s_v < 1.0), s_v, 0.0)
-    acc = np.abs((1.0 - s_a) * (aT * (1.0 - 3.0 * s_a) - 6.0 * v0 * s_a) / T)
-    vel = np.abs((1.0 - s_v) ** 2 * (v0 * (1.0 + 2.0 * s_v) + aT * s_v))
-    ok &= (acc <= amax * slack) & (np.abs(a0) <= amax * slack)
-    ok &= (vel <= vmax * slack) & (np.abs(v0) <= vmax * slack)
-    return ok
-
-
-def brakeable_share(vmax: float, amax: float, jmax: float) -> float:
-    """The largest share (0.5-1, to 0.01) of ``vmax`` within which every state of a jerk-limited motion can be
-    braked by the cubic brake inside (vmax, amax, jmax): checked over the states of greatest speed for their
-    acceleration (``|v| + a^2 / 2 j`` at the share), accelerating and decelerating."""
-    a0 = np.linspace(0.0, amax, 41)
-
-    def brakeable(share: float) -> bool:
-        top = share * vmax
-        v0 = top - a0 * a0 / (2.0 * jmax)
-        keep = v0 >= 0.0
-        v = np.concatenate([v0[keep], v0[keep], [top]])
-        a = np.concatenate([a0[keep], -a0[keep], [0.0]])
-        n = v.size
-        ok = _brake_keeps_limits(v, a, np.full(n, vmax), np.full(n, amax), np.full(n, jmax))
-        return bool(np.all(np.any(ok, axis=0)))
-
-    low, high = 0.5, 1.0
-    if brakeable(high):
-        return high
-    while high - low > 0.01:
-        mid = 0.5 * (low + high)
-        low, high = (mid, high) if brakeable(mid) else (low, mid)
-    return low
-
-
-def brake_state(velocity, acceleration, duration: float, time: float):
-    """The cubic brake of :func:`brake_duration` at ``time`` (s) into it: (displacement, velocity, acceleration),
-    each (Q,) (at rest at its end and after)."""
-    v0, a0 = np.asarray(velocity, dtype=float), np.asarray(acceleration, dtype=float)
-    if duration <= 0.0 or time >= duration:
-        s, T = 1.0, max(duration, 0.0)
-    else:
-        s, T = time / duration, duration
-    p = T * (v0 * _int_h00(s) + a0 * T * _int_h10(s))
-    if s >= 1.0:
-        return p, np.zeros_like(v0), np.zeros_like(a0)
-    v = (1.0 - s) ** 2 * (v0 * (1.0 + 2.0 * s) + a0 * T * s)
-    a = (1.0 - s) * (a0 * T * (1.0 - 3.0 * s) - 6.0 * v0 * s) / T
-    return p, v, a
+    origin: np.ndarray
+    direction: np.ndarray
+    trajectory: object
+    elapsed: float
+    target: object = None
 
 
 def _box_rows(robot: Robot, coords: TrackingCoordinates) -> tuple[np.ndarray, np.ndarray, list[str]]:
