@@ -309,3 +309,22 @@ def test_the_cubic_brake_keeps_every_limit_and_comes_to_rest_where_its_closed_fo
         mid = brake_state(v0, a0, T, 0.5 * T)
         assert np.isfinite(brake_duration(mid[1], mid[2], vmax, amax, jmax))
     assert found > 40
+
+
+def test_a_coordinate_braking_on_its_own_stays_within_the_reach_bound():
+    """Seeded random states: every coordinate of Ruckig's unsynchronised velocity-interface brake (sampled at 1 ms)
+    stays within reach_of_brakes of where it starts, and the bound is not loose by more than a factor of 4."""
+    from planner.trajectory._continuations import RuckigBrake, reach_of_brakes
+
+    rng = np.random.default_rng(12)
+    amax, jmax = np.full(5, 0.25), np.full(5, 2.5)
+    ratios = []
+    for _ in range(100):
+        v = rng.uniform(-1, 1, 5) * 0.05
+        a = rng.uniform(-1, 1, 5) * 0.25
+        brake = RuckigBrake(np.zeros(5), v, a, amax, jmax)
+        moved = np.array([brake.state_at(t)[0] for t in np.arange(0.0, brake.duration + 1e-3, 1e-3)])
+        bound = reach_of_brakes(v, a, amax, jmax)
+        assert np.all(np.abs(moved).max(axis=0) <= bound + 1e-12)
+        ratios.append(np.max(np.abs(moved).max(axis=0) / bound))
+    assert np.median(ratios) > 0.25

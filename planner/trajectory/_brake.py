@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-#: The brake durations tried (s): the shortest that keeps every limit is taken (a 5 % grid from 0.1 ms).
-BRAKE_DURATIONS = 1e-4 * 1.05 ** np.arange(260)
+#: The brake durations tried: a 5 % grid up from a lower bound no brake can beat, 24 at a time, the shortest that
+#: keeps every limit taken (none up to :data:`LONGEST_BRAKE` s: no brake).
+GRID = 1.05 ** np.arange(24)[:, None]
+LONGEST_BRAKE = 60.0
 
 
 def int_h00(s):
@@ -26,39 +28,43 @@ def int_h10(s):
 
 
 def brake_duration(velocity, acceleration, vmax, amax, jmax) -> float:
-    """The shortest duration (s) on :data:`BRAKE_DURATIONS` of a common-time cubic brake from ``velocity`` and
-    ``acceleration`` (each (Q,)) that keeps every ``|v| <= vmax``, ``|a| <= amax``, ``|j| <= jmax`` (each (Q,));
-    inf when none does.
+    """The shortest duration (s, to 5 %) of a common-time cubic brake from ``velocity`` and ``acceleration``
+    (each (Q,)) that keeps every ``|v| <= vmax``, ``|a| <= amax``, ``|j| <= jmax`` (each (Q,)); inf when none
+    does (within :data:`LONGEST_BRAKE`).
 
     The brake: ``v(s) = v0 (1 - s)^2 (1 + 2 s) + a0 T s (1 - s)^2`` at ``s = t / T``, so that
     ``a(s) = (1 - s)(a0 T (1 - 3 s) - 6 v0 s) / T`` and ``j(s) = (v0 (12 s - 6) + a0 T (6 s - 4)) / T^2``
     (linear: extreme at the ends). The extremes of v are at the ends and where a = 0, those of a at the ends
-    and where j = 0: all in closed form.
+    and where j = 0: all in closed form. The search starts at a bound no brake can beat: ``6 v0 / T^2`` is
+    ``2 j(1) + j(0)``, ``2 a0 / T`` is ``-(j(1) + j(0))`` and ``a(1/2) = -1.5 v0 / T - a0 / 4``.
     """
-    k = np.flatnonzero(np.all(_brake_keeps_limits(velocity, acceleration, vmax, amax, jmax), axis=1))
-    return float(BRAKE_DURATIONS[k[0]]) if k.size else float("inf")
-
-
-def _brake_keeps_limits(velocity, acceleration, vmax, amax, jmax) -> np.ndarray:
-    """Whether the cubic brake of each duration of :data:`BRAKE_DURATIONS` keeps each coordinate's limits:
-    (len(BRAKE_DURATIONS), Q) booleans."""
-    T = BRAKE_DURATIONS[:, None]
-    v0, a0 = np.asarray(velocity, dtype=float)[None, :], np.asarray(acceleration, dtype=float)[None, :]
+    v0, a0 = np.abs(np.asarray(velocity, dtype=float)), np.abs(np.asarray(acceleration, dtype=float))
     vmax, amax, jmax = (np.asarray(x, dtype=float) for x in (vmax, amax, jmax))
+    low = float(max(np.sqrt(2.0 * v0 / jmax).max(), (a0 / jmax).max(), (1.5 * v0 / (amax + 0.25 * a0)).max(), 1e-6))
+    while low <= LONGEST_BRAKE:
+        durations = low * GRID
+        ok = _brake_keeps_limits(durations, velocity, acceleration, vmax, amax, jmax).all(axis=1)
+        if ok.any():
+            return float(durations[ok.argmax(), 0])
+        low = float(durations[-1, 0]) * GRID[1, 0]
+    return float("inf")
+
+
+def _brake_keeps_limits(T, velocity, acceleration, vmax, amax, jmax) -> np.ndarray:
+    """Whether the cubic brake of each duration ``T`` (K, 1) keeps each coordinate's limits: (K, Q) booleans."""
+    v0, a0 = np.asarray(velocity, dtype=float)[None, :], np.asarray(acceleration, dtype=float)[None, :]
     aT = a0 * T
-    slack = 1.0 + 1e-9
-    jerk = np.maximum(np.abs(6.0 * v0 + 4.0 * aT), np.abs(6.0 * v0 + 2.0 * aT)) / T**2
-    ok = jerk <= jmax * slack
+    six_v = 6.0 * v0
+    top = T * T * jmax * (1.0 + 1e-9)
+    ok = (np.abs(six_v + 4.0 * aT) <= top) & (np.abs(six_v + 2.0 * aT) <= top)
+    # (fmax/fmin take 0 for the nan of 0 / 0: an end, whose values are checked anyway)
     with np.errstate(divide="ignore", invalid="ignore"):
-        s_a = (6.0 * v0 + 4.0 * aT) / (12.0 * v0 + 6.0 * aT)  # j = 0
-        s_v = aT / (6.0 * v0 + 3.0 * aT)  # a = 0
-    s_a = np.where(np.isfinite(s_a) & (s_a > 0.0) & (s_a < 1.0), s_a, 0.0)
-    s_v = np.where(np.isfinite(s_v) & (s_v > 0.0) & (s_v < 1.0), s_v, 0.0)
-    acc = np.abs((1.0 - s_a) * (aT * (1.0 - 3.0 * s_a) - 6.0 * v0 * s_a) / T)
-    vel = np.abs((1.0 - s_v) ** 2 * (v0 * (1.0 + 2.0 * s_v) + aT * s_v))
-    ok &= (acc <= amax * slack) & (np.abs(a0) <= amax * slack)
-    ok &= (vel <= vmax * slack) & (np.abs(v0) <= vmax * slack)
-    return ok
+        s_a = np.fmin(np.fmax((six_v + 4.0 * aT) / (2.0 * six_v + 6.0 * aT), 0.0), 1.0)  # j = 0
+        s_v = np.fmin(np.fmax(aT / (six_v + 3.0 * aT), 0.0), 1.0)  # a = 0
+    acc = np.abs((1.0 - s_a) * (aT * (1.0 - 3.0 * s_a) - six_v * s_a)) <= T * amax * (1.0 + 1e-9)
+    vel = np.abs((1.0 - s_v) ** 2 * (v0 * (1.0 + 2.0 * s_v) + aT * s_v)) <= vmax * (1.0 + 1e-9)
+    ends = (np.abs(a0) <= amax * (1.0 + 1e-9)) & (np.abs(v0) <= vmax * (1.0 + 1e-9))
+    return ok & acc & vel & ends
 
 
 def brakeable_share(vmax: float, amax: float, jmax: float) -> float:
@@ -73,9 +79,8 @@ def brakeable_share(vmax: float, amax: float, jmax: float) -> float:
         keep = v0 >= 0.0
         v = np.concatenate([v0[keep], v0[keep], [top]])
         a = np.concatenate([a0[keep], -a0[keep], [0.0]])
-        n = v.size
-        ok = _brake_keeps_limits(v, a, np.full(n, vmax), np.full(n, amax), np.full(n, jmax))
-        return bool(np.all(np.any(ok, axis=0)))
+        durations = np.geomspace(1e-5, LONGEST_BRAKE, 400)[:, None]
+        return bool(np.all(np.any(_brake_keeps_limits(durations, v, a, vmax, amax, jmax), axis=0)))
 
     low, high = 0.5, 1.0
     if brakeable(high):

@@ -41,7 +41,8 @@ import ruckig
 from planner.errors import InvalidInputError, check_array, check_number
 from planner.robot import Robot, as_robot
 from planner.tolerances import LENGTH_TOLERANCE
-from planner.trajectory._brake import brake_duration, brake_excess, brake_state, brakeable_share
+from planner.trajectory._brake import brake_duration, brake_excess, brakeable_share
+from planner.trajectory._continuations import CubicBrake, LineMotion, RuckigBrake, reach_of_brakes
 from planner.trajectory._limits import MotionLimits, checked_limits
 from planner.trajectory._types import MotionState, check_shapes_inside
 
@@ -306,6 +307,7 @@ class Tracker:
         self._vtrack = coords.tracking_velocity
         self._amax = coords.acceleration
         self._jmax = coords.jerk
+        self._abs_rows = np.abs(self._rows)
         self._last_target: TrackTarget | None = None
         self._continues = False
         self._inp.target_position = self._inp.target_velocity = [0.0] * Q
@@ -315,8 +317,9 @@ class Tracker:
         self._line_inp = ruckig.InputParameter(1)
         self._line_inp.target_position = self._line_inp.target_velocity = self._line_inp.target_acceleration = [0.0]
         #: The continuation last found to keep every box, followed when a tick's own motion is not:
-        #: ``_Brake`` or ``_Line``, and how far into it the trunk is.
-        self._plan: _Brake | _Line | None = None
+        #: (planner.trajectory._continuations), and how far into it (s) the trunk is.
+        self._plan: CubicBrake | LineMotion | RuckigBrake | None = None
+        self._elapsed = 0.0
         self._on_plan = False  # whether the last step was the plan's own next state
         self.reset(start)
 
@@ -342,7 +345,7 @@ class Tracker:
         if why is not None:
             raise InvalidInputError(f"start: braking from it would leave a box ({why}); it cannot be followed")
         self._p, self._v, self._a = q, qv, qa
-        self._plan = plan
+        self._plan, self._elapsed = plan, 0.0
         self._last_target = None
         self._continues = False
         self._on_plan = False
@@ -368,13 +371,7 @@ class Tracker:
 
     def rest_position(self) -> np.ndarray:
         """Where braking now would come to rest: tangled lengths (n_sections, N) (m)."""
-        plan = self._braking_plan()
-        if not self.moving:
-            q = self._p
-        elif isinstance(plan, _Line):
-            q = plan.origin + plan.direction * float(plan.trajectory.at_time(plan.trajectory.duration)[0][0])
-        else:
-            q = plan.start + brake_state(plan.velocity, plan.acceleration, plan.duration, plan.duration)[0]
+        q = self._braking_plan()[0].end if self.moving else self._p
         return self.coordinates.cables(q).reshape(self._shape)
 
     # ------------------------------------------------------------------ one tick
@@ -388,7 +385,7 @@ class Tracker:
             The new commanded state, inside every box; also kept as the tracker's state.
         """
         if target is None:
-            self._plan = self._braking_plan()
+            self._plan, self._elapsed = self._braking_plan()
             return self._follow_plan(TrackStatus.BRAKING)
         if not isinstance(target, TrackTarget):
             raise InvalidInputError(f"target: expected a planner.TrackTarget, got {type(target).__name__}")
@@ -427,25 +424,25 @@ class Tracker:
         why, plan = self._brake_violation(p, v, a)
         if why is not None:
             return self._follow_plan(TrackStatus.LIMITED, why)
-        self._plan = plan
+        self._plan, self._elapsed = plan, 0.0
         self._continues = True
         status = TrackStatus.ARRIVED if result == ruckig.Result.Finished else TrackStatus.TRACKING
         return self._take(p, v, a, status)
 
-    def _braking_plan(self) -> _Brake | _Line:
-        """What braking follows: the cubic brake from here when it keeps every box, else the continuation in
-        hand (which does)."""
-        if isinstance(self._plan, _Brake) and self._on_plan:
-            return self._plan
+    def _braking_plan(self) -> tuple[CubicBrake | LineMotion | RuckigBrake, float]:
+        """What braking follows, and how far into it the trunk is: a brake from here when one is proved to keep
+        every box, else the continuation in hand (which does)."""
+        if isinstance(self._plan, (CubicBrake, RuckigBrake)) and self._on_plan:
+            return self._plan, self._elapsed
         why, plan = self._brake_violation(self._p, self._v, self._a)
-        return self._plan if why is not None else plan
+        return (self._plan, self._elapsed) if why is not None else (plan, 0.0)
 
     def _line_to(self, target: TrackTarget) -> TrackStep | None:
         """A tick along the straight line to a fixed target, when the state is on it (position, velocity and
         acceleration along one direction, as from rest): the whole rest of the motion is on the segment that
         the time-optimal motion along the line sweeps, so it is checked exactly at that segment's two ends.
         None when the state is off the line, or that motion is not inside every box."""
-        if isinstance(self._plan, _Line) and self._plan.target is target and self._on_plan:
+        if isinstance(self._plan, LineMotion) and self._plan.target is target and self._on_plan:
             return self._follow_plan(TrackStatus.TRACKING, arrived=True)  # (on its way: on along it, exactly)
         rel = self._p - target.position
         size = float(np.linalg.norm(rel))
@@ -483,27 +480,18 @@ class Tracker:
         values = (self._rows @ target.position)[:, None] + np.outer(self._rows @ direction, ends)
         if np.any(values.max(axis=1) > self._bounds):
             return None
-        self._plan = _Line(target.position, direction, trajectory, 0.0, target)
+        self._plan, self._elapsed = LineMotion(target.position, direction, trajectory, target), 0.0
         self._last_target, self._continues = None, False
         return self._follow_plan(TrackStatus.TRACKING, arrived=True)
 
     def _follow_plan(self, status: TrackStatus, why: str | None = None, arrived: bool = False) -> TrackStep:
         """One tick further along the continuation last found to keep every box (``arrived``: say ARRIVED when
         it ends at its target, at rest)."""
-        plan = self._plan
-        elapsed = plan.elapsed + self.dt
-        if isinstance(plan, _Line):
-            self._plan = dataclasses.replace(plan, elapsed=elapsed)
-            at = min(elapsed, plan.trajectory.duration)
-            u, du, ddu = (float(x[0]) for x in plan.trajectory.at_time(at))
-            d = plan.direction
-            if elapsed >= plan.trajectory.duration:
-                du = ddu = 0.0
-                status = TrackStatus.ARRIVED if arrived else status
-            return self._take(plan.origin + d * u, d * du, d * ddu, status, why, on_plan=True)
-        self._plan = dataclasses.replace(plan, elapsed=elapsed)
-        p, v, a = brake_state(plan.velocity, plan.acceleration, plan.duration, elapsed)
-        return self._take(plan.start + p, v, a, status, why, on_plan=True)
+        self._elapsed += self.dt
+        p, v, a = self._plan.state_at(self._elapsed)
+        if arrived and self._elapsed >= self._plan.duration:
+            status = TrackStatus.ARRIVED
+        return self._take(p, v, a, status, why, on_plan=True)
 
     def _take(self, p, v, a, status: TrackStatus, why: str | None = None, on_plan: bool = False) -> TrackStep:
         self._on_plan = on_plan  # (whether this is the next state of the continuation in hand)
@@ -524,41 +512,25 @@ class Tracker:
 
     # ------------------------------------------------------------------ the invariant
 
-    def _brake_violation(self, p, v, a) -> tuple[str | None, _Brake]:
-        """Which box the cubic brake from (p, v, a) can leave (None when it stays inside every one), and the
-        brake (:func:`planner.trajectory.brake_excess`: the check is exact)."""
+    def _brake_violation(self, p, v, a) -> tuple[str | None, CubicBrake | RuckigBrake | None]:
+        """Which box braking from (p, v, a) can leave (None when a brake is proved to stay inside every one), and
+        that brake: every coordinate on its own when even the box of all the places that can reach is inside
+        (cheap: states far from every boundary), else the cubic brake, whose check is exact
+        (:func:`planner.trajectory.brake_excess`)."""
         if np.max(np.abs(v)) <= REST and np.max(np.abs(a)) <= REST:
             duration = 0.0
         else:
+            reach = reach_of_brakes(v, a, self._amax, self._jmax)
+            peak = np.abs(v) + a * a / (2.0 * self._jmax)  # (the speed an acceleration pushes it to)
+            if np.all(peak <= self._vmax) and np.all(self._rows @ p + self._abs_rows @ reach <= self._bounds):
+                return None, RuckigBrake(p, v, a, self._amax, self._jmax)
             duration = brake_duration(v, a, self._vmax, self._amax, self._jmax)
             if not np.isfinite(duration):
                 return "no brake within the velocity, acceleration and jerk limits from here", None
         excess = brake_excess(self._rows, p, v, a, duration) - self._bounds
         if excess.max() <= 0.0:
-            return None, _Brake(p, v, a, duration, 0.0)
+            return None, CubicBrake(p, v, a, duration)
         return self._what[int(np.argmax(excess))], None
-
-
-@dataclass(frozen=True)
-class _Brake:
-    """The cubic brake from (start, velocity, acceleration), ``elapsed`` s into it."""
-
-    start: np.ndarray
-    velocity: np.ndarray
-    acceleration: np.ndarray
-    duration: float
-    elapsed: float
-
-
-@dataclass(frozen=True)
-class _Line:
-    """The time-optimal motion ``origin + direction * u(t)`` along a line (``trajectory``: u), ``elapsed`` s in."""
-
-    origin: np.ndarray
-    direction: np.ndarray
-    trajectory: object
-    elapsed: float
-    target: object = None
 
 
 def _box_rows(robot: Robot, coords: TrackingCoordinates) -> tuple[np.ndarray, np.ndarray, list[str]]:
