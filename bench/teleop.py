@@ -1,18 +1,22 @@
-"""Benchmark: how fast an operator command reaches the setpoint stream, against a goal request.
+"""Benchmark: teleop over zenoh, per model: how soon a command moves the stream, and how much of the commanded
+motion the tip delivers.
 
 Run from the repository root::
 
-    python bench/teleop.py [--commands 300] [--model air-octor] [--rate 50]
+    python bench/teleop.py [--models air-octor tendon-3s octarm] [--commands 20]
 
-A planner service and a simulated controller on loopback (zenoh peers, multicast scouting off). An
-operator client sends position-mode commands at ``--rate`` Hz, the stick moving to a new random point
-of the unit disc each time (a worst case: every command is a new target), and records when the first
-setpoint of the trajectory that follows it arrives; then as many tip-mode commands (a random tip
-velocity in the unit ball each time: one warm reach solve of the whole trunk per command). Side by
-side, in the same run: the same number of
-reach goal requests with ``execute`` (the tip of a random feasible shape above the base plane), timed
-from the request to the first setpoint of its trajectory. Reported: median and p99 latency, and the
-largest setpoint step (it must stay within the velocity limit times the tick).
+For each model, a planner service and a simulated controller on loopback (zenoh peers, multicast scouting off)
+and an operator client that sends commands at 50 Hz, as a joystick does:
+
+- **latency from rest**: with the stream at rest, one command (position mode on the distal section at a random
+  deflection, then tip mode at a random velocity), timed from the put to the first setpoint that follows it;
+  the stick is then let go and the dead-man brakes the trunk. ``--commands`` of each.
+- **tip lines**: from the straight pose, full deflection for 1 s along +x, +y, -x and -y: the tip's distance
+  against ``TIP_SPEED`` x the time the stick was held, and the angle from the stick.
+- **tip circle**: half deflection round a horizontal circle in 4 s: the tip's path against the commanded one,
+  and the largest z drift.
+
+Reported per model: median and p99 latency (ms and control ticks), and the achieved / commanded ratios.
 """
 
 from __future__ import annotations
@@ -32,7 +36,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import planner
-from planner.sampling import random_feasible_configs
+from planner.teleop import TIP_SPEED
 from service import messages
 from service.client import PlannerClient
 from service.controller_sim import ControllerSim
@@ -40,117 +44,185 @@ from service.demo import free_port
 from service.server import PlannerService
 from service.transport import make_config, open_session
 
+RATE = 500.0
 
-class FirstSetpoints:
-    """Arrival time of the first setpoint of every trajectory id."""
+
+class Stream:
+    """Every setpoint received: (arrival time, cable lengths)."""
 
     def __init__(self):
         self.lock = threading.Lock()
-        self.first: dict[str, float] = {}
-        self.last = None
-        self.largest_step = 0.0
+        self.items: list[tuple[float, np.ndarray]] = []
 
     def __call__(self, sample):
         now = time.perf_counter()
         msg = messages.decode(sample.payload.to_bytes())
-        cables = np.array(msg["cable_lengths"])
         with self.lock:
-            self.first.setdefault(msg["trajectory"], now)
-            if self.last is not None and msg["seq"] == self.last[0] + 1:
-                self.largest_step = max(self.largest_step, float(np.abs(cables - self.last[1]).max()))
-            self.last = (msg["seq"], cables)
+            self.items.append((now, np.array(msg["cable_lengths"])))
+
+    def __len__(self):
+        with self.lock:
+            return len(self.items)
+
+    def since(self, n):
+        with self.lock:
+            return list(self.items[n:])
 
 
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--commands", type=int, default=300, help="operator commands and goal requests (default 300)")
-    parser.add_argument("--model", default="air-octor", help="model (default air-octor)")
-    parser.add_argument("--rate", type=float, default=50.0, help="operator commands per second (default 50)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    args = parser.parse_args(argv)
-    model = planner.load_model(args.model)
-    robot = planner.Robot(model)
+def _wait(condition, timeout=30.0):
+    deadline = time.monotonic() + timeout
+    while not condition():
+        if time.monotonic() > deadline:
+            raise TimeoutError("the service did not get there in time")
+        time.sleep(0.002)
+
+
+class Operator:
+    def __init__(self, pub, client, stream, model):
+        self.pub, self.client, self.stream, self.model = pub, client, stream, model
+
+    def send(self, message):
+        self.pub.put(json.dumps(message).encode())
+
+    def idle(self):
+        _wait(lambda: self.client.status()["state"] == "idle" and not self.client.status()["teleop"]["active"])
+
+    def hold(self, message, seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.send(message)
+            time.sleep(0.02)
+
+    def straighten(self):
+        self.idle()
+        for section in range(self.model.n_sections, 0, -1):
+            message = {"mode": "position", "section": section, "x": 0.0, "y": 0.0}
+            self.hold(message, 0.1)
+            deadline = time.monotonic() + 20.0
+            while (self.client.status()["teleop"]["tracking"] or {}).get("status") != "arrived":
+                if time.monotonic() > deadline:
+                    raise TimeoutError("the trunk did not straighten")
+                self.hold(message, 0.05)
+        self.idle()
+
+    def tip(self, cables):
+        lengths = planner.untangle(self.model, cables)
+        return planner.tip_position(self.model, planner.configs_from_section_lengths(self.model, lengths))
+
+    def latency(self, message) -> float:
+        self.idle()
+        n = len(self.stream)
+        t0 = time.perf_counter()
+        self.send(message)
+        _wait(lambda: len(self.stream) > n, timeout=5.0)
+        first = self.stream.since(n)[0][0]
+        self.hold(message, 0.05)
+        return first - t0
+
+    def tip_motion(self, velocity_at, seconds):
+        """Tip commands for ``seconds`` then the stick let go: (tips of every setpoint, seconds held)."""
+        self.straighten()
+        n = len(self.stream)
+        t0 = time.monotonic()
+        while (t := time.monotonic() - t0) < seconds:
+            x, y, z = velocity_at(t)
+            self.send({"mode": "tip", "x": x, "y": y, "z": z})
+            time.sleep(0.02)
+        held = time.monotonic() - t0
+        for _ in range(5):
+            self.send({"mode": "tip", "x": 0.0, "y": 0.0, "z": 0.0})
+            time.sleep(0.02)
+        self.idle()
+        return np.array([self.tip(c) for _, c in self.stream.since(n)]), held
+
+
+def run_model(name: str, commands: int, rng) -> dict:
+    model = planner.load_model(name)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     sessions = [open_session(make_config(listen=[endpoint]))] + [
         open_session(make_config(connect=[endpoint])) for _ in range(2)
     ]
-    service = PlannerService(model, sessions[0], rate_hz=500.0).start()
+    service = PlannerService(model, sessions[0], rate_hz=RATE, deadman=0.3).start()
     sim = ControllerSim(model, sessions[1], prefix=service.prefix).start()
-    seen = FirstSetpoints()
-    sub = sessions[2].declare_subscriber(f"{service.prefix}/setpoints", seen)
+    stream = Stream()
+    sub = sessions[2].declare_subscriber(f"{service.prefix}/setpoints", stream)
     pub = sessions[2].declare_publisher(f"{service.prefix}/teleop")
     client = PlannerClient(sessions[2], service.prefix, timeout=20.0)
     client.wait_for_controller()
-    rng = np.random.default_rng(args.seed)
+    op = Operator(pub, client, stream, model)
+    out = {"model": name}
     try:
-
-        def timed(message) -> float | None:
-            """Send one command; seconds to the first setpoint of the trajectory that follows it."""
-            before = set(seen.first)
-            t0 = time.perf_counter()
-            pub.put(json.dumps(message).encode())
-            deadline = t0 + 1.0 / args.rate
-            new = None
-            while time.perf_counter() < deadline + 0.5 and new is None:
-                with seen.lock:
-                    fresh = [k for k in seen.first if k not in before and k.startswith("teleop")]
-                    new = seen.first[fresh[0]] if fresh else None
-                time.sleep(0.0005)
-            time.sleep(max(0.0, deadline - time.perf_counter()))
-            return None if new is None else new - t0
-
-        teleop, tip = [], []
-        for _ in range(args.commands):
-            r, a = math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
-            latency = timed({"mode": "position", "section": 2, "x": r * math.cos(a), "y": r * math.sin(a)})
-            if latency is not None:
-                teleop.append(latency)
-        time.sleep(1.0)  # the dead-man brakes the last one
-        for _ in range(args.commands):
+        op.straighten()
+        position, tip = [], []
+        for _ in range(commands):
+            r, a = 0.2 + 0.6 * rng.random(), rng.uniform(-math.pi, math.pi)
+            message = {"mode": "position", "section": model.n_sections, "x": r * math.cos(a), "y": r * math.sin(a)}
+            position.append(op.latency(message))
+        op.straighten()
+        for _ in range(commands):
             v = rng.normal(size=3)
-            v *= rng.random() ** (1 / 3) / np.linalg.norm(v)
-            latency = timed({"mode": "tip", "x": float(v[0]), "y": float(v[1]), "z": float(v[2])})
-            if latency is not None:
-                tip.append(latency)
-        time.sleep(1.0)  # the dead-man brakes the last one
-        env = planner.Environment()
-        configs = random_feasible_configs(robot, 20 * args.commands, rng)
-        configs = configs[planner.environment.least_clearances(robot, env, configs) >= 0][: args.commands]
-        goals = []
-        for config in configs:
-            target = planner.tip_position(robot, config)
-            t0 = time.perf_counter()
-            reply = client.reach(target, execute=True)
-            if reply["trajectory"] is None:
-                continue
-            while reply["id"] not in seen.first and time.perf_counter() < t0 + 5.0:
-                time.sleep(0.0005)
-            if reply["id"] in seen.first:
-                goals.append(seen.first[reply["id"]] - t0)
+            v *= 0.5 / np.linalg.norm(v)
+            tip.append(op.latency({"mode": "tip", "x": float(v[0]), "y": float(v[1]), "z": float(v[2])}))
+        out["position"], out["tip"] = np.array(position), np.array(tip)
+        lines = []
+        for dx, dy in ((1, 0), (0, 1), (-1, 0), (0, -1)):
+            tips, held = op.tip_motion(lambda t, dx=dx, dy=dy: (dx, dy, 0.0), 1.0)
+            moved = tips[-1] - tips[0]
+            distance = float(np.linalg.norm(moved))
+            angle = math.degrees(math.acos(np.clip((moved[0] * dx + moved[1] * dy) / max(distance, 1e-12), -1, 1)))
+            lines.append((distance / (TIP_SPEED * held), angle))
+        out["lines"] = lines
+        seconds = 4.0
+        tips, held = op.tip_motion(
+            lambda t: (0.5 * math.cos(2 * math.pi * t / seconds), 0.5 * math.sin(2 * math.pi * t / seconds), 0.0),
+            seconds,
+        )
+        path = float(np.linalg.norm(np.diff(tips, axis=0), axis=1).sum())
+        out["circle"] = (path / (0.5 * TIP_SPEED * held), float(np.abs(tips[:, 2] - tips[0, 2]).max()))
     finally:
         sub.undeclare()
         sim.close()
         service.close()
         for s in sessions:
             s.close()
+    return out
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--models", nargs="+", default=["air-octor", "tendon-3s", "octarm"], help="models to run")
+    parser.add_argument("--commands", type=int, default=20, help="commands from rest per mode and model (default 20)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    args = parser.parse_args(argv)
+    if args.commands < 1:
+        parser.error(f"--commands: at least 1, got {args.commands}")
+    rng = np.random.default_rng(args.seed)
+    results = [run_model(name, args.commands, rng) for name in args.models]
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     print(
-        f"teleop benchmark: {args.model}, {args.commands} commands at {args.rate:g} Hz and as many goal requests; "
+        f"teleop benchmark: {args.commands} commands from rest per mode, control rate {RATE:g} Hz; "
         f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
         f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}\n"
     )
-    print("| input | answered | to the first setpoint: median [ms] | p99 [ms] |")
-    print("|---|---:|---:|---:|")
-    rows = (
-        ("operator command (teleop, position mode)", teleop),
-        ("operator command (teleop, tip mode)", tip),
-        ("goal request (reach, execute)", goals),
+    tick = 1e3 / RATE
+    print("| model | from rest to the wire, position mode: median / p99 [ms] | tip mode [ms] |")
+    print("|---|---:|---:|")
+    for r in results:
+        p, t = r["position"] * 1e3, r["tip"] * 1e3
+        print(
+            f"| {r['model']} | {np.median(p):.1f} / {np.percentile(p, 99):.1f} ({np.median(p) / tick:.1f} ticks) "
+            f"| {np.median(t):.1f} / {np.percentile(t, 99):.1f} ({np.median(t) / tick:.1f} ticks) |"
+        )
+    print(
+        "\n| model | 1 s full stick: distance / commanded (+x, +y, -x, -y) | worst angle [deg] "
+        "| circle at half stick: path / commanded | z drift [mm] |"
     )
-    for label, values in rows:
-        v = np.array(values) * 1e3
-        print(f"| {label} | {len(v)} | {np.median(v):.1f} | {np.percentile(v, 99):.1f} |")
-    limit = max(s.velocity_max for s in model.sections) / 500.0
-    print(f"\nlargest setpoint step: {seen.largest_step * 1e3:.4f} mm (the velocity limit allows {limit * 1e3:.4f} mm)")
+    print("|---|---|---:|---:|---:|")
+    for r in results:
+        ratios = ", ".join(f"{x:.3f}" for x, _ in r["lines"])
+        worst = max(a for _, a in r["lines"])
+        circle, drift = r["circle"]
+        print(f"| {r['model']} | {ratios} | {worst:.2f} | {circle:.3f} | {drift * 1e3:.3f} |")
     return 0
 
 
