@@ -1,4 +1,4 @@
-"""The teleop command: an operator client for trying the joystick modes without hardware.
+"""The teleop command: an operator client for trying the joystick modes with a gamepad or without hardware.
 
 ``--script FILE`` sends the deflections of a text file (one command per line, ``t x y [s]``: seconds
 from the start, the deflection, an optional trunk length in m; in tip mode ``t x y z``, the tip velocity;
@@ -6,6 +6,10 @@ from the start, the deflection, an optional trunk length in m; in tip mode ``t x
 tip mode: the tip round a horizontal circle); ``--keyboard`` reads the arrow keys or WASD from the
 terminal (each press moves the stick by 0.1, R/F move z in tip mode, space centres it, q quits) and sends
 the stick at ``--rate`` Hz, so the service's dead-man keeps the trunk moving only while this runs.
+``--gamepad`` reads a gamepad with pygame (:mod:`service.gamepad`; ``--gamepad-index``, ``--deadman-button``,
+``--dead-zone``, ``--z-axis``) and sends the left stick (tip mode: and the right stick's vertical as z) at
+``--rate`` Hz only while the dead-man button is held; letting it go stops sending (in velocity and tip mode
+after one zero command, which stops the target at once), and Ctrl-C ends it the same way.
 """
 
 from __future__ import annotations
@@ -113,12 +117,94 @@ def _keyboard(args, publisher) -> None:
         termios.tcsetattr(sys.stdin, termios.TCSADRAIN, settings)
 
 
+def _open_gamepad(args, tip: bool):
+    """The pad of ``--gamepad-index`` and the mapping of ``--deadman-button``, ``--dead-zone`` and ``--z-axis``,
+    each checked (the pad has the button and the axes)."""
+    from service.gamepad import DEAD_ZONE, DEADMAN_BUTTON, MAX_DEAD_ZONE, Z_AXIS, Gamepad, GamepadMapping
+
+    index = 0 if args.gamepad_index is None else args.gamepad_index
+    if index < 0:
+        raise InvalidInputError(f"--gamepad-index: joysticks count from 0, got {index}")
+    button = DEADMAN_BUTTON if args.deadman_button is None else args.deadman_button
+    if button < 0:
+        raise InvalidInputError(f"--deadman-button: buttons count from 0 (as pygame numbers them), got {button}")
+    zone = DEAD_ZONE if args.dead_zone is None else args.dead_zone
+    if not (math.isfinite(zone) and 0.0 <= zone <= MAX_DEAD_ZONE):
+        raise InvalidInputError(
+            f"--dead-zone: a share of full deflection between 0 and {MAX_DEAD_ZONE} (default {DEAD_ZONE}), got {zone}"
+        )
+    if args.z_axis is not None and not tip:
+        raise InvalidInputError(f"--z-axis: only tip mode reads z; {args.teleop_mode} mode reads the left stick")
+    z_axis = Z_AXIS if args.z_axis is None else args.z_axis
+    if z_axis < 2:
+        raise InvalidInputError(f"--z-axis: axes 0 and 1 are the left stick's x and y; give an axis >= 2, got {z_axis}")
+    mapping = GamepadMapping(z_axis=z_axis, dead_zone=zone, deadman_button=button)
+    pad = Gamepad.open(index)
+    try:
+        pad.check(mapping, tip)
+    except InvalidInputError:
+        pad.close()
+        raise
+    return pad, mapping
+
+
+def _gamepad(args, publisher, pad, mapping, sleep=time.sleep, clock=time.monotonic) -> None:
+    """Send the stick at ``--rate`` Hz while the dead-man button is held, until Ctrl-C or the pad is lost
+    (:class:`service.gamepad.DeadmanGate` says what a release sends)."""
+    from service.gamepad import DeadmanGate
+
+    tip = args.teleop_mode == "tip"
+    gate = DeadmanGate(mapping, args.teleop_mode)
+    sticks = "the left stick" + (" (x, y) and the right stick up/down (z)" if tip else "")
+    print(f"{pad.name}: hold button {mapping.deadman_button} and move {sticks}; Ctrl-C quits", file=sys.stderr)
+    period = 1.0 / args.rate
+    shown = None
+    next_tick = clock()
+    try:
+        while True:
+            pad.pump()
+            command = gate.step(pad.axes, pad.buttons, pad.connected)
+            if command is not None:
+                publisher.put(_command(args, *command))
+            if not pad.connected:
+                raise pad.lost()
+            if gate.held:
+                text = "held: " + " ".join(f"{name} {value:+.2f}" for name, value in zip("xyz", command))
+            else:
+                text = f"released (hold button {mapping.deadman_button} to move)"
+            if text != shown:
+                print(f"\rdead-man {text}   ", end="", file=sys.stderr, flush=True)
+                shown = text
+            next_tick += period
+            now = clock()
+            if next_tick < now - period:  # late (a stalled machine): no burst to catch up
+                next_tick = now
+            sleep(max(0.0, next_tick - now))
+    except KeyboardInterrupt:
+        command = gate.release()
+        if command is not None:
+            publisher.put(_command(args, *command))
+        log.info("gamepad teleop ended (Ctrl-C)")
+    finally:
+        print(file=sys.stderr)  # end the status line
+
+
 def cmd_teleop(args) -> int:
     """Send operator commands to ``<prefix>/teleop``."""
     from service import commands
 
-    if sum(v is not None and v is not False for v in (args.script, args.circle, args.keyboard or None)) != 1:
-        raise InvalidInputError("give one of --script FILE, --circle SECONDS or --keyboard")
+    sources = (args.script, args.circle, args.keyboard or None, args.gamepad or None)
+    if sum(v is not None for v in sources) != 1:
+        raise InvalidInputError("give one of --script FILE, --circle SECONDS, --keyboard or --gamepad")
+    pad_options = {
+        "--gamepad-index": args.gamepad_index,
+        "--deadman-button": args.deadman_button,
+        "--dead-zone": args.dead_zone,
+        "--z-axis": args.z_axis,
+    }
+    for flag, value in pad_options.items():
+        if value is not None and not args.gamepad:
+            raise InvalidInputError(f"{flag}: goes with --gamepad")
     if not (isinstance(args.rate, float) and 1.0 <= args.rate <= 1000.0):
         raise InvalidInputError(f"--rate: must be between 1 and 1000 Hz, got {args.rate}")
     tip = args.teleop_mode == "tip"
@@ -136,10 +222,27 @@ def cmd_teleop(args) -> int:
             raise InvalidInputError(f"--circle: seconds must be between 0.1 and 3600, got {args.circle}")
         rows = circle_script(args.circle, args.rate, tip)
     prefix = commands.request_prefix(args)
+    pad = mapping = None
+    if args.gamepad:
+        pad, mapping = _open_gamepad(args, tip)  # before the session: a missing pad fails at once
+    try:
+        return _send(args, rows, prefix, pad, mapping)
+    finally:
+        if pad is not None:
+            pad.close()
+
+
+def _send(args, rows, prefix: str, pad, mapping) -> int:
+    """Open the session and send from the source: the pad, the keyboard or the rows of a script or circle."""
+    from service import commands
+
     session = commands.session_from(args)
     try:
         publisher = session.declare_publisher(f"{prefix}/teleop")
         time.sleep(0.3)  # let the route to the service settle
+        if pad is not None:
+            _gamepad(args, publisher, pad, mapping)
+            return 0
         if rows is None:
             _keyboard(args, publisher)
             return 0
@@ -160,7 +263,8 @@ def register(sub) -> None:
     from service import commands
 
     p = sub.add_parser(
-        "teleop", help="drive one section, or the tip, from a script, a circle or the keyboard (joystick modes)"
+        "teleop",
+        help="drive one section, or the tip, from a script, a circle, the keyboard or a gamepad (joystick modes)",
     )
     add_model_option(p)
     p.add_argument("--robot", help="robot name for the prefix instead of loading --model")
@@ -177,6 +281,33 @@ def register(sub) -> None:
     )
     p.add_argument("--circle", type=float, metavar="SECONDS", help="sweep the stick round the unit circle")
     p.add_argument("--keyboard", action="store_true", help="arrows/WASD move the stick, space centres, q quits")
-    p.add_argument("--rate", type=float, default=50.0, help="commands per second for --circle/--keyboard (default 50)")
+    p.add_argument(
+        "--gamepad",
+        action="store_true",
+        help="a gamepad (pygame, extra 'gamepad'): the left stick is (x, y), in tip mode the right stick up/down is z; "
+        "sent only while the dead-man button is held; Ctrl-C quits",
+    )
+    p.add_argument("--gamepad-index", type=int, metavar="N", help="--gamepad: the joystick to open (default 0)")
+    p.add_argument(
+        "--deadman-button",
+        type=int,
+        metavar="B",
+        help="--gamepad: the button to hold while moving (default 4: left shoulder of an Xbox pad; PS4 pad: 9)",
+    )
+    p.add_argument(
+        "--dead-zone",
+        type=float,
+        metavar="F",
+        help="--gamepad: radial stick dead zone, a share of full deflection in [0, 0.5] (default 0.08)",
+    )
+    p.add_argument(
+        "--z-axis",
+        type=int,
+        metavar="A",
+        help="--gamepad, tip mode: the axis of z (default 4: right stick up/down on an Xbox pad; PS4 pad: 3)",
+    )
+    p.add_argument(
+        "--rate", type=float, default=50.0, help="commands per second for --circle/--keyboard/--gamepad (default 50)"
+    )
     commands.add_zenoh_options(p, listen_default=[], connect_default=[commands.DEFAULT_ENDPOINT])
     p.set_defaults(func=cmd_teleop)
