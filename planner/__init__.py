@@ -53,11 +53,16 @@ from planner.reach import ReachOptions, ReachPlanner, ReachResult, ReachStatus, 
 from planner.robot import ActuatorMap, Robot
 from planner.safety import limit_violations
 from planner.tangle import tangle, untangle
-from planner.teleop import Teleop, TeleopCommand
+from planner.teleop import Teleop, TeleopCommand, TeleopFollower, TeleopTarget
 from planner.tolerances import ARC_TOLERANCE, LENGTH_TOLERANCE
 from planner.trajectory import (
     MotionLimits,
     MotionState,
+    Tracker,
+    TrackingCoordinates,
+    TrackStatus,
+    TrackStep,
+    TrackTarget,
     Trajectory,
     TrajectoryError,
     TrajectoryState,
@@ -120,7 +125,14 @@ __all__ = [
     "Sphere",
     "Teleop",
     "TeleopCommand",
+    "TeleopFollower",
+    "TeleopTarget",
     "TipGoal",
+    "TrackStatus",
+    "TrackStep",
+    "TrackTarget",
+    "Tracker",
+    "TrackingCoordinates",
     "Trajectory",
     "TrajectoryError",
     "TrajectoryState",
