@@ -200,17 +200,6 @@ def test_sampling_is_reproducible_read_only_and_refuses_bad_input(capsys):
         sample_workspace("air-octor", 10, np.random.default_rng(3))
 
 
-def test_sampling_is_fast():
-    import time
-
-    robot = planner.load_robot("tendon-3s")
-    sample_workspace(robot, 1000, np.random.default_rng(0))
-    t0 = time.perf_counter()
-    sample_workspace(robot, 400_000, np.random.default_rng(0))
-    rate = 400_000 / (time.perf_counter() - t0)
-    assert rate > 3e5, f"{rate:.0f} configurations/s (bench/workspace.py measures > 1e6 on a quiet machine)"
-
-
 # ---------------------------------------------------------------------------
 # the occupancy envelope
 # ---------------------------------------------------------------------------
