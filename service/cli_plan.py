@@ -87,7 +87,7 @@ def cmd_trajectory(args) -> int:
     want_rerun = check_rerun_args(args)
     goals = planner.load_goals(args.goals)
     if args.model is None:
-        args.model = goals.model or DEFAULT_MODEL
+        args.model = goals.model_ref or DEFAULT_MODEL
     robot = load_robot_arg(args)
     environment = environment_arg(args)
     goal_list = goals.goals_for(robot)

@@ -700,6 +700,89 @@ def test_goals_for_another_model_are_refused(tmp_path):
     assert len(load_goals(path).goals_for(planner.load_robot("tendon-3s"))) == 2
 
 
+def _own_model(folder):
+    """A user's own robot, ``snake3``, in ``folder/snake3.toml`` (the tendon-3s trunk under another name)."""
+    text = planner.modelfile.resolve_model_path("tendon-3s").read_text()
+    path = folder / "snake3.toml"
+    path.write_text(text.replace('name = "tendon-3s"', 'name = "snake3"', 1))
+    return path
+
+
+def test_a_goals_file_names_a_model_file_relative_to_its_own_directory(tmp_path):
+    (tmp_path / "robots").mkdir()
+    model_path = _own_model(tmp_path / "robots")
+    (tmp_path / "goals").mkdir()
+    path = tmp_path / "goals" / "goals.toml"
+    path.write_text(GOALS.replace('model = "tendon-3s"', 'model = "../robots/snake3.toml"'))
+    goals = load_goals(path)
+    assert goals.model == "../robots/snake3.toml"
+    assert goals.model_file.resolve() == model_path.resolve()
+    assert goals.model_ref == str(tmp_path / "goals" / "../robots/snake3.toml")
+    robot = planner.load_robot(goals.model_ref)
+    assert robot.name == "snake3"
+    assert len(goals.goals_for(robot)) == 2
+    assert len(goals.goals_for(planner.load_robot(str(model_path)))) == 2  # the same file by another path
+    with pytest.raises(InvalidInputError) as info:
+        goals.goals_for(planner.load_robot("tendon-3s"))
+    assert str(info.value) == (
+        f"{path}: model: the goals are for model 'snake3' (the model file {goals.model_ref}), not 'tendon-3s'"
+    )
+    path.write_text(GOALS.replace('model = "tendon-3s"', f"model = '{model_path}'"))  # absolute
+    assert load_goals(path).model_file == model_path
+
+
+def test_a_goals_file_naming_no_model_says_what_a_model_can_be(tmp_path):
+    _own_model(tmp_path)
+    path = tmp_path / "goals.toml"
+    path.write_text(GOALS.replace('model = "tendon-3s"', 'model = "snake3"'))
+    with pytest.raises(InvalidInputError) as info:
+        load_goals(path)
+    shipped = ", ".join(planner.available_models())
+    assert str(info.value) == (
+        f"{path}: model: 'snake3' is neither a shipped model ({shipped}) nor a model file (no file "
+        f"{tmp_path / 'snake3'}) (did you mean 'snake3.toml'?); name a shipped model, or a model file by its path "
+        "(relative to the goals file's directory, or absolute)"
+    )
+    path.write_text(GOALS.replace('model = "tendon-3s"', 'model = "robots/snake4.toml"'))
+    with pytest.raises(InvalidInputError) as info:
+        load_goals(path)
+    assert str(info.value) == (
+        f"{path}: model: 'robots/snake4.toml' is neither a shipped model ({shipped}) nor a model file (no file "
+        f"{tmp_path / 'robots' / 'snake4.toml'}); name a shipped model, or a model file by its path "
+        "(relative to the goals file's directory, or absolute)"
+    )
+
+
+def test_a_shipped_name_in_a_goals_file_is_the_shipped_model_even_beside_a_file_of_that_name(tmp_path):
+    (tmp_path / "tendon-3s").write_text("not a model")
+    path = tmp_path / "goals.toml"
+    path.write_text(GOALS)
+    goals = load_goals(path)
+    assert goals.model_file is None and goals.model_ref == "tendon-3s"
+
+
+def test_cli_trajectory_plans_for_the_model_file_the_goals_file_names(tmp_path, capsys, monkeypatch):
+    from service.cli import main
+
+    _own_model(tmp_path)
+    goals = tmp_path / "goals.toml"
+    goals.write_text(GOALS.replace('model = "tendon-3s"', 'model = "snake3.toml"'))
+    monkeypatch.chdir(tmp_path.parent)  # the model file is found beside the goals file, not in the working directory
+    csv_path = tmp_path / "traj.csv"
+    rc = main(["trajectory", "--goals", str(goals), "--rate", "250", "-o", str(csv_path)])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert out.splitlines()[0] == "model snake3: all 2 goals reached"
+    table = read_csv(csv_path, planner.load_model(str(tmp_path / "snake3.toml")))
+    np.testing.assert_allclose(table.tip_position[-1], [0.0, 0.0, 0.62], atol=2e-4)
+    goals.write_text(GOALS.replace('model = "tendon-3s"', 'model = "snake3"'))
+    rc = main(["trajectory", "--goals", str(goals), "-o", str(tmp_path / "other.csv")])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.startswith(f"continuum trajectory: error: {goals}: model: 'snake3' is neither a shipped model (")
+    assert not (tmp_path / "other.csv").exists()
+
+
 def test_cli_trajectory_writes_csv_and_png(tmp_path, capsys):
     from service.cli import main
 
