@@ -38,9 +38,11 @@ class InterruptedWorkError(Exception):
 # ---------------------------------------------------------------------------
 
 
-def add_model_option(parser: argparse.ArgumentParser, *, default: str | None = DEFAULT_MODEL) -> None:
-    """``--model`` and ``--force``."""
-    shown = f"default: {default}" if default else "default: the goals file's model, else air-octor"
+def add_model_option(
+    parser: argparse.ArgumentParser, *, default: str | None = DEFAULT_MODEL, default_help: str | None = None
+) -> None:
+    """``--model`` and ``--force``; ``default_help`` says what a ``None`` default means."""
+    shown = f"default: {default}" if default else (default_help or "default: the goals file's model, else air-octor")
     parser.add_argument(
         "--model",
         default=default,

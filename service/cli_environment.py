@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import sys
 
 import planner
 from planner.environment import check_base_clear
@@ -23,16 +24,26 @@ def cmd_environment_check(args) -> int:
 
 
 def cmd_environment_publish(args) -> int:
-    """Publish an environment file on ``<prefix>/environment`` and keep it in force until Ctrl-C."""
-    from service import commands
-    from service.client import EnvironmentPublisher
+    """Publish an environment file on ``<prefix>/environment`` and keep it in force until Ctrl-C.
 
-    robot = load_robot_arg(args)
+    With ``--model`` the file is checked against that model first; the service checks it against its own
+    on arrival either way (a map it refuses is counted as ``bad_environment`` in its status).
+    """
+    from service import commands
+    from service.client import EnvironmentPublisher, NoServiceError
+
     environment = planner.load_environment(args.file)
-    check_base_clear(robot, environment)
+    if args.model is not None:
+        check_base_clear(load_robot_arg(args), environment)
     prefix = commands.request_prefix(args)
     session = commands.session_from(args)
     try:
+        if prefix is None:
+            try:
+                prefix = commands.find_service(session, args.command)
+            except NoServiceError as exc:
+                print(f"continuum {args.command}: {exc}", file=sys.stderr)
+                return 1
         with EnvironmentPublisher(session, prefix, environment):
             log.info(
                 "ready: publishing %s on %s/environment (%s; Ctrl-C withdraws it: the map goes stale)",
@@ -61,7 +72,10 @@ def register(sub) -> None:
         "publish", help="publish an environment file on <prefix>/environment and keep it in force until Ctrl-C"
     )
     q.add_argument("file", metavar="FILE", help="TOML or JSON environment file")
-    add_model_option(q)
-    q.add_argument("--robot", help="robot name for the prefix instead of loading --model")
-    commands.add_zenoh_options(q, listen_default=[], connect_default=[commands.DEFAULT_ENDPOINT])
+    commands.add_service_options(
+        q, default_help="checked against it first; default: the one planner service running, which checks it"
+    )
+    commands.add_zenoh_options(
+        q, listen_default=[], connect_default=[commands.DEFAULT_ENDPOINT], prefix_help=commands.FOUND_PREFIX_HELP
+    )
     q.set_defaults(func=cmd_environment_publish, long_running=True)

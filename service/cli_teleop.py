@@ -22,7 +22,6 @@ import time
 
 from planner.errors import InvalidInputError
 from planner.teleop import MODES, SCALES
-from service.cli import add_model_option
 
 log = logging.getLogger("continuum")
 
@@ -232,12 +231,22 @@ def cmd_teleop(args) -> int:
             pad.close()
 
 
-def _send(args, rows, prefix: str, pad, mapping) -> int:
-    """Open the session and send from the source: the pad, the keyboard or the rows of a script or circle."""
+def _send(args, rows, prefix: str | None, pad, mapping) -> int:
+    """Open the session and send from the source: the pad, the keyboard or the rows of a script or circle.
+
+    ``prefix`` None: the one planner service running (exit 1 when there is none).
+    """
     from service import commands
+    from service.client import NoServiceError
 
     session = commands.session_from(args)
     try:
+        if prefix is None:
+            try:
+                prefix = commands.find_service(session, args.command)
+            except NoServiceError as exc:
+                print(f"continuum {args.command}: {exc}", file=sys.stderr)
+                return 1
         publisher = session.declare_publisher(f"{prefix}/teleop")
         time.sleep(0.3)  # let the route to the service settle
         if pad is not None:
@@ -266,8 +275,7 @@ def register(sub) -> None:
         "teleop",
         help="drive one section, or the tip, from a script, a circle, the keyboard or a gamepad (joystick modes)",
     )
-    add_model_option(p)
-    p.add_argument("--robot", help="robot name for the prefix instead of loading --model")
+    commands.add_service_options(p)
     p.add_argument(
         "teleop_mode",
         choices=MODES,
@@ -309,5 +317,7 @@ def register(sub) -> None:
     p.add_argument(
         "--rate", type=float, default=50.0, help="commands per second for --circle/--keyboard/--gamepad (default 50)"
     )
-    commands.add_zenoh_options(p, listen_default=[], connect_default=[commands.DEFAULT_ENDPOINT])
+    commands.add_zenoh_options(
+        p, listen_default=[], connect_default=[commands.DEFAULT_ENDPOINT], prefix_help=commands.FOUND_PREFIX_HELP
+    )
     p.set_defaults(func=cmd_teleop)

@@ -8,6 +8,7 @@ import logging
 import signal
 import sys
 import threading
+import time
 
 import numpy as np
 
@@ -25,13 +26,36 @@ from service.cli import (
     load_robot_arg,
 )
 from service.plan_worker import GRASP_BUDGET, REACH_BUDGET
-from service.transport import DEFAULT_ENDPOINT, MODES, default_prefix, make_config, open_session
+from service.transport import (
+    DEFAULT_ENDPOINT,
+    MODES,
+    default_prefix,
+    live_tokens,
+    make_config,
+    open_session,
+    service_token,
+)
 
 log = logging.getLogger("continuum")
 
 
-def add_zenoh_options(p: argparse.ArgumentParser, *, listen_default: list[str], connect_default: list[str]) -> None:
-    p.add_argument("--prefix", help="key prefix (default: continuum/<robot name>)")
+#: The liveliness tokens of every planner service on a default prefix, ``continuum/<robot>/alive/<session>``:
+#: where ``request``, ``teleop`` and ``environment publish`` look when given no --robot, --model or --prefix.
+SERVICE_SEARCH = service_token(default_prefix("*"), "*")
+#: How long they wait for those tokens (s).
+SERVICE_SEARCH_WAIT = 1.0
+#: What --prefix defaults to for the commands that find the service.
+FOUND_PREFIX_HELP = "key prefix (default: continuum/<robot name> of --robot or --model, else the one service running)"
+
+
+def add_zenoh_options(
+    p: argparse.ArgumentParser,
+    *,
+    listen_default: list[str],
+    connect_default: list[str],
+    prefix_help: str = "key prefix (default: continuum/<robot name>)",
+) -> None:
+    p.add_argument("--prefix", help=prefix_help)
     p.add_argument(
         "--mode",
         choices=MODES,
@@ -193,11 +217,73 @@ def cmd_controller_sim(args) -> int:
     return 0
 
 
-def request_prefix(args) -> str:
+def add_service_options(p: argparse.ArgumentParser, default_help: str = "default: the one planner service running"):
+    """``--model``, ``--force`` and ``--robot`` of a command that talks to a running service (found when none
+    of them nor ``--prefix`` is given, see :func:`find_service`)."""
+    add_model_option(p, default=None, default_help=default_help)
+    p.add_argument("--robot", help="robot name for the prefix instead of loading --model")
+
+
+def request_prefix(args) -> str | None:
+    """The service prefix ``--prefix``, ``--robot`` or ``--model`` names, in that order; None when none is
+    given: then :func:`find_service` finds it.
+
+    Raises
+    ------
+    InvalidInputError
+        ``--model`` names no model file, or an invalid one.
+    """
     if args.prefix:
         return args.prefix
-    name = args.robot or load_model(args.model, allow_implausible=args.force).name
-    return default_prefix(name)
+    if args.robot:
+        return default_prefix(args.robot)
+    if args.model is not None:
+        return default_prefix(load_model(args.model, allow_implausible=args.force).name)
+    return None
+
+
+def find_service(session, command: str, wait: float = SERVICE_SEARCH_WAIT) -> str:
+    """The prefix of the one planner service alive on a default prefix (a liveliness token on
+    :data:`SERVICE_SEARCH`), said on stderr.
+
+    Parameters
+    ----------
+    session : zenoh.Session
+    command : str
+        The command name, for the line on stderr.
+    wait : float
+        How long to wait for the tokens (s).
+
+    Raises
+    ------
+    NoServiceError
+        No service's token is alive.
+    InvalidInputError
+        Several services are alive: the user must say which.
+    """
+    from service.client import NoServiceError
+
+    t0 = time.monotonic()
+    deadline = t0 + wait
+    while True:  # asked again until ``wait`` is up: a connection still being made answers nothing at once
+        keys = live_tokens(session, SERVICE_SEARCH, timeout=max(0.05, deadline - time.monotonic()))
+        prefixes = sorted({key.rsplit("/alive/", 1)[0] for key in keys})
+        if prefixes or time.monotonic() >= deadline:
+            break
+        time.sleep(0.05)
+    if not prefixes:
+        raise NoServiceError(
+            f"no planner service on {default_prefix('*')} (looked for any, as no --robot, --model or --prefix was "
+            f"given: no liveliness token at {SERVICE_SEARCH} after {time.monotonic() - t0:.1f} s): is `continuum "
+            "serve` running and connected to this endpoint? A service on a prefix of its own needs --prefix"
+        )
+    if len(prefixes) > 1:
+        raise InvalidInputError(
+            f"{len(prefixes)} planner services are running ({', '.join(prefixes)}); say which with --robot NAME "
+            "(or --model) or --prefix PREFIX"
+        )
+    print(f"continuum {command}: using the planner service on {prefixes[0]}", file=sys.stderr)
+    return prefixes[0]
 
 
 def cmd_router(args) -> int:
@@ -225,6 +311,8 @@ def cmd_request(args) -> int:
     environment = environment_arg(args) if args.action in ("reach", "grasp") else None
     session = session_from(args)
     try:
+        if prefix is None:
+            prefix = find_service(session, args.command)
         client = PlannerClient(session, prefix, timeout=args.timeout)
         if args.action == "status":
             reply = client.status()
@@ -368,9 +456,8 @@ def register(sub) -> None:
         ("stop", "brake the running motion to rest within the limits"),
     ):
         q = actions.add_parser(name, help=text)
-        add_model_option(q)
+        add_service_options(q)
         q.set_defaults(func=cmd_request, command="request", command_parser=q)
-        q.add_argument("--robot", help="robot name for the prefix instead of loading --model")
         if name == "reach":
             q.add_argument("--x", type=float, required=True, help="goal tip position x (m, base frame)")
             q.add_argument("--y", type=float, required=True, help="goal tip position y (m)")
@@ -396,7 +483,7 @@ def register(sub) -> None:
             )
         q.add_argument("--timeout", type=float, default=10.0, help="reply timeout in s (default: 10)")
         add_json_option(q)
-        add_zenoh_options(q, listen_default=[], connect_default=[DEFAULT_ENDPOINT])
+        add_zenoh_options(q, listen_default=[], connect_default=[DEFAULT_ENDPOINT], prefix_help=FOUND_PREFIX_HELP)
 
     p = sub.add_parser("demo", help="service + simulated controller + goals on loopback, with a table and a plot")
     p.add_argument("--model", default=DEFAULT_MODEL, help="model name or TOML file (default: air-octor)")

@@ -82,10 +82,13 @@ def test_request_needs_every_coordinate_and_no_foreign_options():
 def test_request_without_service_says_so_and_how_long_it_waited():
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     t0 = time.monotonic()
-    out = _run(["request", "status", "--connect", endpoint, "--timeout", "0.5"])
+    out = _run(["request", "status", "--robot", "air-octor", "--connect", endpoint, "--timeout", "0.5"])
     assert out.returncode == 1 and out.stdout == ""
     assert "no planner service on continuum/air-octor" in out.stderr and "liveliness" in out.stderr
     assert " s)" in out.stderr  # the real wait is reported
+    out = _run(["request", "status", "--connect", endpoint, "--timeout", "0.5"])  # no robot named: any service
+    assert out.returncode == 1 and out.stdout == ""
+    assert "no planner service on continuum/* (looked for any" in out.stderr and " s)" in out.stderr
     assert time.monotonic() - t0 < 30
 
 
