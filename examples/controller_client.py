@@ -27,6 +27,7 @@ import zenoh
 import planner
 
 STALE = 0.05  # s
+STATE_PERIOD = 0.01  # s: the state at 100 Hz
 
 
 def move_actuators(cable_lengths):  # your drives: command the tangled cable lengths (m)
@@ -81,16 +82,19 @@ tokens = session.liveliness().declare_subscriber(f"{prefix}/alive/*", on_service
 subscriber = session.declare_subscriber(f"{prefix}/setpoints", on_setpoint)
 publisher = session.declare_publisher(f"{prefix}/state", encoding=zenoh.Encoding.APPLICATION_JSON)
 token = session.liveliness().declare_token(f"{prefix}/controller/alive/{my_id}")
-start = time.monotonic()
+print(f"controller {my_id}: publishing the state on {prefix}/state at {1 / STATE_PERIOD:g} Hz", flush=True)
+start = next_tick = time.monotonic()
 try:
-    while time.monotonic() - start < args.seconds:
+    while time.monotonic() - start < args.seconds:  # from the start, setpoints or not, until stopped
         with lock:
             if not state["final"] and time.monotonic() - state["last"] > STALE:
                 print("stream stale: holding the last setpoint", flush=True)
                 state["final"] = True  # hold until the next setpoint arrives
             measured = read_actuators()
         publisher.put(json.dumps({"controller": my_id, "t": time.monotonic() - start, "cable_lengths": measured}))
-        time.sleep(0.01)  # state at 100 Hz
+        # On a fixed schedule, so the time spent above does not slow the rate (after a stall: no burst).
+        next_tick = max(next_tick + STATE_PERIOD, time.monotonic())
+        time.sleep(max(0.0, next_tick - time.monotonic()))
 except KeyboardInterrupt:
     pass
 session.close()

@@ -143,8 +143,23 @@ def test_the_example_controller_client_follows_a_plan(server):
         stderr=subprocess.PIPE,
         text=True,
     )
+
+    def query_status():
+        out = _run(["request", "status", "--connect", endpoint, "--json"])
+        assert out.returncode == 0, out.stderr
+        return json.loads(out.stdout)
+
     try:
-        time.sleep(1.0)
+        first = controller.stdout.readline()  # "controller <id>: publishing the state on <prefix>/state at 100 Hz"
+        assert first.endswith("/state at 100 Hz\n"), first
+        # Before any setpoint: the service follows it and its measured state is fresh.
+        deadline = time.monotonic() + 60
+        while (before := query_status())["measured_state_age"] is None:
+            assert controller.poll() is None, controller.stderr.read()
+            assert time.monotonic() < deadline, "no state from the example controller reached the service"
+        assert before["counters"]["published"] == 0, "a setpoint was sent: this is not the state before any"
+        assert before["controller"] is not None and before["state_fault"] is None
+        assert before["measured_state_age"] < 0.5, before
         out = _run(["request", "reach", "--connect", endpoint, "--x", "0.1", "--y", "0.05", "--z", "0.75", "--execute"])
         assert out.returncode == 0, out.stdout + out.stderr
         lines = []
@@ -157,9 +172,13 @@ def test_the_example_controller_client_follows_a_plan(server):
         assert any(line.startswith("following service session") for line in lines), lines
         done = lines[-1]
         assert done.startswith("done ") and "(0 lost)" in done, lines
-        status = json.loads(_run(["request", "status", "--connect", endpoint, "--json"]).stdout)
+        status = status_after = query_status()
         assert status["counters"]["state"] > 0 and status["measured_state_age"] < 0.5  # it reports its state
         assert status["counters"]["bad_state"] == 0
+        while status_after["counters"]["state"] <= status["counters"]["state"] + 10:  # and keeps doing so
+            assert time.monotonic() < deadline + 30, "the example controller stopped publishing its state"
+            status_after = query_status()
+        assert status_after["measured_state_age"] < 0.5 and status_after["controller"] == before["controller"]
     finally:
         controller.send_signal(signal.SIGINT)
         controller.wait(timeout=20)
