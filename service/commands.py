@@ -217,7 +217,9 @@ def cmd_controller_sim(args) -> int:
     return 0
 
 
-def add_service_options(p: argparse.ArgumentParser, default_help: str = "default: the one planner service running"):
+def add_service_options(
+    p: argparse.ArgumentParser, default_help: str = "default: the one planner service running"
+) -> None:
     """``--model``, ``--force`` and ``--robot`` of a command that talks to a running service (found when none
     of them nor ``--prefix`` is given, see :func:`find_service`)."""
     add_model_option(p, default=None, default_help=default_help)
