@@ -14,6 +14,9 @@ import numpy as np
 
 #: Shortest vector accepted as a direction (it is normalised afterwards).
 DIRECTION_MIN_NORM = 1e-9
+#: Largest magnitude (rad) of an angle given in radians: a full turn, plus slack for angles that come out
+#: of arithmetic (a direction in (-pi, pi] plus pi). More than a full turn is almost always degrees.
+ANGLE_MAX = 2 * math.pi + 1e-9
 
 
 class InvalidInputError(ValueError):
@@ -123,6 +126,48 @@ def check_bool(value, name: str) -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise InvalidInputError(f"{name}: must be True or False, got {value!r}")
     return bool(value)
+
+
+def check_radians(values, name: str, *, label=None) -> np.ndarray:
+    """Angles in radians: refuse any of magnitude above :data:`ANGLE_MAX` (a full turn), almost always degrees.
+
+    The one rule for every angle the API takes in radians (a bending direction phi, ...), and the
+    command line's (which offers ``--deg`` instead).
+
+    Parameters
+    ----------
+    values : ndarray
+        Finite angles (rad), already checked (e.g. by :func:`check_array`); any shape.
+    name : str
+        Name used in error messages; an entry of an array is named ``name[i, j]``.
+    label : callable, optional
+        ``label(index) -> str``: the name of the entry at ``index`` (a tuple), instead of ``name[i, j]``.
+
+    Returns
+    -------
+    values : ndarray
+        ``values`` itself.
+
+    Raises
+    ------
+    InvalidInputError
+        Naming the first angle of magnitude above :data:`ANGLE_MAX`, its value, and what it is in
+        radians if it was meant in degrees.
+    """
+    arr = np.asarray(values)
+    over = np.abs(arr) > ANGLE_MAX
+    if np.count_nonzero(over):
+        index = tuple(int(i) for i in np.unravel_index(int(np.argmax(over)), arr.shape))
+        value = float(arr[index])
+        if label is not None:
+            where = label(index)
+        else:
+            where = f"{name}[{', '.join(map(str, index))}]" if index else name
+        raise InvalidInputError(
+            f"{where}: {value:g} rad is more than a full turn (angles are in rad, at most 2 pi in magnitude); "
+            f"looks like degrees? convert with math.radians: {value:g} deg = {math.radians(value):.6g} rad"
+        )
+    return values
 
 
 def _shape_text(dims: tuple[int | None, ...]) -> str:

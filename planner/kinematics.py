@@ -27,7 +27,7 @@ from planner.arcs import (
     config_columns,
     lengths_through,
 )
-from planner.errors import InvalidInputError, check_array, check_int
+from planner.errors import InvalidInputError, check_array, check_int, check_radians
 from planner.model import RobotModel, Section
 from planner.robot import Robot
 
@@ -38,7 +38,8 @@ def check_config(config, n_sections: int | None = None, name: str = "config") ->
     Raises
     ------
     InvalidInputError
-        Wrong shape, non-finite values, s <= 0 or kappa < 0.
+        Wrong shape, non-finite values, s <= 0, kappa < 0, or a phi of more than a full turn
+        (:data:`planner.errors.ANGLE_MAX`; almost always degrees).
     """
     dims = (3,) if n_sections is None else (n_sections, 3)
     arr = check_array(config, name, last_dims=dims)
@@ -49,7 +50,14 @@ def check_config(config, n_sections: int | None = None, name: str = "config") ->
             f"{name}: curvature kappa must be >= 0 1/m (bend the other way with phi + pi), "
             f"got min {arr[..., 1].min():g}"
         )
+    check_radians(arr[..., 2], name, label=lambda index: _phi_label(name, index, n_sections is not None))
     return arr
+
+
+def _phi_label(name: str, index: tuple[int, ...], per_section: bool) -> str:
+    """``config[1, 2] (phi of section 2)``: the entry of a configuration array holding a phi."""
+    what = f"phi of section {index[-1] + 1}" if per_section else "phi"
+    return f"{name}[{', '.join(map(str, (*index, 2)))}] ({what})"
 
 
 def check_section_lengths(lengths, n: int, name: str = "lengths") -> np.ndarray:
@@ -77,7 +85,7 @@ def lengths_from_config(section: Section, config) -> np.ndarray:
     ----------
     section : Section
     config : array_like, shape (..., 3)
-        (s [m], kappa [1/m], phi [rad]), kappa >= 0.
+        (s [m], kappa [1/m], phi [rad]), kappa >= 0, |phi| <= 2 pi.
 
     Returns
     -------
@@ -87,7 +95,8 @@ def lengths_from_config(section: Section, config) -> np.ndarray:
     Raises
     ------
     InvalidInputError
-        Bad configuration, a tendon section bent more than 90 deg between guides,
+        Bad configuration (also a phi of more than a full turn, almost always degrees: see
+        :func:`check_config`), a tendon section bent more than 90 deg between guides,
         or a curvature so large that a cable length would be <= 0.
     """
     config = check_config(config)
@@ -214,13 +223,18 @@ def tip_transform(robot, config) -> np.ndarray:
     ----------
     robot : Robot or RobotModel
     config : array_like, shape (..., n_sections, 3)
-        (s, kappa, phi) per section, base to tip.
+        (s, kappa, phi) per section, base to tip (m, 1/m, rad; |phi| <= 2 pi).
 
     Returns
     -------
     T : ndarray, shape (..., 4, 4)
         Base-to-tip homogeneous transform; column 2 of the rotation is the
         backbone tangent at the tip.
+
+    Raises
+    ------
+    InvalidInputError
+        On a bad configuration (:func:`check_config`; a phi of more than a full turn is refused as degrees).
     """
     sections = _sections(robot)
     return chain_frames(sections, check_config(config, len(sections)))[-1]

@@ -2,7 +2,8 @@
 
 Every function is pure and vectorised: ``phi``, ``s`` and ``kappa`` broadcast
 against each other like numpy operands, and a 0-d input gives a numpy scalar.
-Units are SI: m, 1/m, rad.
+Units are SI: m, 1/m, rad; a ``phi`` of more than a full turn is refused as
+degrees (:func:`planner.errors.check_radians`).
 
 Model
 -----
@@ -44,7 +45,7 @@ import math
 
 import numpy as np
 
-from planner.errors import InvalidInputError, check_array
+from planner.errors import InvalidInputError, check_array, check_radians
 from planner.model import Section
 
 log = logging.getLogger(__name__)
@@ -84,7 +85,7 @@ def _check_section(section) -> Section:
 
 
 def _phi(phi) -> np.ndarray:
-    return check_array(phi, "phi")
+    return check_radians(check_array(phi, "phi"), "phi")
 
 
 def _kappa(kappa) -> np.ndarray:
@@ -187,7 +188,7 @@ def f_extremes(section: Section, phi):
     ----------
     section : Section
     phi : array_like, shape (...)
-        Bending direction in the common frame (rad).
+        Bending direction in the common frame (rad), |phi| <= 2 pi.
 
     Returns
     -------
@@ -215,7 +216,7 @@ def kappa_max_at(section: Section, phi):
     ----------
     section : Section
     phi : array_like, shape (...)
-        Bending direction (rad).
+        Bending direction (rad), |phi| <= 2 pi.
 
     Returns
     -------
@@ -246,7 +247,7 @@ def s_at_kappa_max(section: Section, phi):
     ----------
     section : Section
     phi : array_like, shape (...)
-        Bending direction (rad).
+        Bending direction (rad), |phi| <= 2 pi.
 
     Returns
     -------
@@ -281,7 +282,7 @@ def theta_max_at(section: Section, phi):
     ----------
     section : Section
     phi : array_like, shape (...)
-        Bending direction (rad).
+        Bending direction (rad), |phi| <= 2 pi.
 
     Returns
     -------
@@ -315,7 +316,7 @@ def kappa_max_at_s(section: Section, s, phi):
     s : array_like, shape (...)
         Trunk (backbone arc) length (m), > 0.
     phi : array_like, shape (...)
-        Bending direction (rad); broadcast against ``s``.
+        Bending direction (rad), |phi| <= 2 pi; broadcast against ``s``.
 
     Returns
     -------
@@ -396,7 +397,7 @@ def s_range(section: Section, kappa, phi):
     kappa : array_like, shape (...)
         Curvature (1/m), >= 0.
     phi : array_like, shape (...)
-        Bending direction (rad); broadcast against ``kappa``.
+        Bending direction (rad), |phi| <= 2 pi; broadcast against ``kappa``.
 
     Returns
     -------
@@ -578,6 +579,8 @@ def limits_summary(section: Section) -> dict:
     peaks = _kappa_peaks(section)
     (k1, x1), (k2, x2) = peaks[0], peaks[1] if len(peaks) > 1 else peaks[0]
     psi0 = section.cable_angles[0]
+    if abs(psi0) > math.pi:  # a cable angle given past half a turn: psi0 + x must stay within the angle rule
+        psi0 = float(_wrap(psi0))
     half = math.pi / section.n_cables
     phi1, phi2 = psi0 + x1, psi0 + x2
 

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 import planner
-from planner.errors import InvalidInputError
+from planner.errors import ANGLE_MAX, InvalidInputError
 
 log = logging.getLogger("continuum")
 
@@ -86,12 +86,15 @@ def per_section(robot, rows, what: str, width: int) -> np.ndarray:
 
 
 def angle(value: float, name: str, deg: bool) -> float:
-    """An angle option in rad; refuses more than a full turn in rad, which is almost always degrees."""
+    """An angle option in rad; refuses more than a full turn in rad, which is almost always degrees.
+
+    The API's rule (:func:`planner.errors.check_radians`), offering ``--deg``.
+    """
     if not math.isfinite(value):
         raise InvalidInputError(f"{name}: must be finite, got {value!r}")
     if deg:
         return math.radians(value)
-    if abs(value) > 2 * math.pi + 1e-9:
+    if abs(value) > ANGLE_MAX:
         raise InvalidInputError(
             f"{name}: {value:g} rad is more than a full turn; looks like degrees? give --deg, or the angle in rad"
         )

@@ -652,6 +652,63 @@ def test_impossible_configs_raise():
         lengths_from_config(section, [0.3, 1.01 / section.radius, np.pi / 2])
 
 
+PHI_IN_DEGREES = (
+    "rad is more than a full turn (angles are in rad, at most 2 pi in magnitude); looks like degrees? "
+    "convert with math.radians: 45 deg = 0.785398 rad"
+)
+
+
+def test_a_phi_of_more_than_a_full_turn_is_refused_as_degrees_by_every_api_function():
+    robot = planner.load_robot("air-octor")
+    section = robot.sections[0]
+    bent = [0.3, 1.0, 0.5]
+    calls = [
+        (lambda: lengths_from_config(section, [0.3, 1.0, 45.0]), "config[2] (phi)"),
+        (lambda: planner.tip_transform(robot, [bent, [0.3, 1.0, 45.0]]), "config[1, 2] (phi of section 2)"),
+        (
+            lambda: planner.Waypoints.from_configs(robot, [[bent, bent], [[0.3, 1.0, 45.0], bent]]),
+            "waypoints[1, 0, 2] (phi of section 1)",
+        ),
+        (lambda: planner.kappa_max_at(section, 45.0), "phi"),
+        (lambda: planner.s_range(section, 2.0, [0.5, 45.0]), "phi[1]"),
+        (lambda: planner.grasp_mode(section, 45.0), "phi"),
+    ]
+    for call, where in calls:
+        with pytest.raises(InvalidInputError) as info:
+            call()
+        assert str(info.value) == f"{where}: 45 {PHI_IN_DEGREES}"
+    with pytest.raises(InvalidInputError) as info:
+        planner.tip_transform(robot, [[0.3, 1.0, -45.0], bent])
+    assert str(info.value) == (
+        "config[0, 2] (phi of section 1): -45 rad is more than a full turn (angles are in rad, at most 2 pi in "
+        "magnitude); looks like degrees? convert with math.radians: -45 deg = -0.785398 rad"
+    )
+
+
+def test_the_phi_rule_allows_a_full_turn_either_way_and_is_the_command_lines():
+    from service.cli import angle
+
+    robot = planner.load_robot("air-octor")
+    section = robot.sections[0]
+    # a full turn either way, and a hair more (what arithmetic on angles leaves), is still radians
+    for phi in (2 * np.pi, -2 * np.pi, 2 * np.pi + 1e-10, np.pi + np.pi):
+        T = planner.tip_transform(robot, [[0.3, 1.0, phi], [0.3, 1.0, -phi]])
+        np.testing.assert_allclose(T, planner.tip_transform(robot, [[0.3, 1.0, 0.0], [0.3, 1.0, 0.0]]), atol=1e-9)
+        assert planner.kappa_max_at(section, phi) == pytest.approx(planner.kappa_max_at(section, 0.0), rel=1e-9)
+    # the API and the command line draw the line at the same place (planner.errors.ANGLE_MAX)
+    for phi in (6.2, 2 * np.pi + 1e-10, 2 * np.pi + 1e-8, 7.0, 30.0, -6.3):
+        refused_api = refused_cli = False
+        try:
+            lengths_from_config(section, [0.3, 1.0, phi])
+        except InvalidInputError:
+            refused_api = True
+        try:
+            angle(phi, "phi", False)
+        except InvalidInputError:
+            refused_cli = True
+        assert refused_api == refused_cli == (abs(phi) > planner.errors.ANGLE_MAX), phi
+
+
 def _one_guide_section():
     return planner.Section(
         actuation="tendon",

@@ -509,10 +509,23 @@ def test_monotonicity(section):
     assert np.all(limits.kappa_max_at(wider, phi) <= limits.kappa_max_at(section, phi))
 
 
+@pytest.mark.parametrize("name", ["paper", "air-octor-proximal"])
+def test_cable_angles_past_half_a_turn_keep_every_internal_phi_within_the_angle_rule(name):
+    # psi_0 = 350 deg: the analysis scans phi = psi_0 + [0, pi/N], which must not be refused as degrees
+    for degrees in ((350.0, 110.0, 230.0), (-350.0, -230.0, -110.0)):
+        radians = [math.radians(a) for a in degrees]
+        turned = dataclasses.replace(SECTIONS[name], cable_angles=tuple(radians))
+        wrapped = dataclasses.replace(turned, cable_angles=tuple(math.remainder(a, 2 * math.pi) for a in radians))
+        got, want = limits.limits_summary(turned), limits.limits_summary(wrapped)
+        for key in ("kappa_max", "kappa_2max", "s_kappa_max", "theta_kappa_max", "theta_max_range"):
+            assert got[key] == pytest.approx(want[key], rel=1e-9), key
+        np.testing.assert_allclose(got["phi_kappa_max"], want["phi_kappa_max"], atol=1e-9)
+
+
 @HYP
 @given(
     name=st.sampled_from(list(SECTIONS)),
-    phi=st.floats(-10.0, 10.0),
+    phi=st.floats(-2 * np.pi, 2 * np.pi),
     turns=st.integers(-3, 3),
     frac=st.floats(0.0, 1.3),
     t=st.floats(0.0, 1.0),
@@ -520,8 +533,9 @@ def test_monotonicity(section):
 def test_symmetry_with_the_cable_layout(name, phi, turns, frac, t):
     sec = SECTIONS[name]
     period = 2 * np.pi / sec.n_cables
-    mirror = 2 * sec.cable_angles[1] - phi  # reflection about a cable angle
-    shifted = phi + turns * period
+    # within a full turn either way (more is refused as degrees): shifted by whole turns where needed
+    mirror = math.remainder(2 * sec.cable_angles[1] - phi, 2 * np.pi)  # reflection about a cable angle
+    shifted = math.remainder(phi + turns * period, 2 * np.pi)
     kappa = frac * limits.kappa_max(sec)
     s = sec.length_min + t * (sec.length_max - sec.length_min)
     for other in (shifted, mirror):

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from planner.errors import InvalidInputError
+from planner.errors import InvalidInputError, check_radians
 from planner.limits import kappa_max_at, limits_summary, s_at_kappa_max
 from planner.model import Section
 
@@ -22,8 +22,8 @@ def grasp_mode(section: Section, phi: float | None = None) -> np.ndarray:
     ----------
     section : Section
     phi : float, optional
-        The direction the operator asks for (rad, common frame); snapped to the nearest maximal-curvature
-        direction. ``None``: the first of them.
+        The direction the operator asks for (rad, common frame, |phi| <= 2 pi); snapped to the nearest
+        maximal-curvature direction. ``None``: the first of them.
 
     Returns
     -------
@@ -38,6 +38,7 @@ def grasp_mode(section: Section, phi: float | None = None) -> np.ndarray:
     else:
         if not math.isfinite(phi):
             raise InvalidInputError(f"phi: must be finite, got {phi!r}")
+        check_radians(phi, "phi")
         gap = np.abs(np.angle(np.exp(1j * (directions - phi))))
         snapped = float(directions[int(np.argmin(gap))])
     return np.array([float(s_at_kappa_max(section, snapped)), float(kappa_max_at(section, snapped)), snapped])

@@ -54,7 +54,7 @@ class Waypoints:
     @classmethod
     def from_configs(cls, robot, configs) -> Waypoints:
         """Waypoints from configurations, shape (W, n_sections, 3) or one (n_sections, 3), (s [m], kappa [1/m],
-        phi [rad])."""
+        phi [rad]); a phi of more than a full turn is refused (almost always degrees: ``np.radians``)."""
         robot = as_robot(robot)
         configs = check_config(configs, robot.n_sections, "waypoints")
         return cls._checked(robot, section_lengths_from_configs(robot, configs))
