@@ -145,6 +145,24 @@ def test_a_cylinder_that_admits_a_full_wrap_is_grasped(planners):
     np.testing.assert_allclose(traj.section_lengths[0], model.straight_lengths, atol=1e-12)
 
 
+def test_an_object_far_out_of_reach_in_metres_says_in_which_units_it_is_within_reach(planners):
+    grasp = planners["air-octor"]  # reach 1.13 m; the same check as a reach goal's
+    with pytest.raises(planner.InvalidInputError) as info:
+        grasp.solve(GraspGoal([480.0, 0.0, 300.0], [0, 1, 0], 40.0))  # millimetres
+    assert str(info.value) == (
+        "center: the object's surface is 526 m from the base, 466 times the robot's reach (1.13 m); it looks like "
+        "millimetres: in millimetres it is 0.526 m from the base, within reach; in centimetres 5.26 m, out of reach; "
+        "give the object (center, radius, height) in metres"
+    )
+    with pytest.raises(planner.InvalidInputError) as info:
+        grasp.solve(GraspGoal([48.0, 0.0, 30.0], [0, 1, 0], 4.0))  # centimetres
+    assert str(info.value) == (
+        "center: the object's surface is 52.6 m from the base, 47 times the robot's reach (1.13 m); it looks like "
+        "centimetres or millimetres: in centimetres it is 0.526 m from the base and in millimetres 0.0526 m, both "
+        "within reach; give the object (center, radius, height) in metres"
+    )
+
+
 def test_impossible_objects_are_infeasible_with_the_reason(planners):
     model, grasp = planner.load_robot("air-octor"), planners["air-octor"]
     # 1 mm + 45 mm trunk radius + 2 mm clearance = 48 mm bend radius; the tightest is 1/14.8 = 67.5 mm

@@ -312,6 +312,48 @@ def test_loose_solver_output_is_repaired(caplog):
 # ---------------------------------------------------------------------------
 
 
+def test_a_goal_far_out_of_reach_in_metres_says_in_which_units_it_is_within_reach(planners):
+    reach = planners["air-octor"]  # reach 1.13 m
+    # centimetres: read in millimetres it is within reach too, so both are named (the old hint said only mm)
+    with pytest.raises(InvalidInputError) as info:
+        reach.solve(TipGoal((15.0, 10.0, 55.0)))
+    assert str(info.value) == (
+        "position: the goal is 57.88 m from the base, 51 times the robot's reach (1.13 m); it looks like centimetres "
+        "or millimetres: in centimetres it is 0.5788 m from the base and in millimetres 0.05788 m, both within "
+        "reach; give the goal in metres"
+    )
+    # millimetres: in centimetres it would be out of reach
+    with pytest.raises(InvalidInputError) as info:
+        reach.solve(TipGoal((250.0, -200.0, 620.0)))
+    assert str(info.value) == (
+        "position: the goal is 697.8 m from the base, 618 times the robot's reach (1.13 m); it looks like "
+        "millimetres: in millimetres it is 0.6978 m from the base, within reach; in centimetres 6.978 m, out of "
+        "reach; give the goal in metres"
+    )
+    # neither
+    with pytest.raises(InvalidInputError) as info:
+        reach.solve(TipGoal((0.0, 4000.0, 0.0)))
+    assert str(info.value) == (
+        "position: the goal is 4000 m from the base, 3540 times the robot's reach (1.13 m); in centimetres it would "
+        "be 40 m from the base and in millimetres 4 m, neither within reach; give the goal in the robot's base "
+        "frame, in metres"
+    )
+    assert reach.solve(TipGoal((0.25, -0.20, 0.62))).status == ReachStatus.SOLVED  # the goal in metres
+
+
+def test_the_goal_unit_check_takes_a_reading_out_of_reach_when_it_is_proved_so():
+    from planner.reach import check_goal_distance, check_goal_range
+
+    # a reading within the reach sphere but proved outside the workspace (the planner's map) is out of reach
+    with pytest.raises(InvalidInputError) as info:
+        check_goal_range(TipGoal((15.0, 10.0, 55.0)), 1.13, within=lambda point: float(np.linalg.norm(point)) > 0.1)
+    assert str(info.value).endswith(
+        "it looks like centimetres: in centimetres it is 0.5788 m from the base, within reach; in millimetres "
+        "0.05788 m, out of reach; give the goal in metres"
+    )
+    check_goal_distance(11.0, 1.13, name="position")  # within ten reaches: not refused
+
+
 def test_bad_input_raises_and_the_planner_keeps_working(planners):
     model, reach = planner.load_model("air-octor"), planners["air-octor"]
     bad_goals = [(np.nan, 0, 0.5), (0, np.inf, 0.5), (0, 0.5), [[0, 0, 0.5]]]
@@ -323,7 +365,9 @@ def test_bad_input_raises_and_the_planner_keeps_working(planners):
     with pytest.raises(InvalidInputError, match="times the robot's reach"):
         reach.solve(TipGoal((1e9, 0, 0)))
     # a goal typed in millimetres: 840 m for a robot of about 1 m
-    with pytest.raises(InvalidInputError, match=r"looks like millimetres \(0.84 m\)"):
+    with pytest.raises(
+        InvalidInputError, match=r"it looks like millimetres: in millimetres it is 0\.84 m from the base"
+    ):
         reach.solve(TipGoal((0.0, 0.0, 840.0)))
     with pytest.raises(InvalidInputError):
         reach.solve(TipGoal((0, 0, 0.5), direction=(0, 0, 0)))

@@ -25,7 +25,7 @@ from planner.grasp._types import NO_WRAP_ANGLE, GraspGoal, GraspResult, GraspSta
 from planner.kinematics import configs_from_section_lengths, section_lengths_from_configs
 from planner.limits import kappa_max
 from planner.nlp import ShapeSolver, environment_slots, ipopt_options
-from planner.reach import check_environment, default_environment
+from planner.reach import check_environment, check_goal_distance, default_environment
 from planner.robot import as_robot
 from planner.tangle import tangle
 from planner.trajectory import MotionLimits, MotionState, TrajectoryError, Waypoints, plan_trajectory
@@ -130,12 +130,21 @@ class GraspPlanner:
         Raises
         ------
         InvalidInputError
-            On a goal, start, environment or deadline of the wrong type or value.
+            On a goal, start, environment or deadline of the wrong type or value; also an object whose surface
+            is more than ten times the robot's reach from the base (a unit slip: the message says in which unit,
+            centimetres or millimetres, it would be within reach; :func:`planner.reach.check_goal_distance`).
         """
         t0 = time.perf_counter()
         robot = self.robot
         if not isinstance(goal, GraspGoal):
             raise InvalidInputError(f"goal: expected a planner.GraspGoal, got {type(goal).__name__}")
+        check_goal_distance(
+            _surface_distance(goal),
+            robot.reach,
+            name="center",
+            what="the object's surface",
+            subject="the object (center, radius, height)",
+        )
         start = MotionState.at_rest(robot.straight_lengths) if start is None else start
         if not isinstance(start, MotionState):
             raise InvalidInputError(f"start: expected a planner.MotionState, got {type(start).__name__}")
@@ -218,8 +227,7 @@ class GraspPlanner:
         tight = self._too_tight(goal, wrapping)
         if tight:
             return tight
-        _, radial = axial_and_radial(np.zeros((1, 3)), goal)
-        surface = float(radial[0]) - goal.radius
+        surface = _surface_distance(goal)
         if surface > robot.reach:
             return (
                 f"the object is out of reach: its surface is {surface:.4g} m from the base, beyond the robot's "
@@ -398,3 +406,9 @@ def plan_grasp(
 ) -> GraspResult:
     """One-shot convenience: ``GraspPlanner(robot, environment=environment, **options).solve(goal, start)``."""
     return GraspPlanner(robot, environment=environment, **options).solve(goal, start)
+
+
+def _surface_distance(goal: GraspGoal) -> float:
+    """Distance (m) from the base to the object's surface (negative: the base is inside the cylinder)."""
+    _, radial = axial_and_radial(np.zeros((1, 3)), goal)
+    return float(radial[0]) - goal.radius

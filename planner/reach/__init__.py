@@ -63,11 +63,21 @@ Polishing
 from planner.reach._planner import ReachPlanner, check_environment, default_environment, plan_reach
 from planner.reach._problem import fast_parameters, reach_least_squares
 from planner.reach._proof import TipExclusion, unreachable_tip
-from planner.reach._types import FARTHEST_GOAL, ReachOptions, ReachResult, ReachStatus, TipGoal, check_goal_range
+from planner.reach._types import (
+    FARTHEST_GOAL,
+    SLIP_UNITS,
+    ReachOptions,
+    ReachResult,
+    ReachStatus,
+    TipGoal,
+    check_goal_distance,
+    check_goal_range,
+)
 from planner.reach._verify import Candidate
 
 __all__ = [
     "FARTHEST_GOAL",
+    "SLIP_UNITS",
     "Candidate",
     "ReachOptions",
     "ReachPlanner",
@@ -76,6 +86,7 @@ __all__ = [
     "TipExclusion",
     "TipGoal",
     "check_environment",
+    "check_goal_distance",
     "check_goal_range",
     "default_environment",
     "fast_parameters",

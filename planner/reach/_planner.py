@@ -203,8 +203,9 @@ class ReachPlanner:
         ------
         InvalidInputError
             On a bad goal (including one more than ten times the robot's reach
-            from the base: a unit or frame slip), a bad start, or a start that
-            breaks the limits.
+            from the base: a unit or frame slip; the message says in which unit,
+            centimetres or millimetres, it would be within reach), a bad start,
+            or a start that breaks the limits.
         """
         t_begin = time.perf_counter()
         call = self._prepare(goal, start, start_lengths, environment, deadline)
@@ -292,6 +293,12 @@ class ReachPlanner:
 
     # -- internals ----------------------------------------------------------
 
+    def _could_reach(self, point: np.ndarray) -> bool:
+        """Whether the tip could reach ``point`` (m): within the reach, and not proved outside by the map."""
+        if math.hypot(*point) > self.robot.reach:
+            return False
+        return self._reach_map is None or not self._reach_map.check(point).outside
+
     def _prepare(self, goal, start, start_lengths, environment, deadline, mine: ReachResult | None = None) -> _Call:
         """Check the inputs of a solve and set up its :class:`_Call` (the start checked as a candidate; the
         deadline, or the time budget's from now).
@@ -301,7 +308,7 @@ class ReachPlanner:
         if not isinstance(goal, TipGoal):
             raise InvalidInputError(f"goal: expected a planner.TipGoal, got {type(goal).__name__}")
         robot, v = self.robot, self._v
-        check_goal_range(goal, robot.reach)
+        check_goal_range(goal, robot.reach, within=self._could_reach)
         deadline = check_deadline(deadline)
         if deadline is None and self.options.time_budget is not None:
             deadline = time.monotonic() + self.options.time_budget

@@ -83,19 +83,97 @@ class TipGoal:
             object.__setattr__(self, key, check_number(getattr(self, key), key, low=0.0, unit=unit))
 
 
-def check_goal_range(goal: TipGoal, reach: float) -> None:
-    """Refuse a goal more than :data:`FARTHEST_GOAL` reaches from the base, saying which unit it looks like."""
-    distance = math.hypot(*goal.position)
+#: The units a goal far out of reach in metres is read in, to say which of them would put it within reach.
+SLIP_UNITS = ((1e2, "centimetres"), (1e3, "millimetres"))
+
+
+def check_goal_range(goal: TipGoal, reach: float, *, within=None) -> None:
+    """Refuse a goal more than :data:`FARTHEST_GOAL` reaches from the base, saying in which unit it is within reach.
+
+    Parameters
+    ----------
+    goal : TipGoal
+    reach : float
+        The robot's longest reach (m).
+    within : callable, optional
+        ``within(point) -> bool``: whether the tip could reach ``point`` (3,) (m), to judge the goal read
+        in centimetres and in millimetres; default: within ``reach`` of the base.
+
+    Raises
+    ------
+    InvalidInputError
+        See :func:`check_goal_distance`.
+    """
+    position = np.asarray(goal.position)
+    scaled = None if within is None else (lambda factor: within(position / factor))
+    check_goal_distance(math.hypot(*goal.position), reach, name="position", within=scaled)
+
+
+def check_goal_distance(
+    distance: float,
+    reach: float,
+    *,
+    name: str,
+    what: str = "the goal",
+    subject: str = "the goal",
+    within=None,
+) -> None:
+    """Refuse a goal more than :data:`FARTHEST_GOAL` reaches from the base: a unit slip, or another frame.
+
+    The message reads the goal in centimetres and in millimetres (:data:`SLIP_UNITS`) and says which
+    of them would put it within the robot's reach, or that both would, or neither: following a hint
+    that names one unit when the other was meant would give a wrong goal. Shared by every goal kind
+    (the reach planner's tip goals, the grasp planner's objects).
+
+    Parameters
+    ----------
+    distance : float
+        How far the goal is from the base, read in metres (m).
+    reach : float
+        The robot's longest reach (m), > 0.
+    name : str
+        The field the message names (``"position"``, ``"center"``).
+    what, subject : str
+        What is ``distance`` from the base (``"the goal"``, ``"the object's surface"``), and what to give
+        in metres.
+    within : callable, optional
+        ``within(factor) -> bool``: whether the goal read in units of 1/factor m (factor 100: cm) is within
+        reach; default: ``distance / factor <= reach``.
+
+    Raises
+    ------
+    InvalidInputError
+        When ``distance > FARTHEST_GOAL * reach``.
+    """
     if distance <= FARTHEST_GOAL * reach:
         return
-    hint = "give a goal in the robot's base frame, in metres"
-    for factor, unit in ((1e3, "millimetres"), (1e2, "centimetres")):
-        if distance / factor <= 2.0 * reach:
-            hint = f"it looks like {unit} ({distance / factor:.4g} m); give the goal in metres"
-            break
+    if within is None:
+
+        def within(factor):
+            return distance / factor <= reach
+
+    readings = [(unit, distance / factor, bool(within(factor))) for factor, unit in SLIP_UNITS]
+    fits = [unit for unit, _, ok in readings if ok]
+    head = (
+        f"{name}: {what} is {distance:.4g} m from the base, {distance / reach:.0f} times the robot's reach "
+        f"({reach:.4g} m)"
+    )
+    if not fits:
+        (unit_a, d_a, _), (unit_b, d_b, _) = readings
+        raise InvalidInputError(
+            f"{head}; in {unit_a} it would be {d_a:.4g} m from the base and in {unit_b} {d_b:.4g} m, neither "
+            f"within reach; give {subject} in the robot's base frame, in metres"
+        )
+    if len(fits) == len(readings):
+        (unit_a, d_a, _), (unit_b, d_b, _) = readings
+        raise InvalidInputError(
+            f"{head}; it looks like {unit_a} or {unit_b}: in {unit_a} it is {d_a:.4g} m from the base and in "
+            f"{unit_b} {d_b:.4g} m, both within reach; give {subject} in metres"
+        )
+    (unit_a, d_a, _), (unit_b, d_b, _) = sorted(readings, key=lambda r: not r[2])
     raise InvalidInputError(
-        f"position: the goal is {distance:.4g} m from the base, {distance / reach:.0f} times the robot's reach "
-        f"({reach:.4g} m); {hint}"
+        f"{head}; it looks like {unit_a}: in {unit_a} it is {d_a:.4g} m from the base, within reach; in {unit_b} "
+        f"{d_b:.4g} m, out of reach; give {subject} in metres"
     )
 
 
