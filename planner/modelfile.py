@@ -7,7 +7,10 @@ value inherited from ``[defaults]`` is named as ``[defaults].<key>``.
 Values far outside what any continuum robot has in SI units (a radius of 45 m,
 a 220 m section) are almost always millimetres or centimetres typed into an SI
 file; :func:`load_model` refuses them unless ``allow_implausible=True`` and says
-which unit the value looks like.
+which unit the value looks like. These checks look at each value on its own and
+run first, before any check that combines values (``length_min < length_max``,
+the feasible set of :class:`planner.Robot`), so that a slip is reported as
+itself and not as whatever it breaks further on.
 """
 
 from __future__ import annotations
@@ -55,6 +58,14 @@ PLAUSIBLE = {
     "velocity_max": (1e-5, 5.0),
     "acceleration_max": (1e-5, 100.0),
     "jerk_max": (1e-5, 1e4),
+}
+#: The SI unit of each value of :data:`PLAUSIBLE` (m unless listed), and how the messages say it.
+_SI_UNITS = {"velocity_max": "/s", "acceleration_max": "/s^2", "jerk_max": "/s^3"}
+_QUANTITIES = {
+    "": "lengths are in metres",
+    "/s": "velocities are in m/s",
+    "/s^2": "accelerations are in m/s^2",
+    "/s^3": "jerks are in m/s^3",
 }
 
 
@@ -122,14 +133,18 @@ def load_model(path, *, allow_implausible: bool = False) -> RobotModel:
     """
     path = resolve_model_path(path)
     data = read_toml(path, "model file")
+    insist = "(pass --force / allow_implausible=True to load it anyway)"
+    slips = unit_slips(data)  # each value on its own, before anything that combines values
+    if slips and not allow_implausible:
+        raise InvalidInputError(f"{path}: {first_slip(slips)} {insist}")
     try:
         model = model_from_dict(data, source=str(path))
     except InvalidInputError as exc:
-        raise InvalidInputError(f"{path}: {exc}") from None
+        raise InvalidInputError(f"{path}: {slip_first(slips, exc)}") from None
     if not allow_implausible:
         slips = plausibility_warnings(model, data)
         if slips:
-            raise InvalidInputError(f"{path}: {slips[0]} (pass --force / allow_implausible=True to load it anyway)")
+            raise InvalidInputError(f"{path}: {first_slip(slips)} {insist}")
     return model
 
 
@@ -231,6 +246,61 @@ def _section_from_dict(raw: dict, index: int) -> Section:
     )
 
 
+def unit_slips(data) -> list[str]:
+    """The values of a parsed model file outside their plausible SI range, each with the unit it looks like.
+
+    Each value is judged on its own (:data:`PLAUSIBLE`), straight from the file: this runs before the
+    model is built, so that no check combining values (``length_min < length_max``, actuator travel
+    against the tangled lengths) reports a slip as something else. Values that are not numbers are left
+    to :func:`model_from_dict`.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed TOML file.
+
+    Returns
+    -------
+    slips : list of str
+        One message per value (a value of ``[defaults]`` once, as ``[defaults].<key>``), in file order
+        of the sections; empty when every value is plausible.
+    """
+    if not isinstance(data, dict):
+        return []
+    defaults = data.get("defaults", {})
+    defaults = defaults if isinstance(defaults, dict) else {}
+    sections = data.get("sections", [])
+    sections = sections if isinstance(sections, list) else []
+    out, seen = [], set()
+    for index, raw in enumerate(sections):
+        if not isinstance(raw, dict):
+            continue
+        merged = {**defaults, **raw}
+        for key in PLAUSIBLE:
+            value = merged.get(key)
+            if not is_real(value) or not math.isfinite(value) or value <= 0:
+                continue  # not a number, or not positive: model_from_dict says what is allowed
+            where = f"[defaults].{key}" if key in defaults and key not in raw else f"sections[{index}].{key}"
+            slip = _unit_slip(where, key, float(value))
+            if slip and where not in seen:
+                seen.add(where)
+                out.append(slip)
+    return out
+
+
+def slip_first(slips: list[str], exc: Exception) -> str:
+    """The message of ``exc`` (a check that combines values), led by the first unit slip when there is one."""
+    if not slips:
+        return str(exc)
+    return f"{first_slip(slips)}; fix that first (it probably causes this: {exc})"
+
+
+def first_slip(slips: list[str]) -> str:
+    """The first of ``slips`` (non-empty), naming the other values out of range too."""
+    others = [slip.split(" is outside ", 1)[0] for slip in slips[1:] if " is outside " in slip]
+    return slips[0] + (f" (also out of range: {', '.join(others)})" if others else "")
+
+
 def plausibility_warnings(model: RobotModel, data: dict | None = None) -> list[str]:
     """Values outside the plausible SI range of a continuum robot, each with the unit it looks like.
 
@@ -238,12 +308,15 @@ def plausibility_warnings(model: RobotModel, data: dict | None = None) -> list[s
     ----------
     model : RobotModel
     data : dict, optional
-        The parsed file, to name values inherited from ``[defaults]`` as such.
+        The parsed file, to name values as the file has them: ``sections[1].length_max``, or
+        ``[defaults].length_max`` for a value inherited from ``[defaults]``. Without it a value is named
+        by its section: ``section 2 (distal) length_max``.
 
     Returns
     -------
     warnings : list of str
-        Empty for a plausible model. Ranges: :data:`PLAUSIBLE`.
+        Empty for a plausible model. Ranges: :data:`PLAUSIBLE`; then a cable radius not below
+        ``length_max``.
     """
     defaults = (data or {}).get("defaults", {}) if isinstance(data, dict) else {}
     raws = (data or {}).get("sections", []) if isinstance(data, dict) else []
@@ -251,19 +324,21 @@ def plausibility_warnings(model: RobotModel, data: dict | None = None) -> list[s
     seen_defaults = set()
     for index, section in enumerate(model.sections):
         raw = raws[index] if index < len(raws) and isinstance(raws[index], dict) else {}
-        for key, (low, high) in PLAUSIBLE.items():
+        for key in PLAUSIBLE:
             value = getattr(section, key)
-            if value is None or low <= value <= high:
+            if value is None:
                 continue
-            inherited = key in defaults and key not in raw
-            where = f"[defaults].{key}" if inherited else f"sections[{index}].{key}"
-            if where in seen_defaults:
+            if data is None:
+                where = f"section {index + 1} ({section.name}) {key}" if section.name else f"section {index + 1} {key}"
+            elif key in defaults and key not in raw:
+                where = f"[defaults].{key}"
+            else:
+                where = f"sections[{index}].{key}"
+            slip = _unit_slip(where, key, value)
+            if not slip or where in seen_defaults:
                 continue
             seen_defaults.add(where)
-            out.append(
-                f"{where} = {value:g} is outside the plausible range {low:g}..{high:g} for a continuum "
-                f"robot in SI units{_unit_hint(value, low, high, key)}"
-            )
+            out.append(slip)
         if section.radius >= section.length_max:
             out.append(
                 f"sections[{index}]: radius {section.radius:g} m >= length_max {section.length_max:g} m; "
@@ -272,13 +347,23 @@ def plausibility_warnings(model: RobotModel, data: dict | None = None) -> list[s
     return out
 
 
-def _unit_hint(value: float, low: float, high: float, key: str) -> str:
-    suffix = {"velocity_max": "/s", "acceleration_max": "/s^2", "jerk_max": "/s^3"}.get(key, "")
+def _unit_slip(where: str, key: str, value: float) -> str:
+    """The message for ``where = value`` outside its plausible range (:data:`PLAUSIBLE`), or ``""``.
+
+    ``sections[1].length_max = 250 is outside the plausible range 0.005..5 m of a continuum robot: looks
+    like mm (0.25 m) or cm (2.5 m); lengths are in metres``.
+    """
+    low, high = PLAUSIBLE[key]
+    if low <= value <= high:
+        return ""
+    suffix = _SI_UNITS.get(key, "")
     fits = [
         f"{name}{suffix} ({value / factor:g} m{suffix})"
         for factor, name in ((1e3, "mm"), (1e2, "cm"))
         if low <= value / factor <= high
     ]
-    if fits:
-        return f": looks like {' or '.join(fits)}?"
-    return f" (m{suffix})"
+    hint = f": looks like {' or '.join(fits)}" if fits else ""
+    return (
+        f"{where} = {value:g} is outside the plausible range {low:g}..{high:g} m{suffix} of a continuum robot"
+        f"{hint}; {_QUANTITIES[suffix]}"
+    )

@@ -30,6 +30,7 @@ import numpy as np
 from planner.errors import InvalidInputError, readonly_array
 from planner.limits import kappa_max
 from planner.model import RobotModel, Section
+from planner.modelfile import plausibility_warnings, slip_first
 from planner.tolerances import LENGTH_TOLERANCE
 
 
@@ -173,7 +174,9 @@ class Robot:
         If ``model`` is not a RobotModel, or its limits admit no feasible shape,
         or its straight mid-length pose (the rest pose every plan can fall back
         to) breaks an actuator travel limit; the message says which limit and
-        what range the cables can reach.
+        what range the cables can reach. When a value of the model looks like a
+        unit slip (:func:`planner.plausibility_warnings`, e.g. a model loaded with
+        ``allow_implausible=True``), the message names the slip first.
 
     Attributes
     ----------
@@ -250,7 +253,10 @@ class Robot:
         for key, value in values.items():
             object.__setattr__(self, key, value)
         object.__setattr__(self, "box", BoxBounds.of(self, LENGTH_TOLERANCE))
-        _check_feasible_set(self)
+        try:
+            _check_feasible_set(self)
+        except InvalidInputError as exc:  # a unit slip (allowed by the caller) is named before what it breaks
+            raise InvalidInputError(slip_first(plausibility_warnings(model), exc)) from None
 
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, {self.n_sections} {self.sections[0].actuation} sections x {self.n_cables} cables)"

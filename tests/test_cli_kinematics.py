@@ -314,3 +314,26 @@ def test_check_model_prints_the_derived_limits_and_warns_on_slips(capsys, tmp_pa
     )
     code, _, err = run(capsys, "check-model", str(empty))
     assert code == 2 and "rest pose" in err
+
+
+def test_check_model_names_a_section_in_millimetres_not_the_travel_it_breaks(capsys, tmp_path):
+    text = (planner.modelfile.models_dir() / "air-octor.toml").read_text()
+    mm = tmp_path / "mm.toml"
+    mm.write_text(text.replace('name = "proximal"\n', 'name = "proximal"\nlength_min = 220\nlength_max = 550\n'))
+    code, out, err = run(capsys, "check-model", str(mm))
+    assert code == 2 and out == ""
+    assert err == (
+        "continuum check-model: error: section 1 (proximal) length_min = 220 is outside the plausible range "
+        "0.005..5 m of a continuum robot: looks like mm (0.22 m) or cm (2.2 m); lengths are in metres (also out of "
+        "range: section 1 (proximal) length_max = 550); fix that first (it probably causes this: model air-octor: "
+        "section 2 (distal): the feasible set is empty: its actuator travel [0.45, 1.15] m lies outside every "
+        "tangled length its cables can have with the sections inside their length boxes ([110.2, 660.6] m); fix "
+        "actuator_min/actuator_max)\n"
+    )
+    # every other command refuses the file, naming the field as the file has it
+    code, _, err = run(capsys, "fk", "--model", str(mm), "--config", "0.3", "0", "0", "--config", "0.3", "0", "0")
+    assert code == 2 and err == (
+        f"continuum fk: error: {mm}: sections[0].length_min = 220 is outside the plausible range 0.005..5 m of a "
+        "continuum robot: looks like mm (0.22 m) or cm (2.2 m); lengths are in metres (also out of range: "
+        "sections[0].length_max = 550) (pass --force / allow_implausible=True to load it anyway)\n"
+    )

@@ -433,7 +433,7 @@ def test_values_inherited_from_defaults_are_named_as_defaults(tmp_path):
     [
         ("radius = 0.02", "radius = 45", "[defaults].radius", "looks like mm (0.045 m)"),
         ("length_min = 0.15\nlength_max = 0.25", "length_min = 150\nlength_max = 250", "[defaults].length_min", "mm"),
-        ("radius = 0.02", "radius = 2.0", "[defaults].radius", "mm (0.002 m) or cm (0.02 m)?"),
+        ("radius = 0.02", "radius = 2.0", "[defaults].radius", "mm (0.002 m) or cm (0.02 m); lengths are in metres"),
         ("connector = 0.01", "connector = 10.0", "sections[0].connector", "mm (0.01 m)"),
         ("velocity_max = 0.05", "velocity_max = 50.0", "[defaults].velocity_max", "mm/s (0.05 m/s)"),
         ('name = "distal"', 'name = "distal"\ntrunk_radius = 60.0', "sections[1].trunk_radius", "mm (0.06 m)"),
@@ -447,6 +447,47 @@ def test_implausible_si_values_are_refused_with_the_unit_they_look_like(tmp_path
     assert field in message and hint in message and "allow_implausible" in message, message
     model = load_model(path, allow_implausible=True)  # loads when the user insists
     assert planner.plausibility_warnings(model) != []
+
+
+def test_a_section_in_millimetres_is_named_as_such_before_any_check_that_combines_values(tmp_path):
+    # the proximal section in mm: the distal section's actuator travel can no longer be met, which is what
+    # the user was told ("fix actuator_min/actuator_max") when the model was loaded anyway
+    mm = GOOD.replace('name = "proximal"\n', 'name = "proximal"\nlength_min = 150\nlength_max = 250\n')
+    path = write(tmp_path, mm, "mm.toml")
+    with pytest.raises(InvalidInputError) as info:
+        load_model(path)
+    assert str(info.value) == (
+        f"{path}: sections[0].length_min = 150 is outside the plausible range 0.005..5 m of a continuum robot: "
+        "looks like mm (0.15 m) or cm (1.5 m); lengths are in metres (also out of range: sections[0].length_max "
+        "= 250) (pass --force / allow_implausible=True to load it anyway)"
+    )
+    model = load_model(path, allow_implausible=True)
+    with pytest.raises(InvalidInputError) as info:
+        planner.Robot(model)  # the derived check still fails, but the slip is named first
+    assert str(info.value) == (
+        "section 1 (proximal) length_min = 150 is outside the plausible range 0.005..5 m of a continuum robot: "
+        "looks like mm (0.15 m) or cm (1.5 m); lengths are in metres (also out of range: section 1 (proximal) "
+        "length_max = 250); fix that first (it probably causes this: model tmp-robot: section 2 (distal): the "
+        "feasible set is empty: its actuator travel [0.3, 0.5] m lies outside every tangled length its cables can "
+        "have with the sections inside their length boxes ([116.8, 283.6] m); fix actuator_min/actuator_max)"
+    )
+    # one value in mm: named on its own, before length_min < length_max (which it breaks) is checked
+    one = GOOD.replace('name = "proximal"\n', 'name = "proximal"\nlength_min = 150\n')
+    path = write(tmp_path, one, "one.toml")
+    with pytest.raises(InvalidInputError) as info:
+        load_model(path)
+    assert str(info.value) == (
+        f"{path}: sections[0].length_min = 150 is outside the plausible range 0.005..5 m of a continuum robot: "
+        "looks like mm (0.15 m) or cm (1.5 m); lengths are in metres (pass --force / allow_implausible=True to "
+        "load it anyway)"
+    )
+    with pytest.raises(InvalidInputError) as info:
+        load_model(path, allow_implausible=True)
+    assert str(info.value) == (
+        f"{path}: sections[0].length_min = 150 is outside the plausible range 0.005..5 m of a continuum robot: "
+        "looks like mm (0.15 m) or cm (1.5 m); lengths are in metres; fix that first (it probably causes this: "
+        "sections[0].length_min: must be < length_max, got length_min=150.0 >= length_max=0.25)"
+    )
 
 
 def test_shipped_models_are_plausible():
