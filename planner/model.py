@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planner.errors import InvalidInputError, is_real, readonly_array
+from planner.errors import ANGLE_MAX, InvalidInputError, is_real, readonly_array
 
 #: How a section is actuated: ``"intrinsic"`` actuators extend along the section
 #: (OctArm's McKibben muscles); ``"tendon"`` cables are routed through guide discs
@@ -108,7 +108,7 @@ class Section:
             )
         if isinstance(self.cable_angles, (list, np.ndarray)):
             object.__setattr__(self, "cable_angles", tuple(float(a) for a in np.ravel(self.cable_angles)))
-        _check_cable_angles(self.cable_angles)
+        check_cable_angles(self.cable_angles)
         object.__setattr__(self, "cos_psi", readonly_array(np.cos(self.cable_angles)))
         object.__setattr__(self, "sin_psi", readonly_array(np.sin(self.cable_angles)))
 
@@ -226,7 +226,18 @@ class RobotModel:
         return np.array([[s.length_mid, 0.0, 0.0] for s in self.sections])
 
 
-def _check_cable_angles(angles) -> None:
+def check_cable_angles(angles, degrees_hint: str = "give them in rad (math.radians)") -> None:
+    """Refuse cable angles (rad) that are fewer than 3, not finite, or not equally spaced.
+
+    Angles that are not equally spaced and include one of more than a full turn
+    (:data:`planner.errors.ANGLE_MAX`) are almost always degrees: the message says
+    so, ending with ``degrees_hint`` (what to do instead; a model file offers
+    ``cable_angles_deg``).
+
+    Raises
+    ------
+    InvalidInputError
+    """
     if not isinstance(angles, tuple) or len(angles) < 3:
         raise InvalidInputError(f"cable_angles: need at least 3 angles, got {angles!r}")
     if not all(is_real(a) and math.isfinite(a) for a in angles):
@@ -234,8 +245,14 @@ def _check_cable_angles(angles) -> None:
     n = len(angles)
     wrapped = np.sort(np.mod(np.asarray(angles, dtype=float), 2 * np.pi))
     gaps = np.diff(np.concatenate([wrapped, wrapped[:1] + 2 * np.pi]))
-    if not np.allclose(gaps, 2 * np.pi / n, atol=1e-6):
+    if np.allclose(gaps, 2 * np.pi / n, atol=1e-6):
+        return
+    if max(abs(a) for a in angles) > ANGLE_MAX:
         raise InvalidInputError(
-            f"cable_angles: the {n} cables must be equally spaced ({360 / n:g} deg apart), "
-            f"got gaps of {np.round(np.degrees(gaps), 3).tolist()} deg"
+            f"cable_angles: these look like degrees: {degrees_hint} (got {[float(f'{a:g}') for a in angles]} rad: "
+            f"more than a full turn, and not equally spaced in rad)"
         )
+    raise InvalidInputError(
+        f"cable_angles: the {n} cables must be equally spaced ({360 / n:g} deg apart), "
+        f"got gaps of {np.round(np.degrees(gaps), 3).tolist()} deg"
+    )

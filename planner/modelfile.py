@@ -22,7 +22,7 @@ import tomllib
 from pathlib import Path
 
 from planner.errors import InvalidInputError, is_real
-from planner.model import RobotModel, Section
+from planner.model import RobotModel, Section, check_cable_angles
 
 _REQUIRED_SECTION_KEYS = (
     "actuation",
@@ -226,6 +226,8 @@ def _section_from_dict(raw: dict, index: int) -> Section:
         raise InvalidInputError(f"{key}: must be an array of numbers")
     if key == "cable_angles_deg":
         angles = [math.radians(a) for a in angles]
+    else:
+        check_cable_angles(tuple(float(a) for a in angles), "use cable_angles_deg")
     kwargs = {}
     for k in _NUMBER_KEYS:
         if k in raw:

@@ -490,6 +490,41 @@ def test_a_section_in_millimetres_is_named_as_such_before_any_check_that_combine
     )
 
 
+def test_degrees_under_the_radians_key_say_so(tmp_path):
+    path = write(tmp_path, GOOD.replace("cable_angles_deg = [-150.0", "cable_angles = [-150.0"), "deg.toml")
+    with pytest.raises(InvalidInputError) as info:
+        load_model(path)
+    assert str(info.value) == (
+        f"{path}: sections[1].cable_angles: these look like degrees: use cable_angles_deg (got [-150.0, -30.0, "
+        "90.0] rad: more than a full turn, and not equally spaced in rad)"
+    )
+    text = GOOD.replace("cable_angles_deg = [-90.0, 30.0, 150.0]\n", "").replace(
+        "[defaults]\n", "[defaults]\ncable_angles = [-90.0, 30.0, 150.0]\n"
+    )
+    with pytest.raises(InvalidInputError, match=re.escape("[defaults].cable_angles: these look like degrees")):
+        load_model(write(tmp_path, text, "deg-defaults.toml"))
+    # a Section built in Python: the same hint, with what to do there
+    good = dict(
+        actuation="tendon",
+        radius=0.02,
+        length_min=0.15,
+        length_max=0.25,
+        velocity_max=0.05,
+        acceleration_max=0.25,
+        jerk_max=2.5,
+        guides=6,
+    )
+    with pytest.raises(InvalidInputError) as info:
+        Section(**good, cable_angles=(0.0, 120.0, 240.0))
+    assert str(info.value) == (
+        "cable_angles: these look like degrees: give them in rad (math.radians) (got [0.0, 120.0, 240.0] rad: more "
+        "than a full turn, and not equally spaced in rad)"
+    )
+    # angles within a full turn that are not equally spaced are not called degrees
+    with pytest.raises(InvalidInputError, match=re.escape("equally spaced (120 deg apart), got gaps of")):
+        Section(**good, cable_angles=(0.0, 1.0, 2.0))
+
+
 def test_shipped_models_are_plausible():
     for name in ALL_MODELS:
         assert planner.plausibility_warnings(load_model(name)) == [], name
