@@ -276,27 +276,12 @@ def test_cli_grasp_writes_a_plot_and_json(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["status"] == "grasped" and out["wrap_angle"] >= math.radians(350)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert (
-        main(
-            [
-                "grasp",
-                "--model",
-                "tendon-3s",
-                "--center",
-                "10",
-                "0",
-                "0.5",
-                "--axis",
-                "0",
-                "1",
-                "0",
-                "--radius",
-                "0.05",
-            ]
-        )
-        == 1
-    )
+    far = ["grasp", "--model", "tendon-3s", "--center", "5", "0", "0.5", "--axis", "0", "1", "0", "--radius", "0.05"]
+    assert main(far) == 1  # 6.4 reaches away: out of reach
     assert "infeasible" in capsys.readouterr().out
+    far[4] = "10"  # 13 reaches away: refused as input, saying in which units it would be within reach
+    assert main(far) == 2
+    assert "it looks like centimetres or millimetres" in capsys.readouterr().err
 
 
 def _full_wrap_goal(model):
