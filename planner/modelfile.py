@@ -326,16 +326,20 @@ def plausibility_warnings(model: RobotModel, data: dict | None = None) -> list[s
     seen_defaults = set()
     for index, section in enumerate(model.sections):
         raw = raws[index] if index < len(raws) and isinstance(raws[index], dict) else {}
+        if data is None:
+            label = f"section {index + 1} ({section.name})" if section.name else f"section {index + 1}"
+        else:
+            label = f"sections[{index}]"
         for key in PLAUSIBLE:
             value = getattr(section, key)
             if value is None:
                 continue
             if data is None:
-                where = f"section {index + 1} ({section.name}) {key}" if section.name else f"section {index + 1} {key}"
+                where = f"{label} {key}"
             elif key in defaults and key not in raw:
                 where = f"[defaults].{key}"
             else:
-                where = f"sections[{index}].{key}"
+                where = f"{label}.{key}"
             slip = _unit_slip(where, key, value)
             if not slip or where in seen_defaults:
                 continue
@@ -343,7 +347,7 @@ def plausibility_warnings(model: RobotModel, data: dict | None = None) -> list[s
             out.append(slip)
         if section.radius >= section.length_max:
             out.append(
-                f"sections[{index}]: radius {section.radius:g} m >= length_max {section.length_max:g} m; "
+                f"{label}: radius {section.radius:g} m >= length_max {section.length_max:g} m; "
                 "a section is normally much longer than its cable radius"
             )
     return out
