@@ -145,6 +145,24 @@ def test_a_cylinder_that_admits_a_full_wrap_is_grasped(planners):
     np.testing.assert_allclose(traj.section_lengths[0], model.straight_lengths, atol=1e-12)
 
 
+def test_an_object_far_out_of_reach_in_metres_says_in_which_units_it_is_within_reach(planners):
+    grasp = planners["air-octor"]  # reach 1.13 m; the same check as a reach goal's
+    with pytest.raises(planner.InvalidInputError) as info:
+        grasp.solve(GraspGoal([480.0, 0.0, 300.0], [0, 1, 0], 40.0))  # millimetres
+    assert str(info.value) == (
+        "center: the object's surface is 526 m from the base, 466 times the robot's reach (1.13 m); it looks like "
+        "millimetres: in millimetres it is 0.526 m from the base, within reach; in centimetres 5.26 m, out of reach; "
+        "give the object (center, radius, height) in metres"
+    )
+    with pytest.raises(planner.InvalidInputError) as info:
+        grasp.solve(GraspGoal([48.0, 0.0, 30.0], [0, 1, 0], 4.0))  # centimetres
+    assert str(info.value) == (
+        "center: the object's surface is 52.6 m from the base, 47 times the robot's reach (1.13 m); it looks like "
+        "centimetres or millimetres: in centimetres it is 0.526 m from the base and in millimetres 0.0526 m, both "
+        "within reach; give the object (center, radius, height) in metres"
+    )
+
+
 def test_impossible_objects_are_infeasible_with_the_reason(planners):
     model, grasp = planner.load_robot("air-octor"), planners["air-octor"]
     # 1 mm + 45 mm trunk radius + 2 mm clearance = 48 mm bend radius; the tightest is 1/14.8 = 67.5 mm
@@ -258,27 +276,12 @@ def test_cli_grasp_writes_a_plot_and_json(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["status"] == "grasped" and out["wrap_angle"] >= math.radians(350)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert (
-        main(
-            [
-                "grasp",
-                "--model",
-                "tendon-3s",
-                "--center",
-                "10",
-                "0",
-                "0.5",
-                "--axis",
-                "0",
-                "1",
-                "0",
-                "--radius",
-                "0.05",
-            ]
-        )
-        == 1
-    )
+    far = ["grasp", "--model", "tendon-3s", "--center", "5", "0", "0.5", "--axis", "0", "1", "0", "--radius", "0.05"]
+    assert main(far) == 1  # 6.4 reaches away: out of reach
     assert "infeasible" in capsys.readouterr().out
+    far[4] = "10"  # 13 reaches away: refused as input, saying in which units it would be within reach
+    assert main(far) == 2
+    assert "it looks like centimetres or millimetres" in capsys.readouterr().err
 
 
 def _full_wrap_goal(model):
