@@ -27,6 +27,20 @@ from service.cli import (
     tolist,
 )
 
+#: How the reach text names what answered (:attr:`planner.ReachResult.solver`).
+SOLVER_WORDS = {
+    "fast": "answered by the fast path",
+    "ipopt": "answered by IPOPT",
+    "start": "the start kept: no solve improved on it",
+}
+
+
+def solver_words(result) -> str:
+    """``"12 iterations, answered by the fast path"``: the iterations of every solve (fast path and IPOPT) and
+    what produced the answer's configuration."""
+    iterations = f"{result.iterations} iteration{'s' * (result.iterations != 1)}"
+    return f"{iterations}, {SOLVER_WORDS.get(result.solver, result.solver)}"
+
 
 def cmd_reach(args) -> int:
     """Tip goal -> section configurations inside every limit."""
@@ -50,6 +64,7 @@ def cmd_reach(args) -> int:
         "direction_error": result.direction_error,
         "solve_time": result.solve_time,
         "iterations": result.iterations,
+        "solver": result.solver,
         "clearance": None if result.clearance == float("inf") else result.clearance,
     }
     lines = [
@@ -64,7 +79,7 @@ def cmd_reach(args) -> int:
         lines.append(f"direction error:   {np.degrees(result.direction_error):.4f} deg")
     lines += [
         fmt_lengths(robot, result.cable_lengths, "cable lengths at the actuators (tangled):"),
-        f"solve time:        {result.solve_time * 1e3:.2f} ms ({result.iterations} IPOPT iterations)",
+        f"solve time:        {result.solve_time * 1e3:.2f} ms ({solver_words(result)})",
     ]
     if want_rerun:
         from planner import view

@@ -259,8 +259,12 @@ def cmd_request(args) -> int:
                     f"solve {reply['solve_time']:.2f} s"
                 )
             else:
+                solver = {"fast": "the fast path", "ipopt": "IPOPT", "start": "the start kept"}.get(
+                    reply.get("solver"), reply.get("solver")
+                )
                 print(
                     f"  position error {reply['position_error'] * 1e3:.4f} mm, solve {reply['solve_time'] * 1e3:.2f} ms"
+                    + ("" if solver is None else f" ({solver})")
                 )
         if reply.get("trajectory"):
             t = reply["trajectory"]

@@ -404,6 +404,22 @@ def test_cli_reach_solved_and_unreachable():
     assert "unreachable" in out
 
 
+def test_cli_reach_names_the_solver_that_answered():
+    """The text says which solver produced the answer (the iterations are those of every solve), the JSON too."""
+    for goal, solver, words in (
+        (("0.2", "0.1", "0.9"), "fast", "answered by the fast path"),
+        (("0", "0", "5"), "ipopt", "answered by IPOPT"),  # out of reach: IPOPT decides what the fast path cannot
+    ):
+        argv = ["reach", "--model", "octarm", "--x", goal[0], "--y", goal[1], "--z", goal[2]]
+        _, out, _ = _run_cli([*argv, "--json"])
+        payload = json.loads(out)
+        assert payload["solver"] == solver
+        _, text, _ = _run_cli(argv)
+        line = text.splitlines()[-1]
+        assert line.startswith("solve time:") and line.endswith(f" ms ({payload['iterations']} iterations, {words})")
+        assert "IPOPT iterations" not in text
+
+
 def test_cli_reach_with_direction_and_start():
     code, out, _ = _run_cli(
         [

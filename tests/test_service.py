@@ -99,6 +99,7 @@ def test_request_reply_without_execution(rig):
     reply = client.reach(goal, request_id="plain")
     assert reply["id"] == "plain"
     assert reply["status"] == "solved", reply["message"]
+    assert reply["solver"] == "fast"  # what answered: the compiled fast path reaches a demo goal
     assert reply["trajectory"] is None
     config = np.array(reply["config"])
     assert np.linalg.norm(tip_position(model, config) - goal) < 1e-4
@@ -241,7 +242,7 @@ def test_malformed_requests_are_rejected_and_service_survives(rig):
     for payload in bad:
         reply = client.request_raw(payload)
         assert reply["status"] == "rejected", (payload[:80], reply)
-        assert reply["message"]
+        assert reply["message"] and reply["solver"] is None
     goal = _goals(model)[0]
     reply = client.reach(goal, request_id="after-bad")
     assert reply["status"] == "solved"
