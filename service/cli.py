@@ -98,11 +98,27 @@ def angle(value: float, name: str, deg: bool) -> float:
     return value
 
 
-def config_rows(robot, rows, what: str, deg: bool) -> np.ndarray:
-    """Configurations from ``--<what> S KAPPA PHI`` rows, PHI in rad (or degrees with ``--deg``)."""
+def canonical_phi(phi: float) -> float:
+    """``phi`` (rad) as the same bending direction in (-pi, pi]."""
+    wrapped = math.remainder(phi, 2.0 * math.pi)
+    return math.pi if wrapped <= -math.pi else wrapped
+
+
+def config_rows(robot, rows, what: str, deg: bool, notes: list[str] | None = None) -> np.ndarray:
+    """Configurations from ``--<what> S KAPPA PHI`` rows, PHI in rad (or degrees with ``--deg``), each phi
+    made canonical (in (-pi, pi], the same shape). ``notes``: gets a line per phi that this changed,
+    saying what was given and what it became."""
     config = per_section(robot, rows, what, 3)
-    for j in range(robot.n_sections):
-        config[j, 2] = angle(config[j, 2], f"{what} PHI of section {j + 1}", deg)
+    for j, section in enumerate(robot.sections):
+        given = config[j, 2]
+        phi = angle(given, f"{what} PHI of section {j + 1}", deg)
+        config[j, 2] = canonical_phi(phi)
+        if notes is not None and config[j, 2] != phi:
+            said = f"{given:g} deg" if deg else f"{given:g} rad = {math.degrees(phi):.3f} deg"
+            notes.append(
+                f"phi of {section.name}: given {said}, shown as {math.degrees(config[j, 2]):.3f} deg "
+                "(the same shape, in (-180, 180])"
+            )
     return config
 
 

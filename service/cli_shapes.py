@@ -104,7 +104,8 @@ def cmd_check_model(args) -> int:
 
 def cmd_fk(args) -> int:
     robot = load_robot_arg(args)
-    config = config_rows(robot, args.config, "config", args.deg)
+    notes: list[str] = []
+    config = config_rows(robot, args.config, "config", args.deg, notes)
     T = planner.tip_transform(robot, config)
     lengths = planner.section_lengths_from_configs(robot, config)
     cables = planner.tangle(robot, lengths)
@@ -122,6 +123,7 @@ def cmd_fk(args) -> int:
         [
             f"model {robot.name}",
             fmt_config(robot, config),
+            *notes,
             f"tip position [m]:  {np.array2string(T[:3, 3], precision=5)}",
             f"tip direction:     {np.array2string(T[:3, 2], precision=5)}",
             fmt_lengths(robot, lengths, "section lengths (untangled):"),

@@ -75,6 +75,44 @@ def test_fk_quarter_circle_and_degrees(capsys):
     assert code == 0 and "90.000" in out and "theta" in out
 
 
+def test_fk_shows_phi_canonical_and_says_what_was_given(capsys):
+    """phi = 4 rad is 229.183 deg, outside the documented (-180, 180] deg: shown as 229.183 - 360 deg."""
+    argv = ["fk", "--model", "air-octor", "--config", "0.3", "2", "4", "--config", "0.3", "1", "-3.141592653589793"]
+    code, out, err = run(capsys, *argv)
+    assert code == 0 and err == ""
+    lines = out.splitlines()
+    assert lines[2].split() == ["proximal", "0.30000", "2.00000", "-130.817", "34.377"]
+    assert lines[3].split() == ["distal", "0.30000", "1.00000", "180.000", "17.189"]  # -pi is pi
+    assert (
+        lines[4] == "phi of proximal: given 4 rad = 229.183 deg, shown as -130.817 deg (the same shape, in (-180, 180])"
+    )
+    assert lines[5] == (
+        "phi of distal: given -3.14159 rad = -180.000 deg, shown as 180.000 deg (the same shape, in (-180, 180])"
+    )
+    data = run_json(capsys, *argv)
+    np.testing.assert_allclose([row[2] for row in data["config"]], [4 - 2 * math.pi, math.pi], rtol=1e-15)
+    canonical = run_json(
+        capsys,
+        "fk",
+        "--model",
+        "air-octor",
+        "--config",
+        "0.3",
+        "2",
+        str(4 - 2 * math.pi),
+        "--config",
+        "0.3",
+        "1",
+        str(math.pi),
+    )
+    np.testing.assert_allclose(data["tip_transform"], canonical["tip_transform"], atol=1e-12)  # the same shape
+    code, out, _ = run(
+        capsys, "fk", "--model", "air-octor", "--config", "0.3", "2", "400", "--config", "0.3", "1", "90", "--deg"
+    )
+    assert "phi of proximal: given 400 deg, shown as 40.000 deg (the same shape, in (-180, 180])" in out
+    assert "phi of distal" not in out  # 90 deg is canonical already
+
+
 # ---------------------------------------------------------------------------
 # ik-lengths, untangle, tangle with the paper's numbers
 # ---------------------------------------------------------------------------
