@@ -196,7 +196,16 @@ class Robot:
     straight_lengths, straight_cables : ndarray, shape (n_sections, N)
         The rest pose: straight, every cable at its mid-range length.
     reach : float
-        Longest reach from the base (m): every section at length_max plus connectors.
+        Every section at length_max plus connectors (m): a bound on how far the tip can be from the base,
+        and the planner's length scale. Actuator travel limits can keep the tip shorter: see
+        ``straight_reach``.
+    straight_reach : float
+        How far from the base the limits let the tip go (m): the height of the tallest straight shape
+        inside both the section length boxes and the actuator travel limits. No bent shape goes farther
+        (a section's tip is at most its mean cable length from its base, and the mean cable lengths
+        of any feasible shape make a feasible straight one).
+    straight_reach_lengths : ndarray, shape (n_sections,)
+        The section lengths (m) of that straight shape.
     kappa_max : ndarray, shape (n_sections,)
         Each section's maximum curvature over every direction (1/m), eq. (3).
     velocity_max, acceleration_max, jerk_max : ndarray, shape (n_sections, N)
@@ -218,6 +227,8 @@ class Robot:
     straight_lengths: np.ndarray
     straight_cables: np.ndarray
     reach: float
+    straight_reach: float
+    straight_reach_lengths: np.ndarray
     kappa_max: np.ndarray
     velocity_max: np.ndarray
     acceleration_max: np.ndarray
@@ -251,6 +262,9 @@ class Robot:
             object.__setattr__(self, key, value)
         object.__setattr__(self, "box", BoxBounds.of(self, LENGTH_TOLERANCE))
         _check_feasible_set(self)
+        lengths = _tallest_straight(self)
+        object.__setattr__(self, "straight_reach_lengths", readonly_array(lengths))
+        object.__setattr__(self, "straight_reach", float(lengths.sum() + sum(s.connector for s in sections)))
 
     def __repr__(self) -> str:
         return f"Robot({self.name!r}, {self.n_sections} {self.sections[0].actuation} sections x {self.n_cables} cables)"
@@ -371,3 +385,36 @@ def _check_feasible_set(robot: Robot) -> None:
                 f"[{section.actuator_min}, {section.actuator_max}] m; the planner needs the rest pose inside every "
                 "limit (it is the cold start and the fallback of every plan): fix actuator_min/actuator_max"
             )
+
+
+def _tallest_straight(robot: Robot) -> np.ndarray:
+    """Section lengths (m) of the tallest straight shape inside the length boxes and the travel limits.
+
+    Straight, every cable of a tendon section k has one length at the actuators: the backbone's height
+    ``h_k`` at the section's end (it runs through every proximal section and connector); only tendon
+    sections have travel limits. The heights a feasible chain reaches are an interval after every section
+    (the one before shifted by the connector and the length box, cut by the travel limits): the top of the
+    last one is the tallest shape, and walking back picks each section's length."""
+    lo = hi = 0.0
+    reached, offsets, boxes = [], [], []
+    for j, section in enumerate(robot.sections):
+        box_lo, box_hi = robot.length_min[j], robot.length_max[j]
+        offset = robot.sections[j - 1].connector if j else 0.0
+        lo = max(lo + offset + box_lo, robot.actuator_min[j])
+        hi = min(hi + offset + box_hi, robot.actuator_max[j])
+        if lo > hi:  # unreachable: the rest pose is inside every limit (checked before)
+            raise InvalidInputError(f"model {robot.name}: section {j + 1} ({section.name}): no straight shape fits")
+        reached.append((lo, hi))
+        offsets.append(offset)
+        boxes.append((box_lo, box_hi))
+    lengths = np.empty(robot.n_sections)
+    height = reached[-1][1]
+    for j in range(robot.n_sections - 1, -1, -1):
+        below = 0.0
+        if j:
+            lo, hi = reached[j - 1]
+            below = min(hi, height - offsets[j] - boxes[j][0])  # the tallest start that leaves this section room
+            below = max(below, lo, height - offsets[j] - boxes[j][1])
+        lengths[j] = height - offsets[j] - below
+        height = below
+    return lengths

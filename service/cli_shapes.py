@@ -61,9 +61,15 @@ def cmd_check_model(args) -> int:
     robot = planner.Robot(model)  # refuses an empty feasible set, saying why
     lo, hi = robot.tangled_range()
     sections = []
+    reach = f"reach {robot.straight_reach:.4g} m"
+    if robot.straight_reach < robot.reach - 1e-12:
+        reach += (
+            f" (the actuator travel limits stop the straight tip there; {robot.reach:.4g} m with every section "
+            "at length_max)"
+        )
     lines = [
         f"model {model.name} ({model.source}): {model.n_sections} {model.sections[0].actuation} sections, "
-        f"{model.n_cables} cables each; reach {robot.reach:.4g} m"
+        f"{model.n_cables} cables each; {reach}"
     ]
     for j, section in enumerate(model.sections):
         row = limits.limits_summary(section)
@@ -96,7 +102,15 @@ def cmd_check_model(args) -> int:
     lines += [f"warning: {w}" for w in warnings] or ["no warnings: every value is plausible in SI units"]
     emit(
         args,
-        {"model": model.name, "source": model.source, "reach": robot.reach, "sections": sections, "warnings": warnings},
+        {
+            "model": model.name,
+            "source": model.source,
+            "reach": robot.straight_reach,
+            "reach_section_lengths": tolist(robot.straight_reach_lengths),
+            "reach_at_length_max": robot.reach,
+            "sections": sections,
+            "warnings": warnings,
+        },
         "\n".join(lines),
     )
     return 1 if warnings else 0

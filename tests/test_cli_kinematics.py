@@ -352,3 +352,43 @@ def test_check_model_prints_the_derived_limits_and_warns_on_slips(capsys, tmp_pa
     )
     code, _, err = run(capsys, "check-model", str(empty))
     assert code == 2 and "rest pose" in err
+
+
+def test_check_model_prints_the_reach_the_actuator_travel_allows(capsys, tmp_path):
+    """The template with 0.355 m sections and a 0.03 m connector reaches 0.74 m at length_max, but the distal
+    cables' travel (at most 0.70 m at the actuators) stops the straight tip at 0.70 m: that is printed."""
+    text = (planner.modelfile.models_dir() / "TEMPLATE.toml").read_text()
+    text = text.replace("length_max = 0.55 ", "length_max = 0.355").replace(
+        "actuator_max = 1.15 ", "actuator_max = 0.70 "
+    )
+    capped = tmp_path / "capped.toml"
+    capped.write_text(text)
+    code, out, err = run(capsys, "check-model", str(capped))
+    assert code == 0, err
+    assert out.splitlines()[0] == (
+        f"model my-robot ({capped}): 2 tendon sections, 3 cables each; reach 0.7 m (the actuator travel limits "
+        "stop the straight tip there; 0.74 m with every section at length_max)"
+    )
+    data = run_json(capsys, "check-model", str(capped))
+    # independently: the tallest of a grid of straight shapes that planner.limit_violations accepts
+    robot = planner.load_robot(str(capped))
+    step = 0.0025
+    grid = np.arange(robot.length_min[0], robot.length_max[0] + 1e-12, step)
+    heights = []
+    for s1 in grid:
+        for s2 in grid:
+            config = np.array([[s1, 0.0, 0.0], [s2, 0.0, 0.0]])
+            heights.append((float(planner.tip_position(robot, config)[2]), config))
+    heights.sort(key=lambda item: -item[0])
+    tallest = next(
+        h
+        for h, c in heights
+        if not planner.limit_violations(robot, planner.tangle(robot, planner.section_lengths_from_configs(robot, c)))
+    )
+    assert tallest == pytest.approx(0.70, abs=1e-9)  # the grid holds shapes on the cap
+    assert data["reach"] == pytest.approx(tallest, abs=1e-12) and data["reach_at_length_max"] == pytest.approx(0.74)
+    tip = planner.tip_position(robot, np.column_stack([data["reach_section_lengths"], [0.0, 0.0], [0.0, 0.0]]))
+    assert tip[2] == pytest.approx(0.70, abs=1e-12)
+    # and a shipped model without a binding travel limit keeps its length_max reach, said plainly
+    code, out, _ = run(capsys, "check-model", "tendon-3s")
+    assert code == 0 and out.splitlines()[0].endswith("3 tendon sections, 3 cables each; reach 0.77 m")
