@@ -2,10 +2,10 @@
 
 Starts the planner service and the simulated controller as two zenoh peers on
 127.0.0.1, sends a few reach goals from a third peer (the operator), follows
-execution, prints a table (goal, status, solve time, final tip error computed
-from the untangled *measured* state) and saves a plot: the measured shapes in
-3-D with the goals numbered as in the table, every cable's setpoint and
-measured length, and the tracking error between them.
+execution, prints a table (goal, status, solve time, motion time; with the MuJoCo
+controller also the simulated tip's distance from the goal) and saves a plot: the
+measured shapes in 3-D with the goals numbered as in the table, every cable's
+setpoint and measured length, and the tracking error between them.
 """
 
 from __future__ import annotations
@@ -89,10 +89,13 @@ def run_demo(
     rerun: str | None = None,
     rerun_spawn: bool = False,
 ) -> int:
-    """Run the demo; returns the process exit status (0 when every goal was reached within 1 mm).
+    """Run the demo; returns the process exit status (0 when every goal was solved and the controller's
+    measured state came to within 1 mm of it: its tip computed from the untangled measured lengths).
 
-    ``physics`` ``"mujoco"`` drives the MuJoCo model of the trunk instead of the PD simulator (with
-    ``gravity`` in m/s^2); the table then also shows the simulated tip's distance from the goal.
+    The PD simulator measures what it is commanded, so that distance says the controller followed, not
+    how well a real trunk would reach: it is not shown. ``physics`` ``"mujoco"`` drives the MuJoCo model
+    of the trunk instead of the PD simulator (with ``gravity`` in m/s^2); the table then shows the
+    simulated tip's distance from the goal (``sim_tip_error``, m, in the JSON).
     ``rerun`` (a .rrd path) and ``rerun_spawn`` record the service in 3-D (:class:`planner.view.ServiceRecorder`).
     """
     from service.cli_physics import controller_factory
@@ -136,7 +139,7 @@ def run_demo(
     server_session = open_session(make_config(listen=[endpoint]))
     sim_session = open_session(make_config(listen=[sim_endpoint], connect=[endpoint]))
     client_session = open_session(make_config(connect=[endpoint, sim_endpoint]))
-    rows = []
+    rows, followed = [], []
     try:
         with (
             PlannerService(model, server_session, rate_hz=rate_hz, recorder=recorder) as service,
@@ -161,10 +164,10 @@ def run_demo(
                         "position": [float(v) for v in goal],
                         "status": str(reply["status"]),
                         "solve_time": reply.get("solve_time"),
-                        "tip_error": float(np.linalg.norm(reached - goal)),
                         "duration": reply["trajectory"]["duration"] if reply.get("trajectory") else None,
                     }
                 )
+                followed.append(float(np.linalg.norm(reached - goal)) < 1e-3)
                 if physics == "mujoco":
                     rows[-1]["sim_tip_error"] = float(np.linalg.norm(sim.tip_position - goal))
             for sub in subs:
@@ -176,7 +179,7 @@ def run_demo(
             recorder.close()
     if plot:
         plot_demo(plot, model, goals, recorded)
-    ok = all(r["status"] == "solved" and r["tip_error"] < 1e-3 for r in rows)
+    ok = all(r["status"] == "solved" for r in rows) and all(followed)
     if as_json:
         print(json.dumps({"model": model.name, "goals": rows, "plot": plot or None, "ok": ok}, indent=2))
     else:
@@ -211,22 +214,21 @@ def _wait_idle(client: PlannerClient, timeout: float) -> None:
 
 
 def _print_table(rows) -> None:
+    simulated = bool(rows) and "sim_tip_error" in rows[0]
     print()
     print(
-        f"{'goal':>4}  {'x [m]':>8} {'y [m]':>8} {'z [m]':>8}  {'status':<11} {'solve [ms]':>10} "
-        f"{'motion [s]':>10} {'tip error [mm]':>14}"
-        + (f" {'sim tip error [mm]':>18}" if rows and "sim_tip_error" in rows[0] else "")
+        f"{'goal':>4}  {'x [m]':>8} {'y [m]':>8} {'z [m]':>8}  {'status':<11} {'solve [ms]':>10} {'motion [s]':>10}"
+        + (f" {'sim tip error [mm]':>18}" if simulated else "")
     )
     for r in rows:
         x, y, z = r["position"]
         solve_text = f"{r['solve_time'] * 1e3:10.2f}" if r["solve_time"] is not None else f"{'-':>10}"
         dur_text = f"{r['duration']:10.2f}" if r["duration"] is not None else f"{'-':>10}"
         print(
-            f"{r['goal']:>4}  {x:8.4f} {y:8.4f} {z:8.4f}  {r['status']:<11} {solve_text} {dur_text} "
-            f"{r['tip_error'] * 1e3:14.4f}" + (f" {r['sim_tip_error'] * 1e3:18.3f}" if "sim_tip_error" in r else "")
+            f"{r['goal']:>4}  {x:8.4f} {y:8.4f} {z:8.4f}  {r['status']:<11} {solve_text} {dur_text}"
+            + (f" {r['sim_tip_error'] * 1e3:18.3f}" if "sim_tip_error" in r else "")
         )
-    print("tip error: distance from the goal to the tip computed from the controller's measured, untangled state")
-    if rows and "sim_tip_error" in rows[0]:
+    if simulated:
         print("sim tip error: distance from the goal to the simulated (MuJoCo) trunk's tip")
 
 

@@ -207,6 +207,7 @@ def test_the_demo_runs_on_the_physics_controller(capsys):
     assert out["ok"] and all(row["status"] == "solved" for row in out["goals"])
     # the MuJoCo trunk's own tip, not the planner's kinematics of its measured lengths, within 1 % of the trunk
     assert all(row["sim_tip_error"] < 0.01 * 0.8 for row in out["goals"])
+    assert not any("tip_error" in row for row in out["goals"])  # the measured lengths' tip: not shown
 
 
 def test_physics_options_are_checked_before_anything_starts(capsys):
