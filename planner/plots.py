@@ -3,7 +3,8 @@
 Every figure uses the same conventions: one colour per cable (the same colour for
 its setpoint, its measured length and its velocity), dashed lines for limits with
 the limit named in the legend, goals numbered as in the tables and marked on the
-time axes, backbones coloured by time with a colour bar, and an equal 3-D aspect
+time axes where the move to each arrives (said in the legend), backbones coloured
+by time with a colour bar, and an equal 3-D aspect
 so that a circle looks like a circle. Files are written to a temporary name and
 renamed, so an interrupted plot never leaves a partial file.
 """
@@ -15,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from planner.kinematics import backbone
+from planner.kinematics import backbone, configs_from_section_lengths, tip_position
 
 
 def pyplot():
@@ -51,11 +52,16 @@ def set_equal_3d(ax, points: np.ndarray) -> None:
     ax.set_zlabel("z [m]")
 
 
+#: The legend entry of the goal marks: every plot marks a goal where the move to it arrives.
+GOAL_MARK_LABEL = "goal reached (the move to it arrives; numbered as in the table)"
+
+
 def mark_goals(axes, times, labels) -> None:
-    """A dotted vertical line and a number at each goal's time on every time axis."""
+    """A dotted vertical line and a number at each goal's time on every time axis: the time the move to the
+    goal arrives there (one legend entry, :data:`GOAL_MARK_LABEL`, per axis; draw the legends after)."""
     for ax in axes:
-        for t, label in zip(times, labels):
-            ax.axvline(t, color="0.4", lw=0.7, ls=":")
+        for k, (t, label) in enumerate(zip(times, labels)):
+            ax.axvline(t, color="0.4", lw=0.7, ls=":", label=GOAL_MARK_LABEL if k == 0 else None)
             ax.annotate(
                 str(label),
                 (t, 1.0),
@@ -150,6 +156,26 @@ def save_figure(fig, path) -> Path:
     return path
 
 
+def goal_arrivals(robot, traj, goals=None) -> tuple[list[float], list[int]]:
+    """When the trajectory arrives at each goal, and the goal's number (1..): every waypoint without
+    ``goals``. With them, the waypoints whose tip is at the next goal, in order (within 1 mm or ten times
+    its tolerance): the shapes a route around obstacles added between goals are waypoints too, not goals."""
+    arrivals = [float(t) for t in traj.waypoint_times]
+    if goals is None or len(goals) == len(arrivals):
+        return arrivals, list(range(1, len(arrivals) + 1))
+    times, numbers = [], []
+    for t in arrivals:
+        if len(numbers) == len(goals):
+            break
+        goal = goals[len(numbers)].target
+        lengths = np.asarray(traj.state_at(t).section_lengths)
+        tip = tip_position(robot, configs_from_section_lengths(robot, lengths))
+        if np.linalg.norm(tip - np.asarray(goal.position)) <= max(1e-3, 10.0 * goal.position_tolerance):
+            times.append(t)
+            numbers.append(len(numbers) + 1)
+    return times, numbers
+
+
 def plot_trajectory(path, robot, traj, *, goals=None, snapshots: int = 10, environment=None) -> Path:
     """A PNG overview of a trajectory: setpoints, section lengths and velocities with their limits, backbones.
 
@@ -159,7 +185,8 @@ def plot_trajectory(path, robot, traj, *, goals=None, snapshots: int = 10, envir
     robot : Robot
     traj : Trajectory
     goals : sequence of Goal, optional
-        The goals of the plan, numbered 1.. as in the command's table and marked at their arrival.
+        The goals of the plan, numbered 1.. as in the command's table and marked at their arrival
+        (:func:`goal_arrivals`; without them every waypoint is marked).
     snapshots : int
         Backbones drawn in 3-D.
     environment : Environment, optional
@@ -207,15 +234,15 @@ def plot_trajectory(path, robot, traj, *, goals=None, snapshots: int = 10, envir
     ax_v.set_ylabel("setpoint velocity [m/s]")
     ax_v.set_xlabel("t [s]")
     ax_v.set_title("setpoint velocities")
+    times, labels = goal_arrivals(robot, traj, goals)
+    mark_goals((ax_c, ax_l, ax_v), times, labels)
     for ax in (ax_c, ax_l, ax_v):
         ax.grid(True, lw=0.3)
         ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize="x-small")
-    labels = list(range(1, len(traj.waypoint_times) + 1))
-    mark_goals((ax_c, ax_l, ax_v), traj.waypoint_times, labels)
     count = max(2, min(int(snapshots), traj.n_samples))
     index = np.unique(np.linspace(0, traj.n_samples - 1, count).round().astype(int))
     goal_points = None if goals is None else [g.target.position for g in goals]
-    draw_backbones(fig, ax_3d, robot, traj.config[index], t[index], goal_points, labels[: len(goal_points or [])])
+    draw_backbones(fig, ax_3d, robot, traj.config[index], t[index], goal_points, None)
     ax_3d.plot(*traj.tip_position.T, color="k", lw=0.6, ls=":")
     draw_environment(ax_3d, environment, 0.5 * robot.reach)
     ax_3d.set_title("backbones (colour: time) and tip path (dotted)")

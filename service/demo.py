@@ -257,11 +257,14 @@ def plot_demo(path, model, goals, recorded) -> None:
     configs = configs_from_section_lengths(model, untangle(model, st[picks]))
     plots.draw_backbones(fig, ax3, model, configs, st_t[picks], goals, list(range(1, len(goals) + 1)))
     ax3.set_title(f"{model.name}: measured shapes (untangled), colour: time")
-    starts = [
-        sp_t[recorded["trajectory"].index(f"goal-{i + 1}")]
-        for i in range(len(goals))
-        if f"goal-{i + 1}" in recorded["trajectory"]
-    ]
+    # each goal where the move to it arrives: the last setpoint of its trajectory (as the trajectory plot)
+    ids = np.array(recorded["trajectory"])
+    arrivals, numbers = [], []
+    for i in range(len(goals)):
+        mine = np.flatnonzero(ids == f"goal-{i + 1}")
+        if mine.size:
+            arrivals.append(sp_t[mine[-1]])
+            numbers.append(i + 1)
     axes = []
     for j, sec in enumerate(model.sections):
         ax = fig.add_subplot(grid[j, 1], sharex=axes[0] if axes else None)
@@ -278,7 +281,6 @@ def plot_demo(path, model, goals, recorded) -> None:
                 ax.axhline(limit, color="red", lw=0.8, ls="--", label=label if k == 0 else None)
         ax.set_ylabel(f"{sec.name} cables [m]")
         ax.set_title(f"section {j + 1} ({sec.name}): setpoints (solid) and measured lengths (dotted)")
-        ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize="x-small")
     ax_err = fig.add_subplot(grid[n, 1], sharex=axes[0])
     axes.append(ax_err)
     for j in range(n):
@@ -294,8 +296,8 @@ def plot_demo(path, model, goals, recorded) -> None:
     ax_err.set_ylabel("measured - setpoint [mm]")
     ax_err.set_xlabel("t [s] (from the first setpoint)")
     ax_err.set_title("tracking error of the controller")
-    ax_err.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize="x-small")
+    plots.mark_goals(axes, arrivals, numbers)
     for ax in axes:
         ax.grid(True, lw=0.3)
-    plots.mark_goals(axes, starts, list(range(1, len(starts) + 1)))
+        ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize="x-small")
     plots.save_figure(fig, path)
