@@ -11,6 +11,7 @@ from service.cli import (
     check_output_paths,
     config_rows,
     emit,
+    environment_arg,
     load_robot_arg,
 )
 
@@ -54,6 +55,8 @@ def cmd_plot(args) -> int:
     robot = load_robot_arg(args)
     if args.deg and figure != "backbone":
         raise InvalidInputError(f"--deg: only the backbone figure takes angles, not {figure}")
+    if figure != "workspace":
+        _refuse(args, figure, ("environment",))
     if figure in SECTION_FIGURES:
         _refuse(args, figure, ("config", "samples", "seed", "voxel"))
         if args.radii is not None and figure != "fig10":
@@ -66,7 +69,7 @@ def cmd_plot(args) -> int:
         _refuse(args, figure, ("config", "section", "radii"))
         chosen = (("samples", args.samples), ("seed", args.seed), ("voxel", args.voxel))
         options = {key: value for key, value in chosen if value is not None}
-        result = figures.workspace_view(robot, args.output, **options)
+        result = figures.workspace_view(robot, args.output, environment=environment_arg(args), **options)
         subject = robot.name
     else:
         _refuse(args, figure, ("section", "radii", "samples", "seed", "voxel"))
@@ -93,7 +96,8 @@ def register(sub) -> None:
             "fig5: length cube, kappa isosurface, extreme corners; fig6: kappa_max(phi) and fixed-s curves; "
             "fig7: kappa_max(s, phi); fig8: the most bent trunks swept over phi; fig9: s range over phi and kappa; "
             "fig10: single-section workspace for two radii; workspace: sampled tips of the whole robot and their "
-            "envelope; backbone: the shape of one configuration (--config per section)."
+            "envelope (clear of the model's environment, or --environment); backbone: the shape of one "
+            "configuration (--config per section)."
         ),
     )
     p.add_argument("figure", choices=SECTION_FIGURES + ROBOT_FIGURES, metavar="FIGURE", help="which figure")
@@ -120,5 +124,12 @@ def register(sub) -> None:
     p.add_argument("--samples", type=int, metavar="N", help="workspace: shapes to sample (default 200000)")
     p.add_argument("--seed", type=int, metavar="S", help="workspace: random seed (default 0)")
     p.add_argument("--voxel", type=float, metavar="V", help="workspace: voxel edge of the envelope (m)")
+    p.add_argument(
+        "--environment",
+        metavar="FILE",
+        help="workspace: the environment file the tips keep clear of (default: the model's [environment], else "
+        "the base plane as mount; tips whose trunk crosses it are drawn grey and left out of the envelope); "
+        "'none' for nothing",
+    )
     add_json_option(p)
     p.set_defaults(func=cmd_plot)

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import planner
-from oracles import backbone_oracle, disc_poses, feasible_mask
+from oracles import backbone_oracle, disc_poses, environment_clearance_oracle, feasible_mask, random_environment
 from planner import figures
 from planner.errors import InvalidInputError
 from service.cli import build_parser, main
@@ -200,18 +200,61 @@ def test_paper_figures_refuse_what_they_cannot_draw(tmp_path):
 
 def test_workspace_view_draws_the_sampled_tips_and_their_envelope(tmp_path, drawn):
     robot = planner.load_robot("air-octor")
-    out = figures.workspace_view(robot, tmp_path / "ws.png", samples=20000, seed=4)
+    out = figures.workspace_view(
+        robot, tmp_path / "ws.png", samples=20000, seed=4, environment=planner.Environment.none()
+    )
     _png(out.path)
     s = out.series
     same = planner.workspace.sample_workspace(robot, 20000, np.random.default_rng(4))
     np.testing.assert_array_equal(s["points"], same.points)
     assert np.all(feasible_mask(robot.model, same.configs))
+    assert np.all(s["clear"] == 1.0) and out.title == "air-octor: workspace from 20000 uniformly sampled shapes"
     assert s["envelope_rz"].sum() == 20000 and s["shadow_xy"].sum() == 20000
     assert {tuple(p) for p in s["scatter"]} <= {tuple(p) for p in s["points"]}
     images = [ax.get_images()[0] for ax in drawn[-1].axes if ax.get_images()]
     assert len(images) == 2
     np.testing.assert_array_equal(np.nan_to_num(images[0].get_array().filled(np.nan)), s["envelope_rz"].T)
     np.testing.assert_allclose(images[0].get_extent(), s["extent_rz"])
+
+
+def test_workspace_view_is_the_workspace_of_the_mount_plane(tmp_path, drawn):
+    """By default the environment every planner of the robot uses (air-octor: the base plane as mount): the tips
+    whose trunk crosses it (down to z = -0.6 m) are drawn grey, said in the legend, and left out of the
+    envelope and the shadow. Which shapes cross is the planner's check, and the disc construction agrees."""
+    robot = planner.load_robot("air-octor")
+    out = figures.workspace_view(robot, tmp_path / "ws.png", samples=3000, seed=5)
+    s = out.series
+    same = planner.workspace.sample_workspace(robot, 3000, np.random.default_rng(5))
+    np.testing.assert_array_equal(s["points"], same.points)
+    clear = planner.environment.least_clearances(robot, planner.Environment(), same.configs) >= 0.0
+    np.testing.assert_array_equal(s["clear"] == 1.0, clear)
+    kept = int(clear.sum())
+    assert 0.3 * 3000 < kept < 0.6 * 3000  # more than half the sampled shapes go below the base plane
+    assert same.points[~clear, 2].min() < -0.2 and same.points[clear, 2].min() > 0.0
+    for k in np.random.default_rng(0).choice(3000, 40, replace=False):
+        oracle = environment_clearance_oracle(robot.model, planner.Environment(), same.configs[k], 200)
+        assert abs(oracle) < 2e-4 or (oracle > 0) == clear[k], (k, oracle)
+    assert s["envelope_rz"].sum() == kept and s["shadow_xy"].sum() == kept
+    z_edges = np.linspace(s["extent_rz"][2], s["extent_rz"][3], s["envelope_rz"].shape[1] + 1)
+    assert s["envelope_rz"][:, z_edges[1:] <= 0.0].sum() == 0  # nothing under the mount
+    assert out.title == f"air-octor: workspace from 3000 uniformly sampled shapes, {kept} clear of the mount plane"
+    legend = [t.get_text() for t in drawn[-1].axes[0].get_legend().get_texts()]
+    assert legend == [
+        f"{kept} sampled tips clear of the mount plane",
+        f"{3000 - kept} whose trunk crosses the mount plane: unreachable",
+        "base",
+    ]
+    envelope_legend = [t.get_text() for t in drawn[-1].axes[1].get_legend().get_texts()]
+    assert envelope_legend == ["reach", "mount plane"]
+
+
+def test_clear_shapes_decides_as_the_least_clearance_does():
+    robot = planner.load_robot("tendon-3s")
+    rng = np.random.default_rng(3)
+    configs = planner.workspace.sample_workspace(robot, 1500, rng).configs
+    for environment in (planner.Environment(), random_environment(rng, robot, 3), planner.Environment.none()):
+        mine = planner.environment.clear_shapes(robot, environment, configs, chunk=400)
+        np.testing.assert_array_equal(mine, planner.environment.least_clearances(robot, environment, configs) >= 0)
 
 
 def test_backbone_view_is_the_disc_construction(tmp_path, drawn):
@@ -280,8 +323,22 @@ def test_plot_command_backbone_and_refusals(plot, tmp_path, capsys):
         plot("fig6", "-o", str(out), "--section", "7")
     with pytest.raises(InvalidInputError, match="samples"):
         plot("workspace", "-o", str(out), "--samples", "0")
+    with pytest.raises(InvalidInputError, match="--environment: not used by fig6"):
+        plot("fig6", "-o", str(out), "--environment", "none")
     with pytest.raises(SystemExit):
         plot("fig11", "-o", str(out))
+
+
+def test_plot_command_workspace_in_the_mount_plane_or_in_none(plot, tmp_path, capsys):
+    out = tmp_path / "ws.png"
+    assert plot("workspace", "-o", str(out), "--samples", "2000", "--seed", "5") == 0
+    text = capsys.readouterr().out.strip()
+    assert text.startswith(f"wrote {out}: air-octor: workspace from 2000 uniformly sampled shapes, ")
+    assert text.endswith(" clear of the mount plane [air-octor]")
+    assert plot("workspace", "-o", str(out), "--samples", "2000", "--seed", "5", "--environment", "none") == 0
+    assert capsys.readouterr().out.strip() == (
+        f"wrote {out}: air-octor: workspace from 2000 uniformly sampled shapes [air-octor]"
+    )
 
 
 def test_plot_command_exits_2_with_one_line_and_writes_nothing(tmp_path, capsys):

@@ -100,6 +100,36 @@ def least_clearances(robot, environment: Environment, configs) -> np.ndarray:
     return out
 
 
+def clear_shapes(robot, environment: Environment, configs, chunk: int = 8192) -> np.ndarray:
+    """Whether each of many shapes ``configs`` (K, n_sections, 3) is clear of ``environment``: shape (K,) bool,
+    exactly ``least_clearances(robot, environment, configs) >= 0``, faster where many shapes collide.
+
+    The coarse pass decides both ways: its clearance with the dip allowance >= 0 proves a shape clear, and
+    a coarse sample inside an obstacle (or below the mount) without it proves it collides (that point is
+    on the trunk; the fine pass's value, at most the true least clearance, is below 0 then too). Only the
+    shapes in between are sampled finely. ``chunk``: shapes per pass (memory).
+    """
+    robot = as_robot(robot)
+    configs = np.asarray(configs, dtype=float)
+    out = np.ones(configs.shape[0], dtype=bool)
+    if environment.mount is None and not environment.obstacles:
+        return out
+    longest = max(max(s.length_max, s.connector) for s in robot.sections)
+    coarse_points = max(3, math.ceil(longest / COARSE_SPACING) + 1)
+    coarse_dip = dip_allowance(robot, coarse_points)
+    for begin in range(0, configs.shape[0], chunk):
+        part = configs[begin : begin + chunk]
+        coarse = np.min(np.stack(list(clearances(robot, environment, part, coarse_points).values())), axis=0)
+        inside = coarse + coarse_dip < 0.0
+        unsure = np.flatnonzero((coarse < 0.0) & ~inside)
+        clear = ~inside
+        if unsure.size:
+            fine = np.min(np.stack(list(clearances(robot, environment, part[unsure]).values())), axis=0)
+            clear[unsure] = fine >= 0.0
+        out[begin : begin + chunk] = clear
+    return out
+
+
 def environment_clearance(robot, environment: Environment, config, per_section: int | None = None) -> np.ndarray:
     """The least clearance (m) over everything in ``environment``, shape (...); ``inf`` for an empty one."""
     config = np.asarray(config, dtype=float)
