@@ -75,6 +75,44 @@ def test_fk_quarter_circle_and_degrees(capsys):
     assert code == 0 and "90.000" in out and "theta" in out
 
 
+def test_fk_shows_phi_canonical_and_says_what_was_given(capsys):
+    """phi = 4 rad is 229.183 deg, outside the documented (-180, 180] deg: shown as 229.183 - 360 deg."""
+    argv = ["fk", "--model", "air-octor", "--config", "0.3", "2", "4", "--config", "0.3", "1", "-3.141592653589793"]
+    code, out, err = run(capsys, *argv)
+    assert code == 0 and err == ""
+    lines = out.splitlines()
+    assert lines[2].split() == ["proximal", "0.30000", "2.00000", "-130.817", "34.377"]
+    assert lines[3].split() == ["distal", "0.30000", "1.00000", "180.000", "17.189"]  # -pi is pi
+    assert (
+        lines[4] == "phi of proximal: given 4 rad = 229.183 deg, shown as -130.817 deg (the same shape, in (-180, 180])"
+    )
+    assert lines[5] == (
+        "phi of distal: given -3.14159 rad = -180.000 deg, shown as 180.000 deg (the same shape, in (-180, 180])"
+    )
+    data = run_json(capsys, *argv)
+    np.testing.assert_allclose([row[2] for row in data["config"]], [4 - 2 * math.pi, math.pi], rtol=1e-15)
+    canonical = run_json(
+        capsys,
+        "fk",
+        "--model",
+        "air-octor",
+        "--config",
+        "0.3",
+        "2",
+        str(4 - 2 * math.pi),
+        "--config",
+        "0.3",
+        "1",
+        str(math.pi),
+    )
+    np.testing.assert_allclose(data["tip_transform"], canonical["tip_transform"], atol=1e-12)  # the same shape
+    code, out, _ = run(
+        capsys, "fk", "--model", "air-octor", "--config", "0.3", "2", "400", "--config", "0.3", "1", "90", "--deg"
+    )
+    assert "phi of proximal: given 400 deg, shown as 40.000 deg (the same shape, in (-180, 180])" in out
+    assert "phi of distal" not in out  # 90 deg is canonical already
+
+
 # ---------------------------------------------------------------------------
 # ik-lengths, untangle, tangle with the paper's numbers
 # ---------------------------------------------------------------------------
@@ -337,3 +375,43 @@ def test_check_model_names_a_section_in_millimetres_not_the_travel_it_breaks(cap
         "continuum robot: looks like mm (0.22 m) or cm (2.2 m); lengths are in metres (also out of range: "
         "sections[0].length_max = 550) (pass --force / allow_implausible=True to load it anyway)\n"
     )
+
+
+def test_check_model_prints_the_reach_the_actuator_travel_allows(capsys, tmp_path):
+    """The template with 0.355 m sections and a 0.03 m connector reaches 0.74 m at length_max, but the distal
+    cables' travel (at most 0.70 m at the actuators) stops the straight tip at 0.70 m: that is printed."""
+    text = (planner.modelfile.models_dir() / "TEMPLATE.toml").read_text()
+    text = text.replace("length_max = 0.55 ", "length_max = 0.355").replace(
+        "actuator_max = 1.15 ", "actuator_max = 0.70 "
+    )
+    capped = tmp_path / "capped.toml"
+    capped.write_text(text)
+    code, out, err = run(capsys, "check-model", str(capped))
+    assert code == 0, err
+    assert out.splitlines()[0] == (
+        f"model my-robot ({capped}): 2 tendon sections, 3 cables each; reach 0.7 m (the actuator travel limits "
+        "stop the straight tip there; 0.74 m with every section at length_max)"
+    )
+    data = run_json(capsys, "check-model", str(capped))
+    # independently: the tallest of a grid of straight shapes that planner.limit_violations accepts
+    robot = planner.load_robot(str(capped))
+    step = 0.0025
+    grid = np.arange(robot.length_min[0], robot.length_max[0] + 1e-12, step)
+    heights = []
+    for s1 in grid:
+        for s2 in grid:
+            config = np.array([[s1, 0.0, 0.0], [s2, 0.0, 0.0]])
+            heights.append((float(planner.tip_position(robot, config)[2]), config))
+    heights.sort(key=lambda item: -item[0])
+    tallest = next(
+        h
+        for h, c in heights
+        if not planner.limit_violations(robot, planner.tangle(robot, planner.section_lengths_from_configs(robot, c)))
+    )
+    assert tallest == pytest.approx(0.70, abs=1e-9)  # the grid holds shapes on the cap
+    assert data["reach"] == pytest.approx(tallest, abs=1e-12) and data["reach_at_length_max"] == pytest.approx(0.74)
+    tip = planner.tip_position(robot, np.column_stack([data["reach_section_lengths"], [0.0, 0.0], [0.0, 0.0]]))
+    assert tip[2] == pytest.approx(0.70, abs=1e-12)
+    # and a shipped model without a binding travel limit keeps its length_max reach, said plainly
+    code, out, _ = run(capsys, "check-model", "tendon-3s")
+    assert code == 0 and out.splitlines()[0].endswith("3 tendon sections, 3 cables each; reach 0.77 m")
