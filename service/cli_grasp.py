@@ -88,7 +88,8 @@ def cmd_grasp(args) -> int:
         fmt_config(robot, result.config),
         f"wrap angle:        {np.degrees(result.wrap_angle):.1f} deg (centreline within trunk radius + "
         f"{CONTACT_BAND * 1e3:g} mm of the surface)",
-        f"clearance:         {result.clearance * 1e3:.2f} mm (trunk surface to object surface, least)",
+        f"clearance:         {result.clearance * 1e3:.2f} mm (trunk surface to object surface, the least along the "
+        f"trunk; asked {goal.clearance * 1e3:g} mm)",
         fmt_lengths(robot, result.cable_lengths, "cable lengths at the actuators (tangled):"),
         "approach:          "
         + ("none" if approach is None else f"{approach.duration:.3f} s, {approach.n_samples} samples"),
@@ -125,7 +126,8 @@ def register(sub) -> None:
         "--clearance",
         type=float,
         default=0.002,
-        help="gap kept between trunk and object in the wrap (m; default 0.002)",
+        help="gap kept between trunk and object everywhere along the trunk (m, below the 0.005 contact band; "
+        "default 0.002)",
     )
     p.add_argument("--max-wrap", type=float, help="largest bend of the wrapping sections (rad; default one turn)")
     add_config_option(

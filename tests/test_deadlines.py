@@ -227,7 +227,7 @@ def grasp():
     """The README's tendon-3s grasp (one IPOPT run of its NLP takes about 0.3 s); its NLP is built here."""
     robot = planner.load_robot("tendon-3s")
     planner_ = planner.GraspPlanner(robot)
-    goal = planner.GraspGoal(center=[0.035, 0.045, 0.21], axis=[-0.766, 0.643, 0.0], radius=0.034)
+    goal = planner.GraspGoal(center=[0.0364, 0.0434, 0.21], axis=[-0.766, 0.643, 0.0], radius=0.0345)
     free = planner_.solve(goal)
     assert free.status == GraspStatus.GRASPED
     return robot, planner_, goal, free

@@ -4,6 +4,7 @@ the infeasible and partial cases, the approach trajectory, the CLI and the proto
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -66,6 +67,13 @@ def _in_plane_wrap(model, rng, wrapping):
             return config
 
 
+#: How far (rad) a wrap may fall short of a known wrapping shape's. The references clear their cylinder by
+#: exactly the goal's 2 mm; an answer keeps at least that everywhere, proved (less the check's 0.02 mm dip
+#: allowance), and its last repair leaves it up to 0.2 mm farther out, which costs up to a few degrees of wrap
+#: (2.5 deg on the air-octor's third reference).
+WRAP_SHORTFALL = math.radians(3.0)
+
+
 def _fitted_cylinder(model, config, wrapping):
     """The largest cylinder about an axis through the wrap's centre of curvature (or moved off it, for tapered
     trunks whose thicker junctions would otherwise keep the thinner sections off the surface) that the shape
@@ -119,11 +127,33 @@ def test_the_planner_wraps_at_least_as_far_as_a_known_wrapping_shape(planners, n
         _, reference = _geometry(model, config, goal)
         result = grasp.solve(goal)
         assert result.status in (GraspStatus.GRASPED, GraspStatus.PARTIAL), result.reason
-        assert result.wrap_angle >= reference - math.radians(1.0), (
+        assert result.wrap_angle >= reference - WRAP_SHORTFALL, (
             math.degrees(result.wrap_angle),
             math.degrees(reference),
         )
         _assert_sound(model, result, goal)
+
+
+def test_the_reported_clearance_is_the_least_and_keeps_the_requested_one(planners):
+    """The clearance a grasp asks for holds everywhere along the trunk (not only at the NLP's sample points,
+    nor only on the wrapping sections), and the reported one is the least: within 0.1 mm of this test's
+    own point-to-cylinder distances on 1000 oracle points per section."""
+    cases = [("tendon-3s", _full_wrap_goal(planner.load_robot("tendon-3s")))]
+    model = planner.load_robot("air-octor")
+    rng = np.random.default_rng(79)
+    while len(cases) < 3:
+        goal = _fitted_cylinder(model, _in_plane_wrap(model, rng, (1,)), (1,))
+        if goal is not None:
+            cases.append(("air-octor", goal))
+    cases.append(("air-octor", dataclasses.replace(cases[-1][1], clearance=0.003)))  # a larger one is kept too
+    for name, goal in cases:
+        model = planner.load_robot(name)
+        result = planners[name].solve(goal)
+        assert result.status in (GraspStatus.GRASPED, GraspStatus.PARTIAL), result.reason
+        assert result.wrap_angle > math.radians(150)
+        truth, _ = _geometry(model, result.config, goal, per_section=1000)
+        assert result.clearance == pytest.approx(truth, abs=1e-4), (name, result.clearance, truth)
+        assert result.clearance >= goal.clearance and truth >= goal.clearance, (name, result.clearance, truth)
 
 
 def test_a_cylinder_that_admits_a_full_wrap_is_grasped(planners):
@@ -200,6 +230,7 @@ def test_bad_goals_are_refused():
         ({"center": [0, 0, 0.5], "axis": [0, 0, 1], "radius": 0.02, "height": 0}, "height"),
         ({"center": [0, 0, 0.5], "axis": [0, 0, 1], "radius": 0.02, "sections": [0, 2]}, "consecutive"),
         ({"center": [0, 0, 0.5], "axis": [0, 0, 1], "radius": 0.02, "clearance": -0.1}, "clearance"),
+        ({"center": [0, 0, 0.5], "axis": [0, 0, 1], "radius": 0.02, "clearance": 0.005}, "never in contact"),
     ):
         with pytest.raises(planner.InvalidInputError, match=words):
             GraspGoal(**kwargs)
@@ -257,7 +288,11 @@ def test_cli_grasp_writes_a_plot_and_json(tmp_path, capsys):
     assert main(argv) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["status"] == "grasped" and out["wrap_angle"] >= math.radians(350)
+    assert out["clearance"] >= goal.clearance
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(argv[: argv.index("--plot")]) == 0
+    line = f"clearance:         {out['clearance'] * 1e3:.2f} mm (trunk surface to object surface, the least along "
+    assert line + "the trunk; asked 2 mm)" in capsys.readouterr().out.splitlines()
     assert (
         main(
             [

@@ -8,7 +8,14 @@ clearance, the trunk clear of itself (:mod:`planner.grasp._geometry`). :func:`gr
 single-section grasp mode; :func:`plot_grasp` draws a plan.
 """
 
-from planner.grasp._geometry import CHECK_POINTS, clearance_of, gap_profile, self_clearance_of, wrap_angle_of
+from planner.grasp._geometry import (
+    CHECK_POINTS,
+    clearance_of,
+    gap_profile,
+    least_clearance_of,
+    self_clearance_of,
+    wrap_angle_of,
+)
 from planner.grasp._mode import grasp_mode
 from planner.grasp._planner import GraspPlanner, plan_grasp
 from planner.grasp._plot import plot_grasp
@@ -25,6 +32,7 @@ __all__ = [
     "clearance_of",
     "gap_profile",
     "grasp_mode",
+    "least_clearance_of",
     "plan_grasp",
     "plot_grasp",
     "self_clearance_of",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from planner.environment._check import check_points, dip_allowance
 from planner.grasp._types import CONTACT_BAND, GraspGoal
 from planner.nlp import SELF_ARC
 from planner.robot import Robot
@@ -44,6 +45,20 @@ def clearance_of(robot: Robot, config: np.ndarray, goal: GraspGoal, per_section:
         gap = np.where(np.abs(axial) <= 0.5 * goal.height + radii, gap, np.inf)
     out = gap.min(axis=-1)
     return float(out) if out.ndim == 0 else out
+
+
+def least_clearance_of(robot: Robot, config: np.ndarray, goal: GraspGoal) -> np.ndarray:
+    """The least clearance (m) between the trunk's surface and the cylinder's, proved: the check of an answer.
+
+    The trunk is sampled as the environment check samples it (:func:`planner.environment.check_points`: at
+    most 2 mm apart along every section and connector, ends included) and the least sampled gap is reduced by
+    how far the gap can dip between two samples (the distance to the axis is a distance to a convex set:
+    :func:`planner.environment._check.dip_allowance`, under 0.03 mm for the shipped models). The true least
+    clearance is at least this, and at most that much more. ``config`` (..., n_sections, 3); see
+    :func:`clearance_of` for a finite height.
+    """
+    per_section = check_points(robot)
+    return clearance_of(robot, config, goal, per_section) - dip_allowance(robot, per_section)
 
 
 def wrap_angle_of(robot: Robot, config: np.ndarray, goal: GraspGoal, per_section: int = CHECK_POINTS) -> float:

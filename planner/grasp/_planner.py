@@ -18,7 +18,13 @@ from planner.environment import (
 )
 from planner.errors import InvalidInputError, check_int, check_number, readonly_array
 from planner.feasibility import limit_report
-from planner.grasp._geometry import axial_and_radial, clearance_of, self_clearance_of, wrap_angle_of
+from planner.grasp._geometry import (
+    axial_and_radial,
+    clearance_of,
+    least_clearance_of,
+    self_clearance_of,
+    wrap_angle_of,
+)
 from planner.grasp._problem import grasp_parameters, grasp_problem
 from planner.grasp._seeds import GraspSeeds
 from planner.grasp._types import NO_WRAP_ANGLE, GraspGoal, GraspResult, GraspStatus
@@ -32,8 +38,9 @@ from planner.trajectory import MotionLimits, MotionState, TrajectoryError, Waypo
 
 log = logging.getLogger("planner.grasp")
 
-#: Re-solves with a raised pad when an answer dips into the object between the NLP's sample points, and
-#: the extra pad (m) beyond the measured depth.
+#: Re-solves with a raised pad when an answer comes nearer the object than the goal's clearance (the NLP keeps
+#: its sample points only out of the object: keeping them the clearance away from the first solve on, IPOPT
+#: finds far smaller wraps), and the extra pad (m) beyond the measured shortfall.
 PAD_ROUNDS = 3
 PAD_STEP = 2e-4
 #: Fractions of its curvature each wrapping section passes through (at rest) as the approach curls it.
@@ -169,7 +176,7 @@ class GraspPlanner:
         if best is None or best[0] < NO_WRAP_ANGLE:
             reason = (
                 f"no wrap found: none of the seeds ended in a wrap of {math.degrees(NO_WRAP_ANGLE):.0f} deg or more "
-                "inside every limit and out of the object (one may still exist)"
+                f"inside every limit and {goal.clearance * 1e3:g} mm clear of the object (one may still exist)"
             )
             return self._result(GraspStatus.FAILED, start_config, 0.0, goal, None, t0, reason, (), env)
         wrap, _, config, wrapping = best
@@ -243,17 +250,18 @@ class GraspPlanner:
         )
 
     def _solve_from(self, wrapping, seed, goal: GraspGoal, start: MotionState, env, budget: Deadline):
-        """Solve from ``seed``; while the answer dips into the object between the NLP's sample points, raise
-        the pad by the depth and solve again from it; if it passes through itself, solve again from it with the
-        self-clearance rows. (wrap angle, clearance, config) or None (also once the deadline has passed: a
-        solve it stopped counts only if its point is a checked wrap)."""
+        """Solve from ``seed``; while the answer comes nearer the object than the goal's clearance anywhere
+        (:func:`least_clearance_of`: between the NLP's sample points), raise the pad by the shortfall and solve
+        again from it; if it passes through itself, solve again from it with the self-clearance rows. (wrap
+        angle, clearance, config) of an answer that keeps the clearance everywhere, or None (also once the
+        deadline has passed: a solve it stopped counts only if its point is a checked wrap)."""
         env, slots = env
         solver = self._solver(wrapping, goal.max_wrap, False, None)
         z = solver.problem.variables.to_z(seed)
         # the environment's rows join only once an answer collides: they change IPOPT's path, and most wraps
         # found without them keep clear anyway
         pad, env_pad, self_clear, with_env = 0.0, 0.0, False, False
-        for _ in range(PAD_ROUNDS + 2):
+        for _ in range(PAD_ROUNDS + 3):  # the clearance rounds, the environment rows, the self rows
             if budget.expired():
                 return None
             solver = self._solver(wrapping, goal.max_wrap, self_clear, slots if with_env else None)
@@ -265,7 +273,7 @@ class GraspPlanner:
             if not self._inside_limits(config):
                 log.debug("grasp seed: %s after %d iterations, outside the limits", outcome.status, outcome.iterations)
                 return None
-            clearance = clearance_of(self.robot, config, goal)
+            clearance = least_clearance_of(self.robot, config, goal)
             itself = self_clearance_of(self.robot, config)
             log.debug(
                 "grasp seed: %s after %d iterations (pad %.2g m, self rows %s): clearance %.3g m, self %.3g m",
@@ -278,8 +286,8 @@ class GraspPlanner:
             )
             z = outcome.z
             outside = float(environment_clearance(self.robot, env, config)) if slots is not None else math.inf
-            if clearance < -1e-6:
-                pad -= clearance - PAD_STEP
+            if clearance < goal.clearance:
+                pad += goal.clearance - clearance + PAD_STEP
             elif outside < 0.0:
                 if with_env:
                     env_pad -= outside - PAD_STEP
@@ -384,7 +392,7 @@ class GraspPlanner:
             section_lengths=readonly_array(lengths),
             cable_lengths=readonly_array(tangle(robot, lengths)),
             wrap_angle=float(wrap),
-            clearance=clearance_of(robot, config, goal),
+            clearance=float(least_clearance_of(robot, config, goal)),
             environment_clearance=float(environment_clearance(robot, env[0], config)),
             approach=approach,
             solve_time=time.perf_counter() - t0,

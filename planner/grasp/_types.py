@@ -70,8 +70,10 @@ class GraspGoal:
         tries every such run that leaves at least the first section to bring the wrap start onto the surface,
         longest first, and keeps the best wrap (the only section of a one-section robot).
     clearance : float
-        Gap (m) kept between the trunk's surface and the object in the wrap, >= 0: the wrapping sections bend
-        at radius ``radius + trunk radius + clearance`` about the axis. Default 2 mm.
+        Gap (m) kept between the trunk's surface and the object, >= 0, everywhere along the trunk (every
+        section and connector, their ends included): the wrapping sections bend at radius ``radius + trunk
+        radius + clearance`` about the axis, and no answer comes nearer (``GraspResult.clearance``). Less
+        than :data:`CONTACT_BAND` (a trunk kept that far away is never in contact). Default 2 mm.
     max_wrap : float
         Largest bend of the wrapping sections (rad), > 0, at most four turns. Default one turn. The trunk is
         always kept clear of itself, so a wrap that closes (or goes round more than once) climbs the axis.
@@ -83,7 +85,8 @@ class GraspGoal:
     ------
     InvalidInputError
         On a non-finite or wrongly shaped vector, a zero axis, a non-positive radius or height, a negative
-        clearance, a wrap angle out of range or ``min_wrap > max_wrap``, or bad ``sections``.
+        clearance or one of at least :data:`CONTACT_BAND`, a wrap angle out of range or ``min_wrap >
+        max_wrap``, or bad ``sections``.
     """
 
     center: tuple[float, float, float]
@@ -104,6 +107,12 @@ class GraspGoal:
         object.__setattr__(
             self, "clearance", check_number(self.clearance, "clearance", low=0.0, strict=False, unit="m")
         )
+        if self.clearance >= CONTACT_BAND:
+            raise InvalidInputError(
+                f"clearance: must be less than the contact band of {CONTACT_BAND * 1e3:g} mm, got "
+                f"{self.clearance * 1e3:.6g} mm: a trunk kept that far from the object is never in contact, so "
+                "nothing would count as wrapped"
+            )
         object.__setattr__(
             self, "max_wrap", check_number(self.max_wrap, "max_wrap", low=0.0, high=8 * math.pi, unit="rad")
         )
@@ -159,7 +168,10 @@ class GraspResult:
         Angle (rad, >= 0) the backbone sweeps around the object's axis while in contact (centreline within the
         trunk radius plus :data:`CONTACT_BAND` of the surface, and within the height).
     clearance : float
-        Smallest distance (m) between the trunk's surface and the object's (negative: they overlap).
+        Least distance (m) between the trunk's surface and the object's (negative: they overlap), by the
+        dense check :func:`planner.grasp.least_clearance_of` (points at most 2 mm apart, less how far the gap
+        can dip between them: the true least is at least this, and under 0.03 mm more). At least the goal's
+        ``clearance`` for every wrap found (grasped, partial, or timeout with a wrap).
     environment_clearance : float
         Least clearance (m) of the shape from the environment (obstacle margins included; ``inf`` with
         nothing to keep clear of); the approach keeps clear too.
