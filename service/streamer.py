@@ -53,6 +53,8 @@ class _Live:
     braking: str | None = None  # why it brakes to rest (and then ends)
     last: TrackStep | None = None
     held: TrackTarget | None = None  # the target stopped where it got to, once its source stalls
+    settle_until: int | None = None  # settling onto a target at rest: ends on arrival, brakes at this index
+    settle_reason: str = ""
 
 
 @dataclass
@@ -396,6 +398,23 @@ class SetpointStreamer:
                 active.live.braking = reason
             return active.trajectory_id
 
+    def settle_live(self, reason: str, within: float) -> str | None:
+        """End the live stream at its target if that is at rest (a rate command let go: the target stopped where
+        it got to), arriving within ``within`` s, else braking there; brake at once when the target moves or
+        there is none. The stream's id, or None when no live stream runs."""
+        with self._lock:
+            active = self._active
+            if active is None or active.live is None:
+                return None
+            live = active.live
+            if live.braking is None:
+                if live.target is not None and not live.target.moving and live.settle_until is None:
+                    live.settle_until = active.index + max(1, round(within * self.rate_hz))
+                    live.settle_reason = reason
+                elif live.settle_until is None:
+                    live.braking = reason
+            return active.trajectory_id
+
     def live_step(self, trajectory_id: str) -> TrackStep | None:
         """The last tick of the live stream ``trajectory_id`` (None when it is not streaming or has not ticked)."""
         with self._lock:
@@ -490,6 +509,8 @@ class SetpointStreamer:
         """One tick of a live stream (under the lock): ``(index, time, cables, final, state)``."""
         live, i = active.live, active.index
         target = None
+        if live.settle_until is not None and i >= live.settle_until and live.braking is None:
+            live.braking = live.settle_reason  # (not there in time: brake where it is)
         if live.braking is None and live.target is not None:
             target = live.target
             if target.moving and i > live.set_at:
@@ -500,6 +521,8 @@ class SetpointStreamer:
         step = live.tracker.step(target)
         live.last = step
         final = target is None and step.status == TrackStatus.AT_REST
+        if live.settle_until is not None and target is not None and step.status == TrackStatus.ARRIVED:
+            final = not live.tracker.moving
         return i, i / self.rate_hz, step.cable_lengths, final, step
 
     def run(self, stop: threading.Event) -> None:

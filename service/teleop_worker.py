@@ -43,6 +43,9 @@ TELEOP_RATE = 100.0
 DEADMAN = 0.5
 #: Attempts to take over a running trajectory before the command is refused (the stream moved on meanwhile).
 FOLLOW_ATTEMPTS = 5
+#: At the dead-man, a rate command let go (its target at rest) may settle onto its target for this long (s)
+#: before the stream brakes where it is.
+SETTLE = 2.0
 
 
 class TeleopWorker:
@@ -291,12 +294,20 @@ class TeleopWorker:
             }
 
     def _hold(self) -> None:
-        """The dead-man: the live stream brakes to rest (and ends there)."""
+        """The dead-man: the live stream brakes to rest (and ends there). A rate command let go (its target
+        stopped where it got to) settles onto that target, within SETTLE s, so the tip ends where the command
+        took it instead of overshooting it by a brake."""
         with self._lock:
             live, self._live = self._live, None
-            self._held = None
+            held, self._held = self._held, None
             self._counters["teleop_holds"] += 1
-        if live is None or self.streamer.brake_live("the teleop dead-man") is None:
+        if live is None:
+            return
+        if held is not None and held[1].mode in ("velocity", "tip"):
+            ended = self.streamer.settle_live("the teleop dead-man", SETTLE)
+        else:
+            ended = self.streamer.brake_live("the teleop dead-man")
+        if ended is None:
             return
         log.info("teleop: no command for %.2f s; braking to rest", self.deadman)
 
