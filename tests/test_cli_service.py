@@ -181,8 +181,13 @@ def test_the_example_controller_client_follows_a_plan(server):
         assert status_after["measured_state_age"] < 0.5 and status_after["controller"] == before["controller"]
     finally:
         controller.send_signal(signal.SIGINT)
-        controller.wait(timeout=20)
-    assert controller.returncode == 0, controller.stderr.read()
+        try:  # (draining its pipes: a controller blocked on a full stdout pipe cannot exit)
+            _, err = controller.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            controller.kill()
+            controller.communicate()
+            raise
+    assert controller.returncode == 0, err
 
 
 def test_ctrl_c_during_offline_planning_says_nothing_was_written(tmp_path):

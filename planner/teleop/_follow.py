@@ -26,8 +26,6 @@ from planner.trajectory import TrackingCoordinates, TrackTarget
 #: Points on the straight way (in length space) from one target to the next that are checked against the
 #: environment, besides the new target.
 PATH_CHECKS = 1
-#: A rate command's target moves with the velocity of the shape this far (s) on.
-FIRST_STEP = 0.01
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,7 +77,6 @@ class TeleopFollower:
         self.teleop = Teleop(self.robot, reach=motion.reach)
         self._config: np.ndarray | None = None
         self._time: float | None = None
-        self._rate: TeleopCommand | None = None
 
     @property
     def config(self) -> np.ndarray | None:
@@ -93,7 +90,6 @@ class TeleopFollower:
             raise InvalidInputError(f"config: expected shape ({self.robot.n_sections}, 3), got {config.shape}")
         self._config = np.array(config, dtype=float)
         self._time = check_number(now, "now", unit="s")
-        self._rate = None  # the rate command the target moves with (integrated up to each update)
 
     def update(self, command: TeleopCommand, received_at: float, now: float, environment: Environment) -> TeleopTarget:
         """The target after ``command`` (received at ``received_at``) is held until ``now`` (both s, one clock).
@@ -114,46 +110,28 @@ class TeleopFollower:
         dt = max(0.0, min(until - self._time, MAX_STEP)) if rate_mode else 0.0
         self._time = max(self._time, now)
         before = self._config
-        if rate_mode:
-            # the target moved with the rate command held until now; from here it moves with the new one (its
-            # velocity: the shape FIRST_STEP on)
-            held = self._rate if self._rate is not None and self._rate.mode == command.mode else None
-            current = self.teleop.shape(held, before, dt)[0] if held is not None and dt > 0.0 else before
-            ahead, limited = self.teleop.shape(command, current, FIRST_STEP)
-            lengths = section_lengths_from_configs(self.robot, np.stack([before, current, ahead]))
-            velocity = (lengths[2] - lengths[1]) / FIRST_STEP
-            target = TrackTarget.from_section_lengths(self.coordinates, lengths[1], velocity)
-            if target.speed_scale < 1.0:  # faster than the actuators go: move as far as they can
-                ahead, limited = self.teleop.shape(command, current, FIRST_STEP * target.speed_scale)
-                lengths[2] = section_lengths_from_configs(self.robot, ahead)
-                target = TrackTarget.from_section_lengths(
-                    self.coordinates, lengths[1], (lengths[2] - lengths[1]) / FIRST_STEP
-                )
-                limited_by = "the actuators' velocity limits"
-            else:
-                limited_by = None
-            limited_by = _limit_name(command, limited) or limited_by
-            shape, lengths = current, lengths[[0, 2]]
-        else:
-            shape, limited = self.teleop.shape(command, before, 0.0)
-            limited_by = _limit_name(command, limited)
+        shape, limited = self.teleop.shape(command, before, dt)
+        limited_by = _limit_name(command, limited)
+        lengths = section_lengths_from_configs(self.robot, np.stack([before, shape]))
+        velocity = (lengths[1] - lengths[0]) / dt if dt > 0.0 else None
+        target = TrackTarget.from_section_lengths(self.coordinates, lengths[1], velocity)
+        if target.speed_scale < 1.0 and dt > 0.0:  # faster than the actuators go: move as far as they can
+            shape, limited = self.teleop.shape(command, before, dt * target.speed_scale)
             lengths = section_lengths_from_configs(self.robot, np.stack([before, shape]))
-            target = TrackTarget.from_section_lengths(self.coordinates, lengths[1])
-            ahead = shape
+            target = TrackTarget.from_section_lengths(self.coordinates, lengths[1], (lengths[1] - lengths[0]) / dt)
+            limited_by = limited_by or "the actuators' velocity limits"
         tip_speed = (
             TIP_SPEED * float(np.linalg.norm([command.x, command.y, command.z])) if command.mode == "tip" else None
         )
         share = np.linspace(0.0, 1.0, PATH_CHECKS + 2)[1:, None, None]
         way = configs_from_section_lengths(self.robot, lengths[0] + share * (lengths[1] - lengths[0]))
-        way[-1] = ahead
+        way[-1] = shape
         hit, _ = first_collision(self.robot, environment, way)
         if hit is not None:
             _, label, depth = hit
             why = f"the commanded shape would enter the environment ({label}, {depth * 1e3:.1f} mm deep)"
             held = TrackTarget.from_section_lengths(self.coordinates, lengths[0])
-            self._rate = None
             return TeleopTarget(before.copy(), held, f"the environment ({label})", tip_speed, why)
-        self._rate = command if rate_mode else None
         self._config = shape
         return TeleopTarget(shape.copy(), target, limited_by, tip_speed)
 
