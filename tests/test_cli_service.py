@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -171,7 +172,9 @@ def test_the_example_controller_client_follows_a_plan(server):
                 break
         assert any(line.startswith("following service session") for line in lines), lines
         done = lines[-1]
-        assert done.startswith("done ") and "(0 lost)" in done, lines
+        # (setpoints go out with congestion control DROP: a starved subscriber may lose a few, at most 1 %)
+        lost = re.search(r"at seq (\d+) \((\d+) lost\)", done)
+        assert done.startswith("done ") and lost and int(lost.group(2)) <= 0.01 * int(lost.group(1)) + 1, lines
         status = status_after = query_status()
         assert status["counters"]["state"] > 0 and status["measured_state_age"] < 0.5  # it reports its state
         assert status["counters"]["bad_state"] == 0
