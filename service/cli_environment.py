@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-import sys
 
 import planner
 from planner.environment import check_base_clear
@@ -30,7 +29,7 @@ def cmd_environment_publish(args) -> int:
     on arrival either way (a map it refuses is counted as ``bad_environment`` in its status).
     """
     from service import commands
-    from service.client import EnvironmentPublisher, NoServiceError
+    from service.client import EnvironmentPublisher
 
     environment = planner.load_environment(args.file)
     if args.model is not None:
@@ -38,12 +37,9 @@ def cmd_environment_publish(args) -> int:
     prefix = commands.request_prefix(args)
     session = commands.session_from(args)
     try:
+        prefix = commands.service_prefix(session, args, prefix)
         if prefix is None:
-            try:
-                prefix = commands.find_service(session, args.command)
-            except NoServiceError as exc:
-                print(f"continuum {args.command}: {exc}", file=sys.stderr)
-                return 1
+            return 1
         with EnvironmentPublisher(session, prefix, environment):
             log.info(
                 "ready: publishing %s on %s/environment (%s; Ctrl-C withdraws it: the map goes stale)",

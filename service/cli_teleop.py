@@ -237,16 +237,12 @@ def _send(args, rows, prefix: str | None, pad, mapping) -> int:
     ``prefix`` None: the one planner service running (exit 1 when there is none).
     """
     from service import commands
-    from service.client import NoServiceError
 
     session = commands.session_from(args)
     try:
+        prefix = commands.service_prefix(session, args, prefix)
         if prefix is None:
-            try:
-                prefix = commands.find_service(session, args.command)
-            except NoServiceError as exc:
-                print(f"continuum {args.command}: {exc}", file=sys.stderr)
-                return 1
+            return 1
         publisher = session.declare_publisher(f"{prefix}/teleop")
         time.sleep(0.3)  # let the route to the service settle
         if pad is not None:

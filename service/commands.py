@@ -306,6 +306,20 @@ def cmd_router(args) -> int:
     return 0
 
 
+def service_prefix(session, args, prefix: str | None) -> str | None:
+    """``prefix``, or that of the one planner service found (:func:`find_service`); None when none is found, said
+    on stderr (the command then exits 1)."""
+    from service.client import NoServiceError
+
+    if prefix is not None:
+        return prefix
+    try:
+        return find_service(session, args.command)
+    except NoServiceError as exc:
+        print(f"continuum {args.command}: {exc}", file=sys.stderr)
+        return None
+
+
 def cmd_request(args) -> int:
     from service.client import NoServiceError, PlannerClient
 
