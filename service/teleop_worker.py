@@ -241,7 +241,8 @@ class TeleopWorker:
                 self._refuse(f"{why}; teleop moves nothing")
                 return
             origin = self.streamer.commanded() if point.index is not None else start
-            self.follower.engage(configs_from_section_lengths(self.robot, origin.section_lengths), now)
+            # (from when the command arrived: a rate command moves the target for the time it took to get here)
+            self.follower.engage(configs_from_section_lengths(self.robot, origin.section_lengths), received_at)
             try:
                 update = self.follower.update(command, received_at, now, environment)
             except InvalidInputError as exc:

@@ -220,6 +220,42 @@ def test_tip_mode_moves_the_tip_by_the_commanded_velocity_times_dt(reach_planner
         Teleop(planner.load_robot("octarm"), reach=reach_planners["tendon-3s"])
 
 
+def test_the_follower_moves_a_rate_target_by_the_commands_integrated_over_the_times_they_were_held(reach_planners):
+    """Tip mode, commands arriving at irregular times, each taken by an update up to 4 ms later, and more updates
+    at random times between (as the worker runs them): the target's tip moves by TIP_SPEED x sum(deflection x time held), each command held from its
+    arrival until the next one's, whatever the updates' times; the release (a zero command) stops it there."""
+    from planner import MotionPlanner, TeleopFollower, TrackingCoordinates
+
+    robot = planner.load_robot(MODEL)
+    motion = MotionPlanner(robot, reach=reach_planners[MODEL])
+    follower = TeleopFollower(motion, TrackingCoordinates.of(robot, motion.limits))
+    rng = np.random.default_rng(23)
+    env = planner.Environment.none()
+    start = robot.straight_config.copy()
+    start[0, 0] = start[1, 0] = 0.5 * (robot.sections[0].length_min + robot.sections[0].length_max)
+    arrivals = np.cumsum(rng.uniform(0.005, 0.04, size=30))  # s, after the first command at 0
+    arrivals = np.concatenate([[0.0], arrivals])
+    deflections = [np.array([0.6, 0.3 * math.sin(k), 0.0]) for k in range(len(arrivals) - 1)] + [np.zeros(3)]
+    follower.engage(start, 0.0)
+    before = planner.tip_position(robot, start)
+    # every command is taken by an update soon after it arrives (the worker wakes on each), others between
+    late = arrivals + rng.uniform(0.0, 0.004, size=len(arrivals))
+    updates = np.sort(np.concatenate([late, rng.uniform(0.0, arrivals[-1] + 0.05, size=40)]))
+    k = -1
+    for now in updates:
+        if k + 1 < len(arrivals) and arrivals[k + 1] <= now:
+            k += 1
+        if k < 0:
+            continue
+        x, y, z = deflections[k]
+        target = follower.update(TeleopCommand("tip", None, x, y, z=z), arrivals[k], now, env)
+        assert target.refused is None and target.limited_by is None
+    holds = np.diff(arrivals)
+    expected = TIP_SPEED * sum(d * h for d, h in zip(deflections[:-1], holds))
+    np.testing.assert_allclose(follower.tip() - before, expected, atol=2e-5)  # (the tip solves' tolerance)
+    assert not target.target.moving  # released: at rest where the commands took it
+
+
 # ---------------------------------------------------------------------------
 # over zenoh
 # ---------------------------------------------------------------------------

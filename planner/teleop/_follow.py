@@ -26,6 +26,9 @@ from planner.trajectory import TrackingCoordinates, TrackTarget
 #: Points on the straight way (in length space) from one target to the next that are checked against the
 #: environment, besides the new target.
 PATH_CHECKS = 1
+#: A rate command's target velocity is taken from a step of at least this long (s); a shorter one (an update
+#: right after the command arrived) is probed this far ahead for it.
+VELOCITY_STEP = 0.002
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,6 +80,7 @@ class TeleopFollower:
         self.teleop = Teleop(self.robot, reach=motion.reach)
         self._config: np.ndarray | None = None
         self._time: float | None = None
+        self._rate: tuple[TeleopCommand, float, float] | None = None  # the rate command integrated last
 
     @property
     def config(self) -> np.ndarray | None:
@@ -90,9 +94,15 @@ class TeleopFollower:
             raise InvalidInputError(f"config: expected shape ({self.robot.n_sections}, 3), got {config.shape}")
         self._config = np.array(config, dtype=float)
         self._time = check_number(now, "now", unit="s")
+        self._rate = None
 
     def update(self, command: TeleopCommand, received_at: float, now: float, environment: Environment) -> TeleopTarget:
         """The target after ``command`` (received at ``received_at``) is held until ``now`` (both s, one clock).
+
+        A rate command holds from when it was received until the next one was (each for at most
+        :data:`planner.teleop.MAX_STEP` s): an update with a new command first moves the target by the one
+        held before it, up to the new one's arrival, and then by the new one, so the target's travel is
+        the time integral of the commands as they were received, whenever the updates run.
 
         Raises
         ------
@@ -104,22 +114,17 @@ class TeleopFollower:
         if not isinstance(command, TeleopCommand):
             raise InvalidInputError(f"command: expected a planner.TeleopCommand, got {type(command).__name__}")
         now = check_number(now, "now", unit="s")
-        rate_mode = command.mode in ("velocity", "tip")
-        # a rate command moves the target from the last update until now, but not beyond MAX_STEP after it came
-        until = min(now, check_number(received_at, "received_at", unit="s") + MAX_STEP)
-        dt = max(0.0, min(until - self._time, MAX_STEP)) if rate_mode else 0.0
-        self._time = max(self._time, now)
+        received_at = check_number(received_at, "received_at", unit="s")
         before = self._config
-        shape, limited = self.teleop.shape(command, before, dt)
-        limited_by = _limit_name(command, limited)
-        lengths = section_lengths_from_configs(self.robot, np.stack([before, shape]))
-        velocity = (lengths[1] - lengths[0]) / dt if dt > 0.0 else None
-        target = TrackTarget.from_section_lengths(self.coordinates, lengths[1], velocity)
-        if target.speed_scale < 1.0 and dt > 0.0:  # faster than the actuators go: move as far as they can
-            shape, limited = self.teleop.shape(command, before, dt * target.speed_scale)
+        if command.mode in ("velocity", "tip"):
+            shape, lengths, target, limited_by = self._rate_step(command, received_at, now)
+        else:
+            self._rate = None
+            shape, limited = self.teleop.shape(command, before, 0.0)
+            limited_by = _limit_name(command, limited)
             lengths = section_lengths_from_configs(self.robot, np.stack([before, shape]))
-            target = TrackTarget.from_section_lengths(self.coordinates, lengths[1], (lengths[1] - lengths[0]) / dt)
-            limited_by = limited_by or "the actuators' velocity limits"
+            target = TrackTarget.from_section_lengths(self.coordinates, lengths[1])
+        self._time = max(self._time, now)
         tip_speed = (
             TIP_SPEED * float(np.linalg.norm([command.x, command.y, command.z])) if command.mode == "tip" else None
         )
@@ -134,6 +139,42 @@ class TeleopFollower:
             return TeleopTarget(before.copy(), held, f"the environment ({label})", tip_speed, why)
         self._config = shape
         return TeleopTarget(shape.copy(), target, limited_by, tip_speed)
+
+    def _rate_step(self, command: TeleopCommand, received_at: float, now: float):
+        """A rate command's update: the shape it moves the target to, the section lengths (2, n_sections, N) of
+        the update's way (from the last target to it), the moving target, and what limited it."""
+        start = self._time
+        shape = before = self._config
+        previous = self._rate
+        if previous is not None and received_at > start and previous[0].same_axes(command):
+            held, held_at, held_scale = previous  # held from the last update until this one arrived
+            until = min(received_at, held_at + MAX_STEP)
+            if until > start:
+                shape, _ = self.teleop.shape(held, shape, (until - start) * held_scale)
+        begin, expires = max(start, received_at), received_at + MAX_STEP
+        dt = max(0.0, min(now, expires) - begin)
+        moved, limited = self.teleop.shape(command, shape, dt)
+        limited_by = _limit_name(command, limited)
+        lengths = section_lengths_from_configs(self.robot, np.stack([shape, moved]))
+        velocity = None  # (a command past MAX_STEP leaves its target at rest)
+        if now >= expires:
+            pass
+        elif dt >= VELOCITY_STEP:
+            velocity = (lengths[1] - lengths[0]) / dt
+        elif command.deflected:  # (too short a step to tell the velocity from: a probe of VELOCITY_STEP)
+            probe, _ = self.teleop.shape(command, shape, VELOCITY_STEP)
+            velocity = (section_lengths_from_configs(self.robot, probe) - lengths[0]) / VELOCITY_STEP
+        target = TrackTarget.from_section_lengths(self.coordinates, lengths[1], velocity)
+        scale = 1.0
+        if target.speed_scale < 1.0 and velocity is not None:  # faster than the actuators go: as far as they can
+            scale = target.speed_scale
+            moved, limited = self.teleop.shape(command, shape, dt * scale)
+            lengths[1] = section_lengths_from_configs(self.robot, moved)
+            target = TrackTarget.from_section_lengths(self.coordinates, lengths[1], velocity * scale)
+            limited_by = limited_by or "the actuators' velocity limits"
+        self._rate = (command, received_at, scale)
+        way = lengths if shape is before else np.stack([section_lengths_from_configs(self.robot, before), lengths[1]])
+        return moved, way, target, limited_by
 
     def tip(self) -> np.ndarray | None:
         """Tip position (3,) of the target shape (m)."""

@@ -142,6 +142,16 @@ class TeleopCommand:
         if self.scale not in SCALES:
             raise InvalidInputError(f"scale: must be one of {', '.join(SCALES)}, got {self.scale!r}")
 
+    @property
+    def deflected(self) -> bool:
+        """The stick is off centre (a rate command that moves)."""
+        return bool(self.x or self.y or self.z)
+
+    def same_axes(self, other: TeleopCommand) -> bool:
+        """``other`` drives the same thing: the same mode and section (a rate command held before it goes on
+        into it)."""
+        return self.mode == other.mode and self.section == other.section
+
 
 class Teleop:
     """The operator modes of one robot: build once (the grasp directions of every section are found
