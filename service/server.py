@@ -131,7 +131,7 @@ class PlannerService:
             self._put_setpoint,
             rate_hz=self.rate_hz,
             session=self.session_id,
-            on_change=self._publish_status,
+            on_change=self._status_changed,
             recorder=recorder,
             publish_final=self._put_final_setpoint,
         )
@@ -141,7 +141,7 @@ class PlannerService:
             self.motion,
             self.streamer,
             on_brake=lambda _label: self.teleop.preempt(),
-            on_change=self._publish_status,
+            on_change=self._status_changed,
             recorder=recorder,
         )
         self.worker = PlanWorker(
@@ -150,7 +150,7 @@ class PlannerService:
             self.intake,
             brake=self.brake,
             plan_key=f"{self.prefix}/plan",
-            on_change=self._publish_status,
+            on_change=self._status_changed,
             deadline=deadline,
             reach_budget=reach_budget,
             grasp_budget=grasp_budget,
@@ -166,6 +166,7 @@ class PlannerService:
         self.lost: str | None = None
         self.lost_event = threading.Event()
         self._stop = threading.Event()
+        self._status_due = threading.Event()  # (set on every change: the status thread publishes it)
         self._entities = []
         self._withdrawable = []  # what a service that lost its prefix undeclares at once
         self._threads: list[threading.Thread] = []
@@ -260,6 +261,7 @@ class PlannerService:
     def close(self) -> None:
         """Stop streaming and undeclare every zenoh entity (idempotent)."""
         self._stop.set()
+        self._status_due.set()
         for thread in self._threads:
             thread.join(timeout=2.0)
         self._threads = []
@@ -284,7 +286,7 @@ class PlannerService:
         lost = self.intake.on_token(controller, sample.kind != zenoh.SampleKind.DELETE)
         if lost is not None:
             self.brake(f"controller-{lost}-gone", f"the loss of controller {lost}")
-        self._publish_status()
+        self._status_changed()
 
     def _on_owner(self, sample: zenoh.Sample) -> None:
         """Another service's token on the prefix: the smaller session id keeps it, the other gives way."""
@@ -318,14 +320,14 @@ class PlannerService:
     def _on_environment(self, sample: zenoh.Sample) -> None:
         if sample.kind == zenoh.SampleKind.PUT:
             self.environment.on_payload(sample.payload.to_bytes())
-            self._publish_status()
+            self._status_changed()
 
     def _on_environment_publisher(self, sample: zenoh.Sample) -> None:
         alive = sample.kind != zenoh.SampleKind.DELETE
         self.environment.on_liveliness(str(sample.key_expr), alive)
         if alive:  # a map put before the token was seen was refused: fetch it (off zenoh's callback thread)
             threading.Thread(target=self._fetch_environment, name="environment-fetch", daemon=True).start()
-        self._publish_status()
+        self._status_changed()
 
     def _fetch_environment(self) -> None:
         """Ask for the map a publisher already holds (it answers queries on ``<prefix>/environment``)."""
@@ -372,8 +374,18 @@ class PlannerService:
         except zenoh.ZError as exc:
             log.debug("status publish failed: %s", exc)
 
+    def _status_changed(self) -> None:
+        """A change of state: the status thread publishes it at once (not the caller, who may be about to start
+        a stream: building the status takes longer than a control tick)."""
+        self._status_due.set()
+
     def _status_loop(self) -> None:
-        while not self._stop.wait(self.status_period):
+        """Publish the status on every change and every ``status_period`` s otherwise."""
+        while True:
+            self._status_due.wait(self.status_period)
+            self._status_due.clear()
+            if self._stop.is_set():
+                return
             self._publish_status()
 
     def _on_status_query(self, query: zenoh.Query) -> None:

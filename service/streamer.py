@@ -165,6 +165,10 @@ class SetpointStreamer:
         self._publish_final = publish if publish_final is None else publish_final
         self._clock = clock
         self._sleep = sleep
+        # a stream that starts from rest is ticked at once, not at the next tick of the idle schedule (with the
+        # default sleep; an injected one keeps its schedule)
+        self._started = threading.Event()
+        self._idle_wait = self._started.wait if sleep is time.sleep else lambda delay: bool(sleep(delay))
         self._on_change = on_change
         self._lock = threading.Lock()
         self._active: _Active | None = None
@@ -319,8 +323,10 @@ class SetpointStreamer:
                     )
                     return False
                 started = False
-        if started and self._on_change is not None:
-            self._on_change()
+        if started:
+            self._started.set()
+            if self._on_change is not None:
+                self._on_change()
         return True
 
     # ------------------------------------------------------------------ live streams (teleop)
@@ -370,8 +376,10 @@ class SetpointStreamer:
                 controller = active.controller
             self._active = _Active(trajectory_id, None, controller, live=_Live(tracker, target))
             started = active is None
-        if started and self._on_change is not None:
-            self._on_change()
+        if started:
+            self._started.set()
+            if self._on_change is not None:
+                self._on_change()
         return True, ""
 
     def retarget(self, trajectory_id: str, target: TrackTarget | None) -> bool:
@@ -530,10 +538,14 @@ class SetpointStreamer:
         period = 1.0 / self.rate_hz
         next_tick = self._clock()
         while not stop.is_set():
-            self.tick()
+            published = self.tick()
             next_tick += period
             delay = next_tick - self._clock()
             if delay > 0:
-                self._sleep(delay)
+                if published:
+                    self._sleep(delay)
+                elif self._idle_wait(delay):  # idle, and a stream started: its first tick now, the rate from it
+                    self._started.clear()
+                    next_tick = self._clock()
             elif delay < -10 * period:  # fell far behind (machine stalled): do not burst
                 next_tick = self._clock()

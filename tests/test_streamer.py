@@ -219,6 +219,43 @@ def test_run_keeps_the_rate_on_an_injected_clock_and_does_not_burst_after_a_stal
     assert len(after) >= 25 and after == pytest.approx([0.01] * len(after))
 
 
+def test_a_stream_from_rest_starts_at_once_not_at_the_next_tick_of_the_idle_schedule(robot):
+    """At 2 Hz the idle loop ticks every 0.5 s; a trajectory installed just after an idle tick is published from
+    the moment it is installed (not 0.5 s later, at the idle schedule's next tick), then at the rate."""
+    wire = Wire()
+    stop = threading.Event()
+    streamer = SetpointStreamer(robot, wire, rate_hz=2.0)
+    idle_tick = threading.Event()
+    original = streamer.tick
+
+    def tick():
+        published = original()
+        if not published:
+            idle_tick.set()
+        return published
+
+    streamer.tick = tick
+    thread = threading.Thread(target=streamer.run, args=(stop,), daemon=True)
+    thread.start()
+    try:
+        traj = _trajectory(robot, np.random.default_rng(3), rate_hz=2.0)
+        assert idle_tick.wait(5.0)
+        installed = time.perf_counter()
+        assert streamer.install("t", traj, None)
+        assert wire.entered.wait(5.0)
+        first = time.perf_counter() - installed
+        deadline = time.monotonic() + 10.0
+        while len(wire.sent) < 3:
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        third = time.perf_counter() - installed
+    finally:
+        stop.set()
+        thread.join(5.0)
+    assert first < 0.25, first  # (the idle schedule's next tick was 0.5 s away)
+    assert third >= 2 * 0.5 - 0.05, third  # then at the rate, not in a burst
+
+
 def test_a_stop_voids_every_point_read_before_it_and_a_halt_silences_the_stream(robot):
     wire = Wire()
     streamer = SetpointStreamer(robot, wire, rate_hz=500.0)
