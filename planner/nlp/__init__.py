@@ -13,9 +13,19 @@ the pose expressions and costs (:func:`tip_pose`, :func:`tip_error_cost`,
     outcome = ShapeSolver(problem, ipopt_options()).solve(v.to_z(robot.straight_config), [0.1, 0.0, 0.7])
     config = v.to_config(outcome.z)
 
-The reach planner (:mod:`planner.reach`) is assembled this way.
+The reach planner (:mod:`planner.reach`) is assembled this way. Compiled solvers are kept in a disk
+cache (:func:`cache_directory`, :func:`cache_entries`, :func:`clear_cache`), so a solver built again for
+the same code loads its library instead of compiling it.
 """
 
+from planner.nlp._cache import (
+    CACHE_ENV,
+    CacheEntry,
+    cache_counts,
+    cache_directory,
+    cache_entries,
+    clear_cache,
+)
 from planner.nlp._environment import (
     environment_counts,
     environment_parameters,
@@ -55,12 +65,14 @@ from planner.nlp._terms import (
 from planner.nlp._variables import ShapeVariables, canonical_config, shape_variables
 
 __all__ = [
+    "CACHE_ENV",
     "CONVERGED",
     "FAST_CONVERGED",
     "MU_COLD",
     "POLISH_OPTIONS",
     "SELF_ARC",
     "STOPPED",
+    "CacheEntry",
     "Constraints",
     "FastSolver",
     "LeastSquaresProblem",
@@ -71,7 +83,11 @@ __all__ = [
     "actuator_travel",
     "backbone_points",
     "bend_limit",
+    "cache_counts",
+    "cache_directory",
+    "cache_entries",
     "canonical_config",
+    "clear_cache",
     "environment_counts",
     "environment_parameter_count",
     "environment_parameters",

@@ -36,15 +36,15 @@ from __future__ import annotations
 
 import ctypes
 import logging
-import os
 import subprocess
-import tempfile
 import threading
 from dataclasses import dataclass
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from planner.nlp._cache import LibraryBuild, library_key
 from planner.nlp._solver import SolveOutcome, find_compiler
 from planner.nlp._terms import Constraints
 from planner.nlp._variables import ShapeVariables
@@ -268,8 +268,9 @@ class FastSolver:
 
     Notes
     -----
-    The compiler runs in the background from the constructor on (about 1-2 s); :meth:`wait`, or the first
-    solve, finishes it. Thread-safe once compiled: the compiled solve keeps its work arrays on the C stack.
+    The compiler runs in the background from the constructor on (about 1-2 s) unless the compiled-code cache
+    holds the library already (:func:`planner.nlp.cache_directory`); :meth:`wait`, or the first solve,
+    finishes it. Thread-safe once compiled: the compiled solve keeps its work arrays on the C stack.
     """
 
     def __init__(self, problem: LeastSquaresProblem, *, max_iter: int = 60, jit: bool | None = None, name="fast"):
@@ -358,7 +359,8 @@ class FastSolver:
 
 class _Build:
     """The C compilation of a fast solver, started at once and finished by :meth:`finish`, so that the caller
-    can build other things (the IPOPT solver) while the compiler runs.
+    can build other things (the IPOPT solver) while the compiler runs; a library compiled before for the same
+    code comes from the compiled-code cache (:mod:`._cache`) instead.
 
     ``(Gauss-Newton iteration, Newton iteration, start test)`` and the driver go into one library; the
     Newton iteration (about twice the code, used only for goals out of reach) is its own translation unit,
@@ -377,49 +379,52 @@ class _Build:
             "slack_ref": SLACK_REFERENCE,
         }
         gauss_newton, newton, start_test = functions
-        self._compiler, self._name = compiler, name
-        self._tmp = tempfile.TemporaryDirectory(prefix="continuum-fast-")
-        tmp = self._tmp.name
-        units = []
+        sources = {}
         for unit, members in (("fast_main", [gauss_newton, start_test]), ("fast_newton", [newton])):
             gen = ca.CodeGenerator(f"{unit}.c", {"with_header": False})
             for function in members:
                 gen.add(function)
-            gen.generate(tmp + os.sep)
-            units.append(os.path.join(tmp, f"{unit}.c"))
-        with open(units[0], "a", encoding="utf-8") as fh:
-            fh.write(_NEWTON_DECLARATION + _DRIVER % sizes)
-        self._objects = [source[:-2] + ".o" for source in units]
-        self._jobs = [
-            subprocess.Popen(
-                [compiler, _FAST_FLAGS, "-fPIC", "-c", source, "-o", obj],
-                stdout=subprocess.DEVNULL,
-                stderr=subprocess.PIPE,
-            )
-            for source, obj in zip(units, self._objects)
-        ]
+            sources[f"{unit}.c"] = gen.dump()
+        sources["fast_main.c"] += _NEWTON_DECLARATION + _DRIVER % sizes
+        # (file names relative to the build directory: the library does not depend on where it was built)
+        compiles = [[compiler, _FAST_FLAGS, "-fPIC", "-c", unit, "-o", unit[:-2] + ".o"] for unit in sources]
+        link = [compiler, "-shared", *(unit[:-2] + ".o" for unit in sources), "-o", f"{name}.so", "-lm"]
+        key = library_key(list(sources.values()), compiler, [*compiles, link])
+
+        def start(directory: Path):
+            for unit, text in sources.items():
+                (directory / unit).write_text(text, encoding="utf-8")
+            jobs = [
+                subprocess.Popen(command, cwd=directory, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                for command in compiles
+            ]
+
+            def wait() -> Path:
+                try:
+                    for job in jobs:
+                        _, err = job.communicate(timeout=300)
+                        if job.returncode:
+                            raise subprocess.CalledProcessError(job.returncode, job.args, stderr=err)
+                    subprocess.run(link, check=True, capture_output=True, timeout=300, cwd=directory)
+                finally:
+                    for job in jobs:
+                        if job.poll() is None:
+                            job.kill()
+                return directory / f"{name}.so"
+
+            return wait
+
+        self._build = LibraryBuild(key, name, compiler, start, _load)
 
     def finish(self):
-        """Wait for the compiler, link and load the library (the sources go)."""
-        try:
-            for job in self._jobs:
-                _, err = job.communicate(timeout=300)
-                if job.returncode:
-                    raise subprocess.CalledProcessError(job.returncode, job.args, stderr=err)
-            lib_path = os.path.join(self._tmp.name, f"{self._name}.so")
-            subprocess.run(
-                [self._compiler, "-shared", *self._objects, "-o", lib_path, "-lm"],
-                check=True,
-                capture_output=True,
-                timeout=300,
-            )
-            lib = ctypes.CDLL(lib_path)  # loaded now, so the directory can go
-        finally:
-            for job in self._jobs:
-                if job.poll() is None:
-                    job.kill()
-            self._tmp.cleanup()
-        lib.fast_solve.restype = ctypes.c_int
-        dp = ctypes.POINTER(ctypes.c_double)
-        lib.fast_solve.argtypes = [dp, dp, dp, ctypes.c_int, ctypes.c_int]
-        return lib
+        """Wait for the compiler (when it runs), and load the library."""
+        return self._build.finish()
+
+
+def _load(path: Path) -> ctypes.CDLL:
+    """The fast solver library at ``path``, its entry point typed."""
+    lib = ctypes.CDLL(str(path))
+    lib.fast_solve.restype = ctypes.c_int
+    dp = ctypes.POINTER(ctypes.c_double)
+    lib.fast_solve.argtypes = [dp, dp, dp, ctypes.c_int, ctypes.c_int]
+    return lib

@@ -7,14 +7,15 @@ import os
 import shutil
 import signal
 import subprocess
-import tempfile
 import threading
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from planner.nlp._cache import LibraryBuild, library_key
 from planner.nlp._terms import Constraints
 from planner.nlp._variables import ShapeVariables
 
@@ -190,7 +191,8 @@ class ShapeSolver:
         Compile the NLP functions to C: ``True`` always (falls back to the CasADi
         virtual machine with a warning when compilation fails), ``False`` never,
         ``None`` when a C compiler is found. Compilation (about 1-2.5 s) happens
-        in a temporary directory, never in the source tree.
+        in the compiled-code cache (:func:`planner.nlp.cache_directory`), never in the source tree; a
+        library compiled before for byte-identical code is loaded from there instead.
     name : str
         Solver name (logs).
 
@@ -334,22 +336,26 @@ def find_compiler() -> str | None:
 
 
 def _compiled(plain, all_opts: list[dict], name: str) -> list:
-    """Compile the NLP functions of ``plain`` to C in a temporary directory; one solver per options dict."""
+    """The NLP functions of ``plain`` compiled to C (or loaded from the compiled-code cache, :mod:`._cache`);
+    one solver per options dict."""
     compiler = find_compiler()
     if compiler is None:
         raise OSError("no C compiler found (set CC)")
-    with tempfile.TemporaryDirectory(prefix="continuum-nlp-") as tmp:
-        gen = ca.CodeGenerator("shape_nlp.c", {"with_header": False})
-        gen.add(plain.oracle())
-        for fname in _NLP_FUNCTIONS:
-            gen.add(plain.get_function(fname))
-        gen.generate(tmp + os.sep)
-        lib = os.path.join(tmp, "shape_nlp.so")
-        subprocess.run(
-            [compiler, _JIT_FLAGS, "-shared", "-fPIC", os.path.join(tmp, "shape_nlp.c"), "-o", lib, "-lm"],
-            check=True,
-            capture_output=True,
-            timeout=300,
-        )
-        # The library is loaded (dlopen) here, so the directory can go afterwards.
-        return [ca.nlpsol(f"{name}_{i}", "ipopt", lib, opts) for i, opts in enumerate(all_opts)]
+    gen = ca.CodeGenerator("shape_nlp.c", {"with_header": False})
+    gen.add(plain.oracle())
+    for fname in _NLP_FUNCTIONS:
+        gen.add(plain.get_function(fname))
+    source = gen.dump()
+    # (file names relative to the build directory: the library does not depend on where it was built)
+    command = [compiler, _JIT_FLAGS, "-shared", "-fPIC", "shape_nlp.c", "-o", "shape_nlp.so", "-lm"]
+
+    def start(directory: Path):
+        (directory / "shape_nlp.c").write_text(source, encoding="utf-8")
+        subprocess.run(command, check=True, capture_output=True, timeout=300, cwd=directory)
+        return lambda: directory / "shape_nlp.so"
+
+    def load(lib: Path) -> list:
+        return [ca.nlpsol(f"{name}_{i}", "ipopt", str(lib), opts) for i, opts in enumerate(all_opts)]
+
+    key = library_key([source], compiler, [command])
+    return LibraryBuild(key, name, compiler, start, load).finish()

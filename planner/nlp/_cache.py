@@ -1,0 +1,372 @@
+"""A disk cache of the compiled NLP libraries, so that a planner built again starts without the C compiler.
+
+Every library the planner compiles (the IPOPT NLP functions, the fast path) is stored as ``<key>.so`` with a
+``<key>.json`` manifest in :func:`cache_directory` (``$CONTINUUM_CACHE``, else the user cache directory).
+The key is a SHA-256 over everything that changes the library: the exact source text of every translation
+unit, the compiler (its resolved path and ``--version``), the compile and link commands, the CasADi and
+package versions, the machine and :data:`CACHE_FORMAT`; an entry is reused only for byte-identical code.
+
+Entries are written by compiling in a temporary directory inside the cache directory and moving the
+library, then the manifest, onto their names (:func:`os.replace`), so processes building the same entry at
+once all succeed. A library is loaded only when its manifest names the wanted key and its SHA-256 matches
+the manifest's; anything else (unreadable manifest, foreign key, changed library, failed load) is logged and
+compiled again. A cache directory that cannot be written: the compiler runs in a temporary directory, as
+without a cache (one warning per process).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import hashlib
+import importlib.metadata
+import json
+import logging
+import os
+import platform
+import re
+import shutil
+import subprocess
+import tempfile
+import threading
+import time
+import weakref
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+
+log = logging.getLogger(__name__)
+
+#: Environment variable naming the cache directory (default: the user cache directory of ``continuum``).
+CACHE_ENV = "CONTINUUM_CACHE"
+#: Version of the entry layout and key recipe; a change makes every older entry unused.
+CACHE_FORMAT = 1
+#: Prefix of the temporary directories compilers run in (removed by :func:`clear_cache` when left over).
+STAGING_PREFIX = "tmp-"
+
+_ENTRY = re.compile(r"^[0-9a-f]{64}\.(so|json)$")
+_counts = {"loaded": 0, "compiled": 0}
+_counts_lock = threading.Lock()
+_warned_unwritable: set[str] = set()
+
+
+@dataclass(frozen=True)
+class CacheEntry:
+    """One stored library, as read from its manifest.
+
+    Attributes
+    ----------
+    key : str
+        The SHA-256 key (hex).
+    path : pathlib.Path
+        The library.
+    name : str
+        What it was compiled for (``fast_air_octor``, ``reach_air_octor``; ``"?"`` without a valid manifest).
+    size : int
+        Bytes of the library and its manifest.
+    created : float or None
+        When it was stored (Unix time).
+    casadi_version, compiler : str
+    """
+
+    key: str
+    path: Path
+    name: str
+    size: int
+    created: float | None
+    casadi_version: str
+    compiler: str
+
+
+def cache_directory() -> Path:
+    """Where compiled libraries are kept: ``$CONTINUUM_CACHE``, else the user cache directory of ``continuum``."""
+    chosen = os.environ.get(CACHE_ENV)
+    if chosen:
+        return Path(chosen).expanduser()
+    import platformdirs
+
+    return Path(platformdirs.user_cache_dir("continuum"))
+
+
+def cache_counts() -> dict[str, int]:
+    """How many libraries this process ``loaded`` from the cache and how many it ``compiled``."""
+    with _counts_lock:
+        return dict(_counts)
+
+
+def _count(what: str) -> None:
+    with _counts_lock:
+        _counts[what] += 1
+
+
+@functools.lru_cache(maxsize=8)
+def compiler_identity(compiler: str) -> str:
+    """The compiler's resolved path and its ``--version`` output (run once per process and compiler)."""
+    path = os.path.realpath(compiler)
+    try:
+        out = subprocess.run([path, "--version"], capture_output=True, text=True, timeout=60)
+        version = out.stdout + out.stderr
+    except (OSError, subprocess.SubprocessError) as exc:
+        version = f"unknown ({exc})"
+    return f"{path}\n{version}"
+
+
+def package_version() -> str:
+    """The installed ``continuum-planner`` version, ``"dev"`` when not installed."""
+    try:
+        return importlib.metadata.version("continuum-planner")
+    except importlib.metadata.PackageNotFoundError:
+        return "dev"
+
+
+def library_key(sources: Sequence[str], compiler: str, commands: Sequence[Sequence[str]]) -> str:
+    """The cache key of a library: SHA-256 (hex) over its sources, compiler, commands and versions.
+
+    Parameters
+    ----------
+    sources : sequence of str
+        The exact text of every translation unit, in order.
+    compiler : str
+        The compiler's path (:func:`compiler_identity` is hashed).
+    commands : sequence of sequence of str
+        Every compile and link command, flags included, with file names relative to the build directory.
+    """
+    digest = hashlib.sha256()
+    parts = [
+        f"format {CACHE_FORMAT}",
+        compiler_identity(compiler),
+        f"casadi {ca.__version__}",
+        f"continuum-planner {package_version()}",
+        f"machine {platform.machine()}",
+        *(json.dumps(list(command)) for command in commands),
+        *sources,
+    ]
+    for part in parts:
+        data = part.encode("utf-8")
+        digest.update(len(data).to_bytes(8, "little"))
+        digest.update(data)
+    return digest.hexdigest()
+
+
+def _file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _read_manifest(path: Path) -> dict:
+    """The manifest at ``path`` (``ValueError`` when it is not a JSON object, ``OSError`` when unreadable)."""
+    data = json.loads(path.read_text(encoding="utf-8"))
+    if not isinstance(data, dict):
+        raise ValueError("the manifest is not a JSON object")
+    return data
+
+
+def find_library(key: str, name: str) -> Path | None:
+    """The stored library of ``key``, checked against its manifest; ``None`` when absent or not valid.
+
+    A manifest that cannot be read, names another key, or whose SHA-256 does not match the library's is
+    logged as a warning (the caller compiles again and the entry is replaced).
+    """
+    directory = cache_directory()
+    manifest, library = directory / f"{key}.json", directory / f"{key}.so"
+    if not manifest.exists():
+        return None
+    try:
+        data = _read_manifest(manifest)
+        if data.get("key") != key:
+            problem = f"its manifest names another key ({str(data.get('key'))[:12]}...)"
+        elif _file_sha256(library) != data.get("sha256"):
+            problem = "the library does not match its manifest's SHA-256 (truncated or changed)"
+        else:
+            return library
+    except (OSError, ValueError) as exc:
+        problem = f"its manifest or library cannot be read ({exc})"
+    log.warning("%s: not using the cached library %s: %s; compiling it again", name, library, problem)
+    return None
+
+
+def staging_directory(name: str) -> tuple[Path, bool]:
+    """A new empty directory to compile ``name`` in, and whether it is inside the cache directory.
+
+    Outside (a system temporary directory) when the cache directory cannot be created or written, with one
+    warning per process and directory.
+    """
+    directory = cache_directory()
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        return Path(tempfile.mkdtemp(prefix=f"{STAGING_PREFIX}{name}-", dir=directory)), True
+    except OSError as exc:
+        if str(directory) not in _warned_unwritable:
+            _warned_unwritable.add(str(directory))
+            log.warning(
+                "the compiled-code cache %s cannot be written (%s); compiling in a temporary directory instead "
+                "(set %s to a writable directory)",
+                directory,
+                exc,
+                CACHE_ENV,
+            )
+        return Path(tempfile.mkdtemp(prefix=f"continuum-{name}-")), False
+
+
+def store_library(key: str, name: str, built: Path, compiler: str) -> Path:
+    """Move the library ``built`` (in a :func:`staging_directory` of the cache) into the cache as ``key``,
+    then its manifest; the stored library's path."""
+    directory = cache_directory()
+    manifest = {
+        "format": CACHE_FORMAT,
+        "key": key,
+        "sha256": _file_sha256(built),
+        "size": built.stat().st_size,
+        "name": name,
+        "created": time.time(),
+        "casadi_version": ca.__version__,
+        "compiler": compiler_identity(compiler).splitlines()[0],
+    }
+    staged_manifest = built.parent / f"{key}.json"
+    staged_manifest.write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
+    final = directory / f"{key}.so"
+    os.replace(built, final)
+    os.replace(staged_manifest, directory / f"{key}.json")
+    return final
+
+
+class LibraryBuild:
+    """A library found in the cache or compiled into it: started by the constructor, loaded by :meth:`finish`.
+
+    Parameters
+    ----------
+    key : str
+        :func:`library_key` of the sources and commands ``start`` compiles.
+    name : str
+        What the library is for (logs, manifest).
+    compiler : str
+    start : callable
+        ``start(directory) -> wait``: begins compiling into the (empty) ``directory``; ``wait()`` finishes and
+        returns the path of the library built there.
+    load : callable
+        ``load(path) -> object``: loads a library; ``OSError`` or ``RuntimeError`` when it cannot.
+
+    Notes
+    -----
+    When the cache holds a valid entry the constructor starts nothing and :meth:`finish` loads it; when that
+    load fails the entry is compiled again (synchronously) and replaced.
+    """
+
+    def __init__(self, key: str, name: str, compiler: str, start: Callable, load: Callable):
+        self.key, self.name = key, name
+        self._compiler, self._start, self._load = compiler, start, load
+        t0 = time.perf_counter()
+        self._wait = self._staging = None
+        self._cached = find_library(key, name)
+        self._t0 = t0 if self._cached is None else None  # a compile's time runs from here, a load's own only
+        self._lookup = time.perf_counter() - t0
+        if self._cached is None:
+            self._begin()
+
+    def _begin(self) -> None:
+        staging, inside = staging_directory(self.name)
+        self._staging, self._inside = staging, inside
+        weakref.finalize(self, shutil.rmtree, staging, True)  # a build never finished leaves nothing
+        try:
+            self._wait = self._start(staging)
+        except BaseException:
+            shutil.rmtree(staging, ignore_errors=True)
+            raise
+
+    def finish(self):
+        """Load the library (after the compiler, when it runs); what ``load`` returned."""
+        if self._cached is not None:
+            path, self._cached = self._cached, None
+            t0 = time.perf_counter()
+            try:
+                loaded = self._load(path)
+            except (OSError, RuntimeError) as exc:
+                log.warning(
+                    "%s: the cached library %s could not be loaded (%s); compiling it again", self.name, path, exc
+                )
+                self._t0 = time.perf_counter()
+                self._begin()
+            else:
+                _count("loaded")
+                seconds = self._lookup + time.perf_counter() - t0
+                log.info("%s: loaded the compiled library from the cache in %.3f s", self.name, seconds)
+                return loaded
+        staging, wait = self._staging, self._wait
+        try:
+            final = built = Path(wait())
+            if self._inside:
+                try:
+                    final = store_library(self.key, self.name, built, self._compiler)
+                except OSError as exc:
+                    self._inside = False
+                    log.warning("%s: could not store the compiled library in the cache (%s)", self.name, exc)
+            loaded = self._load(final)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+        _count("compiled")
+        where = "into the cache" if self._inside else "(not cached)"
+        log.info("%s: compiled the library %s in %.2f s", self.name, where, time.perf_counter() - self._t0)
+        return loaded
+
+
+def cache_entries() -> list[CacheEntry]:
+    """Every library in :func:`cache_directory`, oldest first (those without a valid manifest last)."""
+    directory = cache_directory()
+    if not directory.is_dir():
+        return []
+    entries = []
+    for library in directory.glob("*.so"):
+        if not _ENTRY.match(library.name):
+            continue
+        key = library.stem
+        manifest = directory / f"{key}.json"
+        size = library.stat().st_size + (manifest.stat().st_size if manifest.exists() else 0)
+        try:
+            data = _read_manifest(manifest)
+        except (OSError, ValueError):
+            data = {}
+        created = data.get("created")
+        entries.append(
+            CacheEntry(
+                key,
+                library,
+                str(data.get("name", "?")),
+                size,
+                float(created) if isinstance(created, int | float) else None,
+                str(data.get("casadi_version", "?")),
+                str(data.get("compiler", "?")),
+            )
+        )
+    return sorted(entries, key=lambda e: (e.created is None, e.created or 0.0, e.name))
+
+
+def clear_cache() -> tuple[int, int]:
+    """Remove every library, manifest and left-over build directory from :func:`cache_directory`.
+
+    Only the cache's own files are touched (``<key>.so``, ``<key>.json``, ``tmp-*`` directories).
+
+    Returns
+    -------
+    tuple of (int, int)
+        Libraries removed, and bytes freed.
+    """
+    directory = cache_directory()
+    if not directory.is_dir():
+        return 0, 0
+    libraries = freed = 0
+    for path in directory.iterdir():
+        if path.is_dir() and path.name.startswith(STAGING_PREFIX):
+            freed += sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+            shutil.rmtree(path, ignore_errors=True)
+        elif path.is_file() and _ENTRY.match(path.name):
+            size = path.stat().st_size
+            with contextlib.suppress(FileNotFoundError):
+                path.unlink()
+                freed += size
+                libraries += path.suffix == ".so"
+    return libraries, freed
