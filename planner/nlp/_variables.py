@@ -75,14 +75,14 @@ class ShapeVariables:
         return out
 
     def to_z(self, config: np.ndarray) -> np.ndarray:
-        """Solver coordinates (3 n,) of a configuration (n, 3)."""
+        """Solver coordinates (3 n,) of a configuration (n, 3); of a batch (M, n, 3), an array (M, 3 n)."""
         config = np.asarray(config, dtype=float)
-        s, kappa, phi = config[:, 0], config[:, 1], config[:, 2]
-        z = np.empty((config.shape[0], 3))
-        z[:, 0] = (s - self.s_low) / self.s_range
-        z[:, 1] = kappa * np.cos(phi) / self.k_scale
-        z[:, 2] = kappa * np.sin(phi) / self.k_scale
-        return z.ravel()
+        s, kappa, phi = config[..., 0], config[..., 1], config[..., 2]
+        z = np.empty(config.shape)
+        z[..., 0] = (s - self.s_low) / self.s_range
+        z[..., 1] = kappa * np.cos(phi) / self.k_scale
+        z[..., 2] = kappa * np.sin(phi) / self.k_scale
+        return z.reshape(*config.shape[:-2], -1)
 
     def to_config(self, z: np.ndarray) -> np.ndarray:
         """Configuration (n, 3) of solver coordinates (3 n,), clipped into the variable box.

@@ -51,7 +51,7 @@ class SeedTable:
             return cls(np.empty((0, 3 * n)), np.empty((0, 3)), np.empty((0, 3)), np.empty(0))
         config = random_feasible_configs(v.robot, size, np.random.default_rng(TABLE_SEED), max_rounds=50)
         T = tip_transform(v.robot, config)
-        z = np.stack([v.to_z(c) for c in config])
+        z = v.to_z(config)
         tip = T[:, :3, 3]
         return cls(z, tip, T[:, :3, 2], np.sum(tip * tip, axis=1))
 
