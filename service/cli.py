@@ -232,6 +232,7 @@ def fmt_lengths(robot, lengths, title: str) -> str:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``continuum`` command."""
     from service import (
+        cli_cache,
         cli_environment,
         cli_figures,
         cli_grasp,
@@ -250,7 +251,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-v info, -vv debug)")
     parser.add_argument("-q", "--quiet", action="store_true", help="only warnings and errors in the log")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for module in (cli_shapes, cli_plan, cli_grasp, cli_figures, cli_environment, cli_teleop, cli_physics, commands):
+    modules = (cli_shapes, cli_plan, cli_grasp, cli_figures, cli_environment, cli_teleop, cli_physics, commands)
+    for module in (*modules, cli_cache):
         module.register(sub)
     for command in sub.choices.values():
         command.set_defaults(command_parser=command)  # the nested request actions set their own

@@ -19,7 +19,6 @@ from __future__ import annotations
 import contextlib
 import functools
 import hashlib
-import importlib.metadata
 import json
 import logging
 import os
@@ -45,6 +44,8 @@ CACHE_ENV = "CONTINUUM_CACHE"
 CACHE_FORMAT = 1
 #: Prefix of the temporary directories compilers run in (removed by :func:`clear_cache` when left over).
 STAGING_PREFIX = "tmp-"
+#: A build directory untouched for this long (s) is left over (a compile that runs gives up after 300 s).
+STAGING_STALE = 900.0
 
 _ENTRY = re.compile(r"^[0-9a-f]{64}\.(so|json)$")
 _counts = {"loaded": 0, "compiled": 0}
@@ -115,6 +116,8 @@ def compiler_identity(compiler: str) -> str:
 
 def package_version() -> str:
     """The installed ``continuum-planner`` version, ``"dev"`` when not installed."""
+    import importlib.metadata  # (only when a key is needed: it costs 30 ms at import)
+
     try:
         return importlib.metadata.version("continuum-planner")
     except importlib.metadata.PackageNotFoundError:
@@ -348,7 +351,8 @@ def cache_entries() -> list[CacheEntry]:
 def clear_cache() -> tuple[int, int]:
     """Remove every library, manifest and left-over build directory from :func:`cache_directory`.
 
-    Only the cache's own files are touched (``<key>.so``, ``<key>.json``, ``tmp-*`` directories).
+    Only the cache's own files are touched (``<key>.so``, ``<key>.json``, and ``tmp-*`` directories untouched
+    for :data:`STAGING_STALE` seconds: younger ones may hold a compiler at work).
 
     Returns
     -------
@@ -361,6 +365,8 @@ def clear_cache() -> tuple[int, int]:
     libraries = freed = 0
     for path in directory.iterdir():
         if path.is_dir() and path.name.startswith(STAGING_PREFIX):
+            if time.time() - path.stat().st_mtime < STAGING_STALE:
+                continue  # a compiler may be running in it
             freed += sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
             shutil.rmtree(path, ignore_errors=True)
         elif path.is_file() and _ENTRY.match(path.name):
