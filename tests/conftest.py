@@ -4,16 +4,30 @@ Markers (see ``pyproject.toml``): ``slow`` for tests that take more than a few
 seconds, ``integration`` for tests over real zenoh sessions or subprocesses.
 ``python -m pytest -q -m "not slow and not integration"`` runs the fast tier.
 The independent oracles live in ``tests/oracles.py``.
+
+The compiled-code cache is shared by the whole run: ``CONTINUUM_CACHE`` is set to a directory in pytest's
+cache (``.pytest_cache/d/continuum-compiled``) unless it is set already, so the planners built in the tests
+and the ``continuum`` subprocesses they start compile each library once.
 """
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 import planner
+from planner.nlp import CACHE_ENV
 
 ALL_MODELS = planner.available_models()
+
 MULTI_SECTION_MODELS = [n for n in ALL_MODELS if planner.load_model(n).n_sections > 1]
+
+
+def pytest_configure(config):
+    """One compiled-code cache for the run (and the subprocesses it starts), unless the user chose one."""
+    if not os.environ.get(CACHE_ENV) and config.cache is not None:
+        os.environ[CACHE_ENV] = str(config.cache.mkdir("continuum-compiled"))
 
 
 @pytest.fixture(scope="session")
