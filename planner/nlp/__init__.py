@@ -25,6 +25,7 @@ from planner.nlp._cache import (
     cache_directory,
     cache_entries,
     clear_cache,
+    library_key,
 )
 from planner.nlp._environment import (
     environment_counts,
@@ -97,6 +98,7 @@ __all__ = [
     "ipopt_options",
     "least_motion_cost",
     "length_box",
+    "library_key",
     "limits",
     "section_bases",
     "self_clearance_rows",
