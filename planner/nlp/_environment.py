@@ -65,15 +65,20 @@ def parameter_count(capsules: int, boxes: int) -> int:
 
 
 def _samples(v: ShapeVariables, counts) -> list[tuple]:
-    """(point, tangent, radius, is_base) along every section and connector (world frame)."""
+    """(point, tangent, radius, is_base) along every section and connector (world frame).
+
+    Each section's samples are computed together (CasADi operations on a column of the sample lengths: the
+    same expression per sample as one at a time, in a fraction of the Python calls)."""
     out = []
     for j, (rot, pos) in enumerate(section_bases(v)):
         sec = v.robot.sections[j]
+        fractions = ca.DM([k / (counts[j] - 1) for k in range(counts[j])])
+        r, p = arc_entries(CA, v.s[j] * fractions, v.kx[j], v.ky[j])
+        points = [pos[i] + sum(rot[i][m] * p[m] for m in range(3)) for i in range(3)]
+        tangents = [sum(rot[i][m] * r[m][2] for m in range(3)) for i in range(3)]
         for k in range(counts[j]):
-            u = k / (counts[j] - 1)
-            r, p = arc_entries(CA, v.s[j] * u, v.kx[j], v.ky[j])
-            point = ca.vertcat(*[pos[i] + sum(rot[i][m] * p[m] for m in range(3)) for i in range(3)])
-            tangent = ca.vertcat(*[sum(rot[i][m] * r[m][2] for m in range(3)) for i in range(3)])
+            point = ca.vertcat(*[points[i][k] for i in range(3)])
+            tangent = ca.vertcat(*[tangents[i][k] for i in range(3)])
             out.append((point, tangent, sec.outer_radius, j == 0 and k == 0))
         if sec.connector:
             pieces = max(1, math.ceil(sec.connector / sec.outer_radius))
