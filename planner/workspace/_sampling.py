@@ -17,12 +17,12 @@ second for a three-section model on two cores (``bench/workspace.py``).
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 from dataclasses import dataclass
 
 import numpy as np
-from tqdm import tqdm
 
 from planner.arcs import arc_from_lengths
 from planner.errors import InvalidInputError, check_bool, check_int
@@ -113,7 +113,7 @@ def sample_workspace(robot, n: int, rng: np.random.Generator, *, progress: bool 
     points = np.empty((n, 3))
     configs = np.empty((n, robot.n_sections, 3))
     have = draws = 0
-    with tqdm(total=n, desc=f"{robot.name} workspace", unit="shape", unit_scale=True, disable=disable) as bar:
+    with _progress_bar(n, f"{robot.name} workspace", disable) as bar:
         while have < n:
             if draws > _MAX_DRAWS_PER_SHAPE * max(n, CHUNK):
                 raise InvalidInputError(
@@ -130,6 +130,22 @@ def sample_workspace(robot, n: int, rng: np.random.Generator, *, progress: bool 
             bar.update(take)
     log.debug("%s: %d shapes from %d draws", robot.name, n, draws)
     return WorkspaceSample(robot, _readonly(points), _readonly(configs), draws)
+
+
+class _NoBar:
+    """What a disabled progress bar does: nothing."""
+
+    def update(self, _count: int) -> None:
+        pass
+
+
+def _progress_bar(n: int, desc: str, disable: bool | None):
+    """A tqdm bar on stderr, or (``disable`` true) a stand-in: tqdm is imported only when a bar may show."""
+    if disable is True:
+        return contextlib.nullcontext(_NoBar())
+    from tqdm import tqdm
+
+    return tqdm(total=n, desc=desc, unit="shape", unit_scale=True, disable=disable)
 
 
 def _draws_for(take: int, kept: int, size: int) -> int:
