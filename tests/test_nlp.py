@@ -68,3 +68,14 @@ def test_blocks_name_their_rows_and_bounds_are_tightened(robots):
         np.asarray(f(v.to_z(config))).ravel(), planner.section_lengths_from_configs(robot, config).ravel(), atol=1e-14
     )
     np.testing.assert_allclose(v.to_config(v.to_z(config)), config, atol=1e-14)
+
+
+@pytest.mark.parametrize("name", planner.available_models())
+def test_to_z_of_a_batch_equals_it_row_by_row(robots, name):
+    robot = robots[name]
+    v = nlp.shape_variables(robot)
+    configs = sample_configs(robot, np.random.default_rng(5), 50)
+    batch = v.to_z(configs)
+    assert batch.shape == (50, 3 * robot.n_sections)
+    assert np.array_equal(batch, np.stack([v.to_z(c) for c in configs]))  # the same values, bit for bit
+    assert v.to_z(configs[0]).shape == (3 * robot.n_sections,)
