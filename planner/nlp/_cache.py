@@ -114,6 +114,7 @@ def compiler_identity(compiler: str) -> str:
     return f"{path}\n{version}"
 
 
+@functools.lru_cache(maxsize=1)
 def package_version() -> str:
     """The installed ``continuum-planner`` version, ``"dev"`` when not installed."""
     import importlib.metadata  # (only when a key is needed: it costs 30 ms at import)

@@ -241,17 +241,19 @@ class ShapeSolver:
         use_jit = find_compiler() is not None if jit is None else jit
         self.compiled = False
 
+        def interpreted(i: int):
+            return ca.nlpsol(f"{name}_{i}", "ipopt", nlp, {**all_opts[i], "expand": True})
+
         def build() -> list:
-            plain = [
-                ca.nlpsol(f"{name}_{i}", "ipopt", nlp, {**opts, "expand": True}) for i, opts in enumerate(all_opts)
-            ]
+            first = interpreted(0)
             if use_jit:
                 try:
-                    plain = _compiled(plain[0], all_opts, name)
+                    compiled = _compiled(first, all_opts, name)
                     self.compiled = True
+                    return compiled
                 except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
                     log.warning("%s: could not compile the NLP (%s); using the CasADi virtual machine", name, exc)
-            return plain
+            return [first, *(interpreted(i) for i in range(1, len(all_opts)))]
 
         # (CasADi calls the deadline callback while it builds: a Ctrl-C raised in there would be swallowed)
         plain = _interruptible(build)

@@ -96,7 +96,8 @@ class ReachPlanner:
     -----
     The planner owns its compiled CasADi/IPOPT solver and its compiled fast path
     (built in the constructor, the two compilers side by side: about 1.7-3 s for
-    the shipped models, 0.2-0.5 s without compilation) and its seed table. IPOPT
+    the shipped models; loaded from the compiled-code cache instead when built
+    before for the same code, :func:`planner.nlp.cache_directory`) and its seed table. IPOPT
     calls are serialised with a lock and the fast path keeps its work on the C
     stack, so one planner may be used from several threads; it stays usable after
     any exception.
