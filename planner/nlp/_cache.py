@@ -309,6 +309,8 @@ class LibraryBuild:
                 except OSError as exc:
                     self._inside = False
                     log.warning("%s: could not store the compiled library in the cache (%s)", self.name, exc)
+                    if not built.exists():  # moved into place before the manifest failed
+                        final = cache_directory() / f"{self.key}.so"
             loaded = self._load(final)
         finally:
             shutil.rmtree(staging, ignore_errors=True)
