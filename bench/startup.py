@@ -67,7 +67,8 @@ def child_env(tree: Path, cache: Path) -> dict:
 
 
 def run(args, env, timeout=600) -> str:
-    out = subprocess.run(args, env=env, capture_output=True, text=True, timeout=timeout)
+    """Run a child in its tree (``python -c`` and ``-m`` put the working directory first on the path)."""
+    out = subprocess.run(args, env=env, capture_output=True, text=True, timeout=timeout, cwd=env["PYTHONPATH"])
     if out.returncode not in (0, 1):
         raise RuntimeError(f"{' '.join(args[:4])}... exited with {out.returncode}: {out.stderr[-2000:]}")
     return out.stdout
@@ -101,7 +102,9 @@ def serve_first_answer(model: str, goal, env: dict) -> float:
     payload = messages.encode(request)
     cmd = [sys.executable, "-m", "service.cli", "-q", "serve", "--model", model, "--connect", endpoint]
     t0 = time.perf_counter()
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        cmd, env=env, cwd=env["PYTHONPATH"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
     try:
         while True:
             for reply in session.get(key, payload=payload, timeout=10.0):
@@ -127,6 +130,7 @@ def main(argv=None) -> int:
     parser.add_argument("--repeat", type=int, default=3, help="fresh processes per figure (the median is shown)")
     parser.add_argument("--tree", type=Path, default=ROOT, help="planner source tree the children run on")
     args = parser.parse_args(argv)
+    args.tree = args.tree.resolve()
     models = [m for m in args.models.split(",") if m]
     scratch = Path(tempfile.mkdtemp(prefix="continuum-startup-"))
     rows = []
