@@ -6,7 +6,8 @@ seconds, ``integration`` for tests over real zenoh sessions or subprocesses.
 The independent oracles live in ``tests/oracles.py``.
 
 The compiled-code cache is shared by the whole run: ``CONTINUUM_CACHE`` is set to a directory in pytest's
-cache (``.pytest_cache/d/continuum-compiled``) unless it is set already, so the planners built in the tests
+cache (``.pytest_cache/d/continuum-compiled``) unless it is set already (or pytest runs without its cache
+plugin: then the user's cache directory is used), so the planners built in the tests
 and the ``continuum`` subprocesses they start compile each library once.
 """
 
@@ -26,8 +27,9 @@ MULTI_SECTION_MODELS = [n for n in ALL_MODELS if planner.load_model(n).n_section
 
 def pytest_configure(config):
     """One compiled-code cache for the run (and the subprocesses it starts), unless the user chose one."""
-    if not os.environ.get(CACHE_ENV) and config.cache is not None:
-        os.environ[CACHE_ENV] = str(config.cache.mkdir("continuum-compiled"))
+    cache = getattr(config, "cache", None)  # (absent with -p no:cacheprovider: then the user's cache is used)
+    if not os.environ.get(CACHE_ENV) and cache is not None:
+        os.environ[CACHE_ENV] = str(cache.mkdir("continuum-compiled"))
 
 
 @pytest.fixture(scope="session")
