@@ -417,8 +417,8 @@ def test_trunk_sample_arc_bounds_never_exceed_the_true_separation():
         model = planner.load_robot(name)
         v = shape_variables(planner.Robot(model) if not isinstance(model, planner.Robot) else model)
         samples = trunk_samples(v, [7] * model.n_sections, 0.01)
-        labels = [label for *_, label in samples]
-        lower = np.array([arc for _, _, arc, _ in samples])
+        labels = [sample.label for sample in samples]
+        lower = np.array([sample.arc_lower for sample in samples])
         for config in sample_configs(model, rng, 20):
             true = []  # arc length from the base of every sample, from the configuration itself
             at = 0.0

@@ -63,8 +63,11 @@ def test_blocks_name_their_rows_and_bounds_are_tightened(robots):
     assert len(nlp.limits(v, 1e-6)) == len(box) + len(travel) + len(bend)
     # the symbolic lengths equal the numpy ones
     config = sample_configs(robot, np.random.default_rng(4), 1)[0]
-    f = ca.Function("lengths", [v.z], [ca.vertcat(*[length for sec in v.lengths for length in sec])])
+    # (over the model's parameters too: every number of the model is one)
+    f = ca.Function("lengths", [v.z, v.parameters], [ca.vertcat(*[length for sec in v.lengths for length in sec])])
     np.testing.assert_allclose(
-        np.asarray(f(v.to_z(config))).ravel(), planner.section_lengths_from_configs(robot, config).ravel(), atol=1e-14
+        np.asarray(f(v.to_z(config), v.model_values)).ravel(),
+        planner.section_lengths_from_configs(robot, config).ravel(),
+        atol=1e-14,
     )
     np.testing.assert_allclose(v.to_config(v.to_z(config)), config, atol=1e-14)

@@ -19,6 +19,10 @@ depth); the bend of the wrapping sections at most ``max_wrap``; and, when asked 
 answer without them passes through itself), the trunk clear of itself
 (:func:`planner.nlp.self_clearance_rows`: a closing wrap climbs the axis rather than run into its own
 start).
+
+The model's numbers are parameters after these (:class:`planner.nlp.ModelParameters`, appended by the
+solver). Besides the model's layout, the structure of the grasp NLP depends on the number of connector
+samples and on which sample pairs the self-clearance rows keep apart (both from the model's lengths).
 """
 
 from __future__ import annotations
@@ -81,14 +85,14 @@ def grasp_problem(
         return ca.dot(w, w) - along * along
 
     rows = [
-        (f"{label} outside the object", dist_sq(q) / (radius + trunk + pad) ** 2, 1.0, np.inf)
-        for q, trunk, _, label in samples
+        (f"{sample.label} outside the object", dist_sq(sample.point) / (radius + sample.radius + pad) ** 2, 1.0, np.inf)
+        for sample in samples
     ]
     on_circle = 0
     count = 0
     for j, pts in enumerate(backbone_points(v, counts)):
         if j in wrapping:
-            r_wrap = radius + robot.sections[j].outer_radius + clearance
+            r_wrap = radius + v.model.sections[j].outer_radius + clearance
             for q in pts:
                 on_circle += ((dist_sq(q) - r_wrap**2) / r_wrap**2) ** 2
                 count += 1
@@ -100,10 +104,10 @@ def grasp_problem(
         rows += environment_rows(v, p[base:], *slots)
     swept = 0
     weights, radial = [], []
-    for q, trunk, _, _ in samples:
-        w = q - center
+    for sample in samples:
+        w = sample.point - center
         radial.append(w - ca.dot(w, axis) * axis)
-        gap = ca.sqrt(dist_sq(q) + 1e-12) - radius - trunk
+        gap = ca.sqrt(dist_sq(sample.point) + 1e-12) - radius - sample.radius
         weights.append(0.5 * (1 + ca.tanh((CONTACT_BAND - gap) / (CONTACT_BAND / 3))))
     for k in range(len(samples) - 1):
         ua, ub = radial[k], radial[k + 1]

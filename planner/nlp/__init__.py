@@ -13,19 +13,30 @@ the pose expressions and costs (:func:`tip_pose`, :func:`tip_error_cost`,
     outcome = ShapeSolver(problem, ipopt_options()).solve(v.to_z(robot.straight_config), [0.1, 0.0, 0.7])
     config = v.to_config(outcome.z)
 
-The reach planner (:mod:`planner.reach`) is assembled this way.
+The reach planner (:mod:`planner.reach`) is assembled this way. The model's numbers are parameters of
+the NLPs, not constants (:class:`ModelParameters`; the solvers append their values to the parameters a
+problem is solved with): models of one :class:`Layout` generate the same C code (:func:`nlp_source`,
+:func:`fast_sources`).
 """
 
 from planner.nlp._environment import (
-    environment_counts,
     environment_parameters,
     environment_rows,
     environment_slots,
 )
 from planner.nlp._environment import parameter_count as environment_parameter_count
-from planner.nlp._fast import FAST_CONVERGED, MU_COLD, FastSolver, LeastSquaresProblem
+from planner.nlp._fast import FAST_CONVERGED, MU_COLD, FastSolver, LeastSquaresProblem, bound_values, fast_sources
+from planner.nlp._model import (
+    Layout,
+    ModelParameters,
+    SectionLayout,
+    environment_counts,
+    layout_of,
+    model_parameters,
+)
 from planner.nlp._points import (
     SELF_ARC,
+    TrunkSample,
     backbone_points,
     section_bases,
     self_clearance_rows,
@@ -41,6 +52,7 @@ from planner.nlp._solver import (
     SolveOutcome,
     find_compiler,
     ipopt_options,
+    nlp_source,
 )
 from planner.nlp._terms import (
     Constraints,
@@ -63,25 +75,34 @@ __all__ = [
     "STOPPED",
     "Constraints",
     "FastSolver",
+    "Layout",
     "LeastSquaresProblem",
+    "ModelParameters",
+    "SectionLayout",
     "ShapeProblem",
     "ShapeSolver",
     "ShapeVariables",
     "SolveOutcome",
+    "TrunkSample",
     "actuator_travel",
     "backbone_points",
     "bend_limit",
+    "bound_values",
     "canonical_config",
     "environment_counts",
     "environment_parameter_count",
     "environment_parameters",
     "environment_rows",
     "environment_slots",
+    "fast_sources",
     "find_compiler",
     "ipopt_options",
+    "layout_of",
     "least_motion_cost",
     "length_box",
     "limits",
+    "model_parameters",
+    "nlp_source",
     "section_bases",
     "self_clearance_rows",
     "shape_variables",

@@ -1,7 +1,7 @@
 """Constraint rows that keep the trunk clear of an environment, with the obstacles as NLP parameters.
 
 The trunk is sampled at backbone points ``h <= r`` apart (``r`` the trunk radius:
-:func:`environment_counts`), each kept ``r + margin + pad`` from every obstacle. Between two samples the
+:func:`planner.nlp.environment_counts`), each kept ``r + margin + pad`` from every obstacle. Between two samples the
 swept trunk is covered by the two balls of radius ``R = r + margin`` up to ``R - sqrt(R^2 - h^2 / 4) <=
 h^2 / (8 R)``, at most an eighth of the trunk radius; the numpy check (2 mm spacing) finds what remains and
 the planner solves again with ``pad`` raised by it.
@@ -54,11 +54,6 @@ def environment_slots(environment) -> tuple[int, int] | None:
     return tuple(next(size for size in SLOT_SIZES if size >= count) for count in (capsules, boxes))
 
 
-def environment_counts(robot) -> list[int]:
-    """Backbone samples per section for the NLP rows: spacing at most the section's trunk radius."""
-    return [max(3, math.ceil(s.length_max / s.outer_radius) + 1) for s in robot.sections]
-
-
 def parameter_count(capsules: int, boxes: int) -> int:
     """Length of the parameter block of :func:`environment_rows` with these capacities."""
     return CAPSULE_WIDTH * capsules + BOX_WIDTH * boxes + MOUNT_WIDTH + 1
@@ -68,25 +63,24 @@ def _samples(v: ShapeVariables, counts) -> list[tuple]:
     """(point, tangent, radius, is_base) along every section and connector (world frame)."""
     out = []
     for j, (rot, pos) in enumerate(section_bases(v)):
-        sec = v.robot.sections[j]
+        sym, pieces = v.model.sections[j], v.model.layout.sections[j].connector_pieces
         for k in range(counts[j]):
             u = k / (counts[j] - 1)
             r, p = arc_entries(CA, v.s[j] * u, v.kx[j], v.ky[j])
             point = ca.vertcat(*[pos[i] + sum(rot[i][m] * p[m] for m in range(3)) for i in range(3)])
             tangent = ca.vertcat(*[sum(rot[i][m] * r[m][2] for m in range(3)) for i in range(3)])
-            out.append((point, tangent, sec.outer_radius, j == 0 and k == 0))
-        if sec.connector:
-            pieces = max(1, math.ceil(sec.connector / sec.outer_radius))
+            out.append((point, tangent, sym.outer_radius, j == 0 and k == 0))
+        if pieces:
             end, tangent = out[-1][0], out[-1][1]
             for k in range(1, pieces + 1):
-                out.append((end + tangent * (sec.connector * k / pieces), tangent, sec.outer_radius, False))
+                out.append((end + tangent * (sym.connector * k / pieces), tangent, sym.outer_radius, False))
     return out
 
 
 def environment_rows(v: ShapeVariables, params, capsules: int, boxes: int) -> list[tuple]:
     """Rows ``(name, g, 1 or 0, inf)`` keeping the trunk clear of ``capsules`` capsule slots, ``boxes`` box
     slots and the mount, reading obstacles from ``params`` (a casadi.SX of :func:`parameter_count`)."""
-    samples = _samples(v, environment_counts(v.robot))
+    samples = _samples(v, [sec.environment_samples for sec in v.model.layout.sections])
     at = CAPSULE_WIDTH * capsules + BOX_WIDTH * boxes
     normal, offset, mount_pad, pad = params[at : at + 3], params[at + 3], params[at + 4], params[at + 5]
     rows = []

@@ -94,7 +94,8 @@ class LeastSquaresProblem:
     ----------
     variables : ShapeVariables
     parameters : casadi.SX
-        Column of every parameter the residuals, rows and stop test use.
+        Column of the problem's own parameters (goal, start, ...); the solver appends the model's
+        (``variables.parameters``) and the finite bounds (:func:`bound_values`) at every solve.
     residuals : casadi.SX
         Column of residuals (scaled, O(1)).
     constraints : Constraints
@@ -114,46 +115,75 @@ class LeastSquaresProblem:
     curved: int | None = None
 
 
-def _slacks(problem: LeastSquaresProblem) -> ca.SX:
-    """Every one-sided slack ``c >= 0`` of the variable box and the rows."""
-    v, z = problem.variables, problem.variables.z
-    cs = []
-    for i in range(z.shape[0]):
-        cs += [z[i] - float(v.lbx[i]), float(v.ubx[i]) - z[i]]
+def _bound_count(problem: LeastSquaresProblem) -> int:
+    """Number of finite bounds of the variable box and the rows: one slack, and one parameter, each."""
     cons = problem.constraints
-    for g, lo, hi in zip(cons.g, cons.lower, cons.upper):
-        if np.isfinite(lo):
-            cs.append(g - lo)
-        if np.isfinite(hi):
-            cs.append(hi - g)
-    return ca.vertcat(*cs)
+    return 2 * problem.variables.z.shape[0] + sum(np.isfinite(b) for b in (*cons.lower, *cons.upper))
+
+
+def bound_values(problem: LeastSquaresProblem) -> np.ndarray:
+    """The finite bounds of the variable box and the rows (in the order of the slacks), shape (m,): the last
+    parameters of the fast path (which of the bounds are finite is part of the layout)."""
+    v, cons = problem.variables, problem.constraints
+    out = [b for lo, hi in zip(v.lbx, v.ubx) for b in (lo, hi)]
+    for lo, hi in zip(cons.lower, cons.upper):
+        out += [b for b in (lo, hi) if np.isfinite(b)]
+    return np.array(out, dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class _Inputs:
+    """The parameter column of the generated functions -- the problem's own, the model's, the finite
+    bounds -- and every one-sided slack ``c >= 0`` of the variable box and the rows over it."""
+
+    p: ca.SX
+    slacks: ca.SX
+
+    @classmethod
+    def of(cls, problem: LeastSquaresProblem) -> _Inputs:
+        v, z, cons = problem.variables, problem.variables.z, problem.constraints
+        bounds = ca.SX.sym("bounds", _bound_count(problem))
+        cs, at = [], 0
+        for i in range(z.shape[0]):
+            cs += [z[i] - bounds[at], bounds[at + 1] - z[i]]
+            at += 2
+        for g, lo, hi in zip(cons.g, cons.lower, cons.upper):
+            if np.isfinite(lo):
+                cs.append(g - bounds[at])
+                at += 1
+            if np.isfinite(hi):
+                cs.append(bounds[at] - g)
+                at += 1
+        return cls(ca.vertcat(problem.parameters, v.parameters, bounds), ca.vertcat(*cs))
 
 
 def _functions(problem: LeastSquaresProblem) -> tuple[ca.Function, ca.Function, ca.Function]:
-    """The iterations ``(state, p) -> state`` (Gauss-Newton, exact) and the start test ``(z, p) -> min slack``."""
-    merit = _merit(problem)
-    return (*(_iteration(problem, exact, merit) for exact in (False, True)), _start_test(problem))
+    """The iterations ``(state, p) -> state`` (Gauss-Newton, exact) and the start test ``(z, p) -> min slack``,
+    ``p`` the whole parameter column of :class:`_Inputs`."""
+    inputs = _Inputs.of(problem)
+    merit = _merit(problem, inputs)
+    return (*(_iteration(problem, inputs, exact, merit) for exact in (False, True)), _start_test(problem, inputs))
 
 
-def _start_test(problem: LeastSquaresProblem) -> ca.Function:
-    return ca.Function("fast_slack", [problem.variables.z, problem.parameters], [ca.mmin(_slacks(problem))])
+def _start_test(problem: LeastSquaresProblem, inputs: _Inputs) -> ca.Function:
+    return ca.Function("fast_slack", [problem.variables.z, inputs.p], [ca.mmin(inputs.slacks)])
 
 
-def _merit(problem: LeastSquaresProblem) -> ca.Function:
+def _merit(problem: LeastSquaresProblem, inputs: _Inputs) -> ca.Function:
     """``(z, p, mu) -> (phi, least slack)``: the barrier merit at a trial point (called per backtrack, so its
     code is generated once, not once per trial)."""
-    z, p, r = problem.variables.z, problem.parameters, problem.residuals
-    c = _slacks(problem)
+    z, p, r = problem.variables.z, inputs.p, problem.residuals
+    c = inputs.slacks
     mu = ca.SX.sym("mu")
     phi = ca.dot(r, r) - mu * ca.sum1(ca.log(ca.fmax(c, 1e-300)))
     return ca.Function("fast_merit", [z, p, mu], [phi, ca.mmin(c)])
 
 
-def _direction(problem: LeastSquaresProblem, exact: bool) -> ca.Function:
+def _direction(problem: LeastSquaresProblem, inputs: _Inputs, exact: bool) -> ca.Function:
     """``(state, p) -> (dz, alpha, slope, phi, gnorm, stop)``: the step, its fraction-to-boundary length, the
     slope and merit there, and the stop test at the current point."""
-    z, p, r = problem.variables.z, problem.parameters, problem.residuals
-    c = _slacks(problem)
+    z, p, r = problem.variables.z, inputs.p, problem.residuals
+    c = inputs.slacks
     nz = z.shape[0]
     mu, delta, stop = ca.SX.sym("mu"), ca.SX.sym("delta"), ca.SX.sym("stop")
     J, Jc = ca.jacobian(r, z), ca.jacobian(c, z)
@@ -192,15 +222,15 @@ def _direction(problem: LeastSquaresProblem, exact: bool) -> ca.Function:
     return ca.Function(name, [state, p], [dz, alpha, ca.dot(grad, dz), phi, gnorm, new_stop])
 
 
-def _iteration(problem: LeastSquaresProblem, exact: bool, merit: ca.Function) -> ca.Function:
+def _iteration(problem: LeastSquaresProblem, inputs: _Inputs, exact: bool, merit: ca.Function) -> ca.Function:
     """One iteration ``(state, p) -> state``; ``exact``: with the residuals' curvature in the Hessian.
 
     Written in MX over two SX functions (the step, and the merit at a trial point), so the generated code
     holds each once."""
     nz = problem.variables.z.shape[0]
-    state, p = ca.MX.sym("state", nz + 3), ca.MX.sym("p", problem.parameters.shape[0])
+    state, p = ca.MX.sym("state", nz + 3), ca.MX.sym("p", inputs.p.shape[0])
     z, mu, delta = state[:nz], state[nz], state[nz + 1]
-    dz, alpha, slope, phi, gnorm, new_stop = _direction(problem, exact)(state, p)
+    dz, alpha, slope, phi, gnorm, new_stop = _direction(problem, inputs, exact)(state, p)
     # the first of alpha, alpha / 2, ... that keeps every slack positive and lowers phi (Armijo), alpha the
     # fraction-to-boundary step length
     z_new, taken, first = z, ca.MX(0), ca.MX(0)
@@ -264,7 +294,7 @@ class FastSolver:
         ``False``, the iteration runs in CasADi's virtual machine, one call per iteration (correct, but
         about 60 us per iteration instead of 4).
     name : str
-        Library name (logs).
+        Library name (logs; the generated code does not depend on it).
 
     Notes
     -----
@@ -277,6 +307,8 @@ class FastSolver:
         self.max_iter = int(max_iter)
         self._nz = problem.variables.z.shape[0]
         *self._steps, self._slack = _functions(problem)
+        # appended to every parameter vector: the model's values, then the finite bounds
+        self._tail = np.concatenate([problem.variables.model_values, bound_values(problem)])
         self._name = name
         self._lib = self._build = None
         self._build_lock = threading.Lock()
@@ -326,7 +358,7 @@ class FastSolver:
         state0 = np.empty(nz + 3)
         state0[:nz] = z0
         state0[nz:] = (mu, DELTA_INIT, RUNNING)
-        params = np.ascontiguousarray(params, dtype=float)
+        params = np.concatenate([np.asarray(params, dtype=float).ravel(), self._tail])
         if self._build is not None:
             self.wait()
         if self._lib is not None:
@@ -356,6 +388,38 @@ class FastSolver:
         return state, max_iter
 
 
+#: The translation units of the fast path's library.
+_UNITS = ("fast_main", "fast_newton")
+
+
+def _sources(functions: list[ca.Function]) -> tuple[str, str]:
+    """The C sources of the units of :data:`_UNITS` for ``(Gauss-Newton iteration, Newton iteration, start
+    test)``, the driver in the first."""
+    sizes = {
+        "arg": max(f.sz_arg() for f in functions),
+        "res": max(f.sz_res() for f in functions),
+        "iw": max(max(f.sz_iw() for f in functions), 1),
+        "w": max(max(f.sz_w() for f in functions), 1),
+        "ns": functions[0].size1_out(0),
+        "slack_ref": SLACK_REFERENCE,
+    }
+    gauss_newton, newton, start_test = functions
+    out = []
+    for unit, members in zip(_UNITS, ([gauss_newton, start_test], [newton])):
+        gen = ca.CodeGenerator(f"{unit}.c", {"with_header": False})
+        for function in members:
+            gen.add(function)
+        out.append(gen.dump())
+    out[0] += _NEWTON_DECLARATION + _DRIVER % sizes
+    return out[0], out[1]
+
+
+def fast_sources(problem: LeastSquaresProblem) -> tuple[str, str]:
+    """The C sources a compiled :class:`FastSolver` of ``problem`` is built from (identical for every model of
+    one layout; see :mod:`planner.nlp._model`)."""
+    return _sources(list(_functions(problem)))
+
+
 class _Build:
     """The C compilation of a fast solver, started at once and finished by :meth:`finish`, so that the caller
     can build other things (the IPOPT solver) while the compiler runs.
@@ -368,27 +432,13 @@ class _Build:
         compiler = find_compiler()
         if compiler is None:
             raise OSError("no C compiler found (set CC)")
-        sizes = {
-            "arg": max(f.sz_arg() for f in functions),
-            "res": max(f.sz_res() for f in functions),
-            "iw": max(max(f.sz_iw() for f in functions), 1),
-            "w": max(max(f.sz_w() for f in functions), 1),
-            "ns": functions[0].size1_out(0),
-            "slack_ref": SLACK_REFERENCE,
-        }
-        gauss_newton, newton, start_test = functions
         self._compiler, self._name = compiler, name
         self._tmp = tempfile.TemporaryDirectory(prefix="continuum-fast-")
-        tmp = self._tmp.name
         units = []
-        for unit, members in (("fast_main", [gauss_newton, start_test]), ("fast_newton", [newton])):
-            gen = ca.CodeGenerator(f"{unit}.c", {"with_header": False})
-            for function in members:
-                gen.add(function)
-            gen.generate(tmp + os.sep)
-            units.append(os.path.join(tmp, f"{unit}.c"))
-        with open(units[0], "a", encoding="utf-8") as fh:
-            fh.write(_NEWTON_DECLARATION + _DRIVER % sizes)
+        for unit, source in zip(_UNITS, _sources(functions)):
+            units.append(os.path.join(self._tmp.name, f"{unit}.c"))
+            with open(units[-1], "w", encoding="utf-8") as fh:
+                fh.write(source)
         self._objects = [source[:-2] + ".o" for source in units]
         self._jobs = [
             subprocess.Popen(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import NamedTuple
 
 import casadi as ca
 
@@ -25,14 +26,14 @@ def section_bases(v: ShapeVariables) -> list[tuple[list, list]]:
     rot = [[1.0 if i == j else 0.0 for j in range(3)] for i in range(3)]
     pos = [0.0, 0.0, 0.0]
     out = []
-    for j, sec in enumerate(v.robot.sections):
+    for j, sym in enumerate(v.model.sections):
         out.append((rot, pos))
         r, p = arc_entries(CA, v.s[j], v.kx[j], v.ky[j])
         step = _apply(rot, p)
         pos = [pos[i] + step[i] for i in range(3)]
         rot = _matmul(rot, r)
-        if sec.connector:
-            pos = [pos[i] + sec.connector * rot[i][2] for i in range(3)]
+        # (also for a connector of length 0, a parameter like any other: it adds exact zeros)
+        pos = [pos[i] + sym.connector * rot[i][2] for i in range(3)]
     return out
 
 
@@ -84,44 +85,85 @@ def shortest_trunk_length(section) -> float:
     return section.length_min / (1.0 + kappa_max(section) * section.radius)
 
 
-def trunk_samples(v: ShapeVariables, counts, connector_spacing: float) -> list[tuple]:
-    """Sample points along the whole trunk, connectors included, base to tip.
+class TrunkSample(NamedTuple):
+    """One sample point of :func:`trunk_samples`.
 
-    Returns
-    -------
-    samples : list of (point, radius, arc_lower, label)
-        ``point`` a casadi.SX column of 3 (world frame, m); ``radius`` the trunk radius there (m; at a
-        section's base the larger of its own and the previous section's); ``arc_lower`` a lower bound (m) on
-        its arc length from the base that is exact up to a common offset between any two samples (from
-        :func:`shortest_trunk_length`), so ``arc_lower[b] - arc_lower[a]`` bounds their separation along the
-        backbone from below; ``label`` e.g. "section 2 point 3".
+    Attributes
+    ----------
+    point : casadi.SX, shape (3, 1)
+        World frame (m).
+    radius : casadi.SX
+        The trunk radius there (m), from the model's parameters; at a section's base the larger of its own
+        and the previous section's.
+    arc_lower : float
+        A lower bound (m) on its arc length from the base that is exact up to a common offset between any
+        two samples (from :func:`shortest_trunk_length`), so ``arc_lower[b] - arc_lower[a]`` bounds their
+        separation along the backbone from below.
+    label : str
+        E.g. "section 2 point 3".
+    radius_value : float
+        ``radius`` for this robot (m): which pairs :func:`self_clearance_rows` keeps apart is decided with
+        it (the pairs are part of the grasp NLP's structure).
     """
-    sections = v.robot.sections
+
+    point: ca.SX
+    radius: ca.SX
+    arc_lower: float
+    label: str
+    radius_value: float
+
+
+def trunk_samples(v: ShapeVariables, counts, connector_spacing: float) -> list[TrunkSample]:
+    """Sample points along the whole trunk, connectors included, base to tip (see :class:`TrunkSample`).
+
+    The number of connector samples, ``ceil(connector / connector_spacing)``, and the arc bounds are
+    numbers of this robot that decide the structure of the rows built on the samples.
+    """
+    sections, symbols = v.robot.sections, v.model.sections
     points = backbone_points(v, counts)
     out, arc = [], 0.0
     for j, pts in enumerate(points):
-        sec, s_low = sections[j], shortest_trunk_length(sections[j])
+        sec, sym, s_low = sections[j], symbols[j], shortest_trunk_length(sections[j])
         last = len(pts) - 1
         for k, q in enumerate(pts):
-            radius = max(sec.outer_radius, sections[j - 1].outer_radius) if j and k == 0 else sec.outer_radius
-            out.append((q, radius, arc + s_low * k / last, f"section {j + 1} point {k + 1}"))
+            if j and k == 0:
+                radius = ca.fmax(sym.outer_radius, symbols[j - 1].outer_radius)
+                value = max(sec.outer_radius, sections[j - 1].outer_radius)
+            else:
+                radius, value = sym.outer_radius, sec.outer_radius
+            out.append(TrunkSample(q, radius, arc + s_low * k / last, f"section {j + 1} point {k + 1}", value))
         arc += s_low
         if sec.connector and j + 1 < len(points):
             pieces = max(1, math.ceil(sec.connector / connector_spacing))
             for k in range(1, pieces):
                 q = pts[-1] + (points[j + 1][0] - pts[-1]) * (k / pieces)
-                out.append((q, sec.outer_radius, arc + sec.connector * k / pieces, f"connector {j + 1} point {k}"))
+                out.append(
+                    TrunkSample(
+                        q,
+                        sym.outer_radius,
+                        arc + sec.connector * k / pieces,
+                        f"connector {j + 1} point {k}",
+                        sec.outer_radius,
+                    )
+                )
         arc += sec.connector
     return out
 
 
-def self_clearance_rows(samples) -> list[tuple]:
+def self_clearance_rows(samples: list[TrunkSample]) -> list[tuple]:
     """Constraint rows ``|p_a - p_b|^2 / (r_a + r_b)^2 >= 1`` for every pair of :func:`trunk_samples` at least
     :data:`SELF_ARC` ``(r_a + r_b)`` apart along the backbone (the trunk does not pass through itself)."""
     rows = []
-    for a, (qa, ra, arc_a, label_a) in enumerate(samples):
-        for qb, rb, arc_b, label_b in samples[a + 1 :]:
-            gap = ra + rb
-            if arc_b - arc_a >= SELF_ARC * gap:
-                rows.append((f"{label_a} clear of {label_b}", ca.sumsqr(qa - qb) / gap**2, 1.0, math.inf))
+    for a, first in enumerate(samples):
+        for second in samples[a + 1 :]:
+            if second.arc_lower - first.arc_lower >= SELF_ARC * (first.radius_value + second.radius_value):
+                gap = first.radius + second.radius
+                rows.append(
+                    (
+                        f"{first.label} clear of {second.label}",
+                        ca.sumsqr(first.point - second.point) / gap**2,
+                        1.0,
+                        math.inf,
+                    )
+                )
     return rows

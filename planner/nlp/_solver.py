@@ -81,7 +81,8 @@ class ShapeProblem:
     ----------
     variables : ShapeVariables
     parameters : casadi.SX
-        Column of every parameter the objective and constraints use.
+        Column of the problem's own parameters (goal, start, ...). The NLP's parameter vector is this
+        followed by the model's (``variables.parameters``), which the solver appends at every solve.
     objective : casadi.SX
         Scalar cost.
     constraints : Constraints
@@ -95,7 +96,8 @@ class ShapeProblem:
     def nlp(self) -> dict:
         """The CasADi NLP dictionary."""
         g = ca.vertcat(*self.constraints.g) if len(self.constraints) else ca.SX(0, 1)
-        return {"x": self.variables.z, "p": self.parameters, "f": self.objective, "g": g}
+        p = ca.vertcat(self.parameters, self.variables.parameters)
+        return {"x": self.variables.z, "p": p, "f": self.objective, "g": g}
 
 
 @dataclass(frozen=True, eq=False)
@@ -192,7 +194,7 @@ class ShapeSolver:
         ``None`` when a C compiler is found. Compilation (about 1-2.5 s) happens
         in a temporary directory, never in the source tree.
     name : str
-        Solver name (logs).
+        Solver name (logs; the generated code does not depend on it).
 
     Notes
     -----
@@ -224,7 +226,7 @@ class ShapeSolver:
             ca.Sparsity.dense(n, 1)
             for n in (v.z.shape[0], 1, len(problem.constraints), v.z.shape[0], len(problem.constraints))
         ]
-        sparsity.append(ca.Sparsity.dense(problem.parameters.shape[0], 1))
+        sparsity.append(ca.Sparsity.dense(problem.parameters.shape[0] + v.model.count, 1))
         # (kept here: CasADi holds only a reference to the callback)
         self._stop = _StopAtDeadline(f"{name}_deadline", sparsity, self._deadline)
         base = {
@@ -268,7 +270,7 @@ class ShapeSolver:
         """
         v = self.problem.variables
         z0 = np.clip(np.asarray(z0, dtype=float), v.lbx, v.ubx)
-        args = {"x0": z0, "p": params, **self._bounds}
+        args = {"x0": z0, "p": v.with_model(params), **self._bounds}
         solver = self._solver
         if warm is not None:
             if self._polisher is None:
@@ -333,17 +335,29 @@ def find_compiler() -> str | None:
     return None
 
 
+def nlp_generator(plain) -> ca.CodeGenerator:
+    """The C code of the NLP functions IPOPT calls, for a solver ``plain`` built over SX (``expand``)."""
+    gen = ca.CodeGenerator("shape_nlp.c", {"with_header": False})
+    gen.add(plain.oracle())
+    for fname in _NLP_FUNCTIONS:
+        gen.add(plain.get_function(fname))
+    return gen
+
+
+def nlp_source(problem: ShapeProblem) -> str:
+    """The C source a compiled :class:`ShapeSolver` of ``problem`` is built from (identical for every model
+    of one layout; see :mod:`planner.nlp._model`)."""
+    plain = ca.nlpsol("shape", "ipopt", problem.nlp(), {"expand": True})
+    return nlp_generator(plain).dump()
+
+
 def _compiled(plain, all_opts: list[dict], name: str) -> list:
     """Compile the NLP functions of ``plain`` to C in a temporary directory; one solver per options dict."""
     compiler = find_compiler()
     if compiler is None:
         raise OSError("no C compiler found (set CC)")
     with tempfile.TemporaryDirectory(prefix="continuum-nlp-") as tmp:
-        gen = ca.CodeGenerator("shape_nlp.c", {"with_header": False})
-        gen.add(plain.oracle())
-        for fname in _NLP_FUNCTIONS:
-            gen.add(plain.get_function(fname))
-        gen.generate(tmp + os.sep)
+        nlp_generator(plain).generate(tmp + os.sep)
         lib = os.path.join(tmp, "shape_nlp.so")
         subprocess.run(
             [compiler, _JIT_FLAGS, "-shared", "-fPIC", os.path.join(tmp, "shape_nlp.c"), "-o", lib, "-lm"],

@@ -16,6 +16,7 @@ import casadi as ca
 import numpy as np
 
 from planner.formulas import CA, arc_entries
+from planner.nlp._model import SECTION_FIELDS
 from planner.nlp._variables import ShapeVariables
 
 
@@ -61,14 +62,20 @@ class Constraints:
 def length_box(v: ShapeVariables, margin: float) -> Constraints:
     """Every cable length through its own section in ``[length_min + margin, length_max - margin]``.
 
-    Scaled by the section's length range: row ``(l - length_min) / range`` in ``[margin / range, 1 - margin / range]``.
+    Scaled by the section's length range: row ``(l - length_min) / range`` in ``[margin / range, 1 - margin / range]``
+    (the row reads ``length_min`` and the range from the model's parameters; the bounds are numbers).
     """
     rows = []
-    for j, sec in enumerate(v.robot.sections):
-        lo, width = sec.length_min, sec.length_max - sec.length_min
+    for j, (sec, sym) in enumerate(zip(v.robot.sections, v.model.sections)):
+        width = sec.length_max - sec.length_min
         for i, length in enumerate(v.lengths[j]):
             rows.append(
-                (f"section {j + 1} length {i + 1}", (length - lo) / width, margin / width, 1.0 - margin / width)
+                (
+                    f"section {j + 1} length {i + 1}",
+                    (length - sym.length_min) / sym.length_range,
+                    margin / width,
+                    1.0 - margin / width,
+                )
             )
     return Constraints.rows(rows)
 
@@ -78,21 +85,19 @@ def actuator_travel(v: ShapeVariables, margin: float) -> Constraints:
 
     Written directly in the configurations (own length plus, for every proximal
     section, that section's length formula at this cable's angle plus its connector):
-    no inverse kinematics needed. Sections without travel limits add no rows.
+    no inverse kinematics needed. Sections without travel limits add no rows; a missing
+    side of a limit is an infinite bound (both are part of the layout).
     """
     rows = []
-    for k, sec in enumerate(v.robot.sections):
+    for k, (sec, sym) in enumerate(zip(v.robot.sections, v.model.sections)):
         if sec.actuator_min is None and sec.actuator_max is None:
             continue
-        width = sec.length_max - sec.length_min
-        lo_a = sec.actuator_min if sec.actuator_min is not None else sec.actuator_max - width
-        hi_a = sec.actuator_max if sec.actuator_max is not None else sec.actuator_min + width
-        span = hi_a - lo_a
+        span = float(v.model_values[sym.block][SECTION_FIELDS.index("actuator_span")])
         for i, total in enumerate(v.tangled(k)):
             rows.append(
                 (
                     f"section {k + 1} actuator {i + 1}",
-                    (total - lo_a) / span,
+                    (total - sym.actuator_low) / sym.actuator_span,
                     margin / span if sec.actuator_min is not None else -np.inf,
                     1.0 - margin / span if sec.actuator_max is not None else np.inf,
                 )
@@ -103,13 +108,13 @@ def actuator_travel(v: ShapeVariables, margin: float) -> Constraints:
 def bend_limit(v: ShapeVariables) -> Constraints:
     """At most 90 deg of bend between two guides, ``(kappa s / (pi n))^2 <= 1``, where the bounds do not imply it."""
     rows = []
-    for j, sec in enumerate(v.robot.sections):
+    for j, sym in enumerate(v.model.sections):
         if v.bend_limited[j]:
             s, kx, ky = v.s[j], v.kx[j], v.ky[j]
             rows.append(
                 (
                     f"section {j + 1} bend",
-                    (kx * kx + ky * ky) * s * s / (math.pi * sec.guides) ** 2,
+                    (kx * kx + ky * ky) * s * s / (math.pi * sym.guides) ** 2,
                     -np.inf,
                     1.0 - 1e-9,
                 )
@@ -132,7 +137,7 @@ def tip_pose(v: ShapeVariables):
     tangent = ca.SX([0.0, 0.0, 1.0])
     for j in reversed(range(v.robot.n_sections)):
         rot, arc = arc_entries(CA, v.s[j], v.kx[j], v.ky[j])
-        local = pos + ca.SX([0.0, 0.0, v.robot.sections[j].connector])
+        local = pos + ca.vertcat(0.0, 0.0, v.model.sections[j].connector)
         pos = ca.vertcat(*[arc[a] + sum(rot[a][b] * local[b] for b in range(3)) for a in range(3)])
         tangent = ca.vertcat(*[sum(rot[a][b] * tangent[b] for b in range(3)) for a in range(3)])
     return pos, tangent
@@ -145,15 +150,14 @@ def tip_error_cost(v: ShapeVariables, goal_position, goal_direction, direction_w
     """
     pos, tangent = tip_pose(v)
     err = pos - goal_position
-    return ca.dot(err, err) / v.robot.reach**2 + 2.0 * direction_weight * (1.0 - ca.dot(tangent, goal_direction))
+    return ca.dot(err, err) / v.model.reach**2 + 2.0 * direction_weight * (1.0 - ca.dot(tangent, goal_direction))
 
 
 def least_motion_cost(v: ShapeVariables, start_lengths):
     """Mean squared change of every section length from ``start_lengths`` (SX, n N), each scaled by its range."""
     total = 0
     N = v.robot.n_cables
-    for j, sec in enumerate(v.robot.sections):
-        width = sec.length_max - sec.length_min
+    for j, sym in enumerate(v.model.sections):
         for i, length in enumerate(v.lengths[j]):
-            total += ((length - start_lengths[j * N + i]) / width) ** 2
+            total += ((length - start_lengths[j * N + i]) / sym.length_range) ** 2
     return total / (v.robot.n_sections * N)

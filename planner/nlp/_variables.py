@@ -9,6 +9,7 @@ import casadi as ca
 import numpy as np
 
 from planner.formulas import CA, cable_factor_expr, polygon_length_expr
+from planner.nlp._model import ModelParameters, model_parameters, trunk_bounds
 from planner.robot import Robot
 
 
@@ -21,28 +22,39 @@ class ShapeVariables:
     analytic at kappa = 0 (the polar form has a vanishing gradient in phi there, so a solve that
     starts straight cannot choose a bending direction). IPOPT sees O(1) variables.
 
+    Every expression reads the robot's numbers from ``model.symbols`` (the scaling included), never from
+    constants: the NLPs of robots with the same layout are the same code (see :mod:`planner.nlp._model`).
+
     Attributes
     ----------
     robot : Robot
+    model : ModelParameters
+        The symbols of the model's numbers.
+    model_values : ndarray, shape (model.count,)
+        This robot's values of them (the solvers append them to every parameter vector).
     z : casadi.SX, shape (3 n,)
         The decision variables.
     s, kx, ky : tuple of casadi.SX
-        Per section: trunk length (m) and Cartesian curvature (1/m) as expressions of ``z``.
+        Per section: trunk length (m) and Cartesian curvature (1/m) as expressions of ``z`` and the model.
     polygons : tuple of casadi.SX
         Per section: ``s sinc(kappa s / 2n)``, the cable-independent factor of every length.
     lengths : tuple of tuple of casadi.SX
         Per section and cable: the cable's length through its own section (m), built once and
         shared by every term that needs it.
     s_low, s_range, k_scale : ndarray, shape (n,)
-        The scaling: ``s = s_low + s_range z_s``, ``kx = k_scale z_kx``.
+        The scaling, this robot's values: ``s = s_low + s_range z_s``, ``kx = k_scale z_kx``.
     lbx, ubx : ndarray, shape (3 n,)
         Variable bounds: ``kappa <= k_scale`` is implied by the length box (the shortest cable is at
-        most ``l_mean (1 - kappa d cos(pi / N))``), ``s`` by the longest cable (see :func:`_trunk_bounds`).
+        most ``l_mean (1 - kappa d cos(pi / N))``), ``s`` by the longest cable (see
+        :func:`planner.nlp._model.trunk_bounds`). Numbers given to the solvers at solve time.
     bend_limited : tuple of bool
-        Sections whose 90-deg-per-guide bend limit is not implied by the bounds and needs a constraint.
+        Sections whose 90-deg-per-guide bend limit is not implied by the bounds and needs a constraint
+        (part of the layout).
     """
 
     robot: Robot
+    model: ModelParameters
+    model_values: np.ndarray
     z: ca.SX
     s: tuple
     kx: tuple
@@ -56,23 +68,44 @@ class ShapeVariables:
     ubx: np.ndarray
     bend_limited: tuple
 
-    def through(self, j: int, cos_psi: float, sin_psi: float):
-        """Length (m) a cable at angle psi spends in section j and its connector (for the tangle)."""
-        sec = self.robot.sections[j]
+    def through(self, j: int, cos_psi, sin_psi):
+        """Length (m) a cable at angle psi (cos, sin: casadi.SX or float) spends in section j and its connector
+        (for the tangle)."""
+        sec = self.model.sections[j]
         return (
             self.polygons[j] * cable_factor_expr(self.kx[j], self.ky[j], sec.radius, cos_psi, sin_psi) + sec.connector
         )
 
     def tangled(self, k: int) -> list:
         """Tangled lengths (m) of section k's cables: own length plus every proximal section's share."""
-        sec = self.robot.sections[k]
+        sec = self.model.sections[k]
         out = []
-        for i in range(sec.n_cables):
+        for i in range(len(sec.cos_psi)):
             total = self.lengths[k][i]
             for j in range(k):
-                total = total + self.through(j, float(sec.cos_psi[i]), float(sec.sin_psi[i]))
+                total = total + self.through(j, sec.cos_psi[i], sec.sin_psi[i])
             out.append(total)
         return out
+
+    @property
+    def parameters(self) -> ca.SX:
+        """The model's parameter column, the tail of every NLP's parameters (see :meth:`with_model`)."""
+        return self.model.symbols
+
+    def with_model(self, params) -> np.ndarray:
+        """A problem's parameter vector with this robot's model values appended: what the compiled code is
+        called with. The one place that appends them (both solvers call it on every solve).
+
+        Parameters
+        ----------
+        params : array_like, shape (m,)
+            The problem's own parameters (goal, start, environment, ...).
+
+        Returns
+        -------
+        ndarray, shape (m + model.count,)
+        """
+        return np.concatenate([np.asarray(params, dtype=float).ravel(), self.model_values])
 
     def to_z(self, config: np.ndarray) -> np.ndarray:
         """Solver coordinates (3 n,) of a configuration (n, 3)."""
@@ -100,33 +133,35 @@ class ShapeVariables:
 
 def shape_variables(robot: Robot, name: str = "z") -> ShapeVariables:
     """Build the scaled variables of ``robot`` (see :class:`ShapeVariables`)."""
-    n, N = robot.n_sections, robot.n_cables
+    n = robot.n_sections
+    model, values = model_parameters(robot)
     z = ca.SX.sym(name, 3 * n)
-    s_low = np.array([sec.length_min for sec in robot.sections])
-    s_range = np.array([sec.length_max - sec.length_min for sec in robot.sections])
-    k_scale = np.array(
-        [(1.0 - sec.length_min / sec.length_max) / (sec.radius * math.cos(math.pi / N)) for sec in robot.sections]
-    )
-    s_high, bend_limited = _trunk_bounds(robot, k_scale)
+    s_low = np.array([values[sym.block][0] for sym in model.sections])
+    s_range = np.array([values[sym.block][1] for sym in model.sections])
+    k_scale = np.array([values[sym.block][2] for sym in model.sections])
+    s_high, bend_limited = trunk_bounds(robot)
     lbx = np.tile([0.0, -1.0, -1.0], n)
     ubx = np.tile([1.0, 1.0, 1.0], n)
     ubx[0::3] = (s_high - s_low) / s_range
     s, kx, ky, polygons, lengths = [], [], [], [], []
-    for j, sec in enumerate(robot.sections):
-        s.append(s_low[j] + s_range[j] * z[3 * j])
-        kx.append(k_scale[j] * z[3 * j + 1])
-        ky.append(k_scale[j] * z[3 * j + 2])
-        polygons.append(polygon_length_expr(CA, s[j], kx[j], ky[j], sec.guides))
+    for j, (sec, sym) in enumerate(zip(robot.sections, model.sections)):
+        s.append(sym.length_min + sym.length_range * z[3 * j])
+        kx.append(sym.k_scale * z[3 * j + 1])
+        ky.append(sym.k_scale * z[3 * j + 2])
+        guides = sym.guides if sec.is_tendon else None
+        polygons.append(polygon_length_expr(CA, s[j], kx[j], ky[j], guides))
         lengths.append(
             tuple(
-                polygons[j] * cable_factor_expr(kx[j], ky[j], sec.radius, float(c), float(si))
-                for c, si in zip(sec.cos_psi, sec.sin_psi)
+                polygons[j] * cable_factor_expr(kx[j], ky[j], sym.radius, c, si)
+                for c, si in zip(sym.cos_psi, sym.sin_psi)
             )
         )
     for arr in (s_low, s_range, k_scale, lbx, ubx):
         arr.setflags(write=False)
     return ShapeVariables(
         robot,
+        model,
+        values,
         z,
         tuple(s),
         tuple(kx),
@@ -140,29 +175,6 @@ def shape_variables(robot: Robot, name: str = "z") -> ShapeVariables:
         ubx,
         tuple(bend_limited),
     )
-
-
-def _trunk_bounds(robot: Robot, k_scale: np.ndarray) -> tuple[np.ndarray, list[bool]]:
-    """Upper bound on every trunk length s (m) and whether the bend limit needs a constraint.
-
-    Intrinsic sections: s is the mean actuator length, so s <= l_max. Tendon
-    sections: with x = kappa s / (2 n), the mean cable length is s sinc(x), so
-    sin(x) = kappa l_mean / (2 n) <= c = K l_max / (2 n) with K the curvature
-    bound. If c < 1, every valid arc (x <= pi / 2) has x <= asin(c) < pi / 2 and
-    s <= l_max / sinc(asin(c)); inside that box the bend limit holds by itself.
-    Otherwise s <= l_max / sinc(pi / 2) and the limit is an explicit constraint.
-    """
-    s_high, limited = [], []
-    for sec, K in zip(robot.sections, k_scale):
-        if not sec.is_tendon:
-            s_high.append(sec.length_max)
-            limited.append(False)
-            continue
-        c = K * sec.length_max / (2 * sec.guides)
-        x_max = math.asin(c) if c < 1 else math.pi / 2
-        s_high.append(sec.length_max * x_max / math.sin(x_max))
-        limited.append(c >= 1)
-    return np.array(s_high), limited
 
 
 def canonical_config(config: np.ndarray) -> np.ndarray:

@@ -30,6 +30,7 @@ from planner.nlp import (
     environment_parameters,
     environment_slots,
     ipopt_options,
+    layout_of,
 )
 from planner.reach._problem import fast_parameters, reach_least_squares, reach_parameters, reach_problem
 from planner.reach._proof import TipExclusion, unreachable_tip
@@ -122,7 +123,7 @@ class ReachPlanner:
                 reach_least_squares(robot, self.options),
                 max_iter=self.options.fast_max_iter,
                 jit=self.options.jit,
-                name=f"fast_{robot.name.replace('-', '_').replace('.', '_')}",
+                name=f"fast_{layout_of(robot).name}",
             )
         problem = reach_problem(robot, self.options)
         self._v = problem.variables
@@ -390,7 +391,7 @@ class ReachPlanner:
             ipopt_options(self.options.tol, self.options.max_iter, dict(self.options.ipopt_options)),
             polish=POLISH_OPTIONS,
             jit=jit,
-            name=f"reach_{self.robot.name.replace('-', '_').replace('.', '_')}{suffix}",
+            name=f"reach_{self._v.model.layout.name}{suffix}",
         )
 
     def solver_for(self, environment: Environment) -> tuple[ShapeSolver | None, tuple[int, int] | None]:

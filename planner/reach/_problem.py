@@ -6,7 +6,9 @@ squared change of every section length from the start (each divided by its
 length range): among redundant solutions the one with the least actuator motion
 wins. Constraints: every limit of the robot (:func:`planner.nlp.limits`).
 Parameters: goal position (3), goal direction (3), direction weight (1), start
-section lengths (n N); the NLP is built once per planner and reused.
+section lengths (n N); the NLP is built once per planner and reused. The model's numbers are parameters
+too, after these (:class:`planner.nlp.ModelParameters`; the solvers append their values): robots of one
+layout share the generated code.
 
 The fast path (:class:`planner.nlp.FastSolver`) solves the same problem written as
 residuals -- ``(p - p_goal) / L``, ``sqrt(w) (t - t_goal)`` and ``sqrt(eps / (n N))``
@@ -68,11 +70,12 @@ def reach_least_squares(robot: Robot, options: ReachOptions) -> LeastSquaresProb
     p = ca.SX.sym("p", base + 2)
     goal_position, goal_direction, weight, start_lengths = p[0:3], p[3:6], p[6], p[7:base]
     pos, tangent = tip_pose(v)
-    residuals = [(pos - goal_position) / robot.reach, ca.sqrt(weight) * (tangent - goal_direction)]
+    residuals = [(pos - goal_position) / v.model.reach, ca.sqrt(weight) * (tangent - goal_direction)]
     scale = np.sqrt(options.regularization / (n * N))
-    for j, sec in enumerate(robot.sections):
-        width = sec.length_max - sec.length_min
-        residuals += [scale * (length - start_lengths[j * N + i]) / width for i, length in enumerate(v.lengths[j])]
+    for j, sym in enumerate(v.model.sections):
+        residuals += [
+            scale * (length - start_lengths[j * N + i]) / sym.length_range for i, length in enumerate(v.lengths[j])
+        ]
     near_position = ca.sumsqr(pos - goal_position) <= p[base]
     near_direction = ca.logic_or(weight == 0, ca.sumsqr(tangent - goal_direction) <= p[base + 1])
     done = ca.logic_and(near_position, near_direction)
