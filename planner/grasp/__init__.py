@@ -19,6 +19,7 @@ from planner.grasp._geometry import (
 from planner.grasp._mode import grasp_mode
 from planner.grasp._planner import GraspPlanner, plan_grasp
 from planner.grasp._plot import plot_grasp
+from planner.grasp._problem import grasp_parameters, grasp_problem
 from planner.grasp._types import CONTACT_BAND, GRASPED_ANGLE, GraspGoal, GraspResult, GraspStatus
 
 __all__ = [
@@ -32,6 +33,8 @@ __all__ = [
     "clearance_of",
     "gap_profile",
     "grasp_mode",
+    "grasp_parameters",
+    "grasp_problem",
     "least_clearance_of",
     "plan_grasp",
     "plot_grasp",

@@ -61,7 +61,7 @@ Polishing
 """
 
 from planner.reach._planner import ReachPlanner, check_environment, default_environment, plan_reach
-from planner.reach._problem import fast_parameters, reach_least_squares
+from planner.reach._problem import fast_parameters, reach_least_squares, reach_parameters, reach_problem
 from planner.reach._proof import TipExclusion, unreachable_tip
 from planner.reach._types import (
     FARTHEST_GOAL,
@@ -92,5 +92,7 @@ __all__ = [
     "fast_parameters",
     "plan_reach",
     "reach_least_squares",
+    "reach_parameters",
+    "reach_problem",
     "unreachable_tip",
 ]

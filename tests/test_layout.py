@@ -1,0 +1,133 @@
+"""Models of one layout share the generated code: every model number is a parameter of the NLPs.
+
+A second robot of the same design (every length, radius, angle, guide count, connector and travel limit
+changed, the layout kept) must generate byte-identical C source for the IPOPT NLP and the fast path -- so
+that a library compiled for one serves the other -- and each must still solve its own problems: the tip of
+every answer is the goal by the planner's own kinematics, and every limit of *that* robot holds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from conftest import ALL_MODELS
+
+import planner
+from oracles import feasible_mask, sample_configs
+from planner import ReachPlanner, ReachStatus, TipGoal, limit_violations, nlp
+from planner.grasp import grasp_problem
+from planner.reach import ReachOptions, reach_least_squares, reach_problem
+
+
+def same_design(model: planner.RobotModel, factor: float = 1.07) -> planner.RobotModel:
+    """``model`` with every number of every section changed and its layout kept."""
+    sections = []
+    for sec in model.sections:
+        scaled = {}
+        for key, extra in (("actuator_min", 1.0), ("actuator_max", 1.02), ("trunk_radius", 1.01)):
+            value = getattr(sec, key)
+            scaled[key] = None if value is None else value * factor * extra
+        sections.append(
+            dataclasses.replace(
+                sec,
+                length_min=sec.length_min * factor,
+                length_max=sec.length_max * factor * 1.01,
+                radius=sec.radius * factor * 1.01,
+                cable_angles=tuple(a + 0.15 for a in sec.cable_angles),
+                guides=None if sec.guides is None else sec.guides + 1,
+                connector=sec.connector * 0.9,  # (longer would cut grasp connector samples anew)
+                velocity_max=sec.velocity_max * 1.1,
+                **scaled,
+            )
+        )
+    return dataclasses.replace(model, name=f"{model.name}-b", sections=tuple(sections))
+
+
+@pytest.fixture(scope="module")
+def pairs() -> dict:
+    """Per shipped model: the robot and a robot of the same design with other numbers."""
+    out = {}
+    for name in ALL_MODELS:
+        model = planner.load_model(name)
+        out[name] = (planner.Robot(model), planner.Robot(same_design(model)))
+    return out
+
+
+@pytest.mark.parametrize("name", ALL_MODELS)
+def test_the_same_layout_with_other_numbers_generates_the_same_code(pairs, name):
+    a, b = pairs[name]
+    assert nlp.layout_of(a) == nlp.layout_of(b)
+    va, vb = nlp.shape_variables(a), nlp.shape_variables(b)
+    assert va.model_values.shape == vb.model_values.shape
+    # every number differs (but connectors of length 0 and the travel scaling, 0 and 1, of sections without
+    # travel limits) ...
+    same = va.model_values == vb.model_values
+    assert np.isin(va.model_values[same], (0.0, 1.0)).all()
+    options = ReachOptions()
+    # ... and the code does not
+    assert nlp.nlp_source(reach_problem(a, options)) == nlp.nlp_source(reach_problem(b, options))
+    fast_a, fast_b = reach_least_squares(a, options), reach_least_squares(b, options)
+    assert nlp.fast_sources(fast_a) == nlp.fast_sources(fast_b)
+    # the bounds the fast path takes as parameters are numbers of each robot
+    assert not np.array_equal(nlp.bound_values(fast_a), nlp.bound_values(fast_b))
+
+
+@pytest.mark.slow
+def test_the_environment_and_grasp_nlps_of_one_layout_are_the_same_code_too(pairs):
+    a, b = pairs["tendon-3s"]
+    options = ReachOptions()
+    slots = (4, 4)
+    assert nlp.nlp_source(reach_problem(a, options, slots)) == nlp.nlp_source(reach_problem(b, options, slots))
+    wrap = (a.n_sections - 1,)
+    ga = grasp_problem(a, wrap, 2 * np.pi, self_clear=False)
+    gb = grasp_problem(b, wrap, 2 * np.pi, self_clear=False)
+    assert nlp.nlp_source(ga) == nlp.nlp_source(gb)
+
+
+def test_what_changes_the_structure_changes_the_layout():
+    model = planner.load_model("tendon-3s")
+    layout = nlp.layout_of(planner.Robot(model))
+    one_sided = dataclasses.replace(model.sections[1], actuator_max=None)
+    fewer = dataclasses.replace(model, sections=(model.sections[0], one_sided, model.sections[2]))
+    other = nlp.layout_of(planner.Robot(fewer))
+    assert other != layout and other.name != layout.name
+    # the values of one layout are refused for another
+    symbols = nlp.ModelParameters.of(layout)
+    with pytest.raises(ValueError, match="layout"):
+        symbols.values(planner.Robot(fewer))
+
+
+def _check_answer(robot, goal: TipGoal, result) -> None:
+    assert result.status == ReachStatus.SOLVED, result.message
+    T = planner.tip_transform(robot, result.config)
+    assert np.linalg.norm(T[:3, 3] - goal.position) <= goal.position_tolerance
+    assert np.linalg.norm(planner.tip_position(robot, result.config) - goal.position) <= goal.position_tolerance
+    if goal.direction is not None:
+        angle = np.arccos(np.clip(T[:3, 2] @ goal.direction, -1.0, 1.0))
+        assert angle <= goal.direction_tolerance
+    assert limit_violations(robot, result.cable_lengths) == []
+    assert feasible_mask(robot, result.config[None])[0]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["tendon-3s", "octarm"])
+def test_each_robot_of_one_layout_solves_its_own_goals(pairs, name):
+    """Compiled fast path and compiled IPOPT, for the shipped robot and for the other one of its layout: their
+    goals are reached by their own kinematics, inside their own limits (which differ)."""
+    for robot in pairs[name]:
+        fast = ReachPlanner(robot, environment=planner.Environment.none())
+        ipopt = ReachPlanner(robot, environment=planner.Environment.none(), fast=False)
+        assert fast._solvers[None].compiled and fast._fast.compiled and ipopt._solvers[None].compiled
+        configs = sample_configs(robot, np.random.default_rng(11), 8)
+        T = planner.tip_transform(robot, configs)
+        answered_fast = 0
+        for i in range(len(configs)):
+            goal = TipGoal(T[i, :3, 3], direction=T[i, :3, 2] if i % 2 else None)
+            a, b = fast.solve(goal), ipopt.solve(goal)
+            _check_answer(robot, goal, a)
+            _check_answer(robot, goal, b)
+            assert b.solver == "ipopt"
+            answered_fast += a.solver == "fast"
+        assert answered_fast >= len(configs) - 1
