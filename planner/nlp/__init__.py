@@ -19,13 +19,14 @@ problem is solved with): models of one :class:`Layout` generate the same C code 
 :func:`fast_sources`).
 """
 
+from planner.nlp._barrier import FAST_CONVERGED, MU_COLD, LeastSquaresProblem, bound_values
 from planner.nlp._environment import (
     environment_parameters,
     environment_rows,
     environment_slots,
 )
 from planner.nlp._environment import parameter_count as environment_parameter_count
-from planner.nlp._fast import FAST_CONVERGED, MU_COLD, FastSolver, LeastSquaresProblem, bound_values, fast_sources
+from planner.nlp._fast import FastSolver, fast_sources
 from planner.nlp._model import (
     Layout,
     ModelParameters,
