@@ -237,6 +237,10 @@ class ModelParameters:
             at += w
         return cls(layout, symbols, symbols[0], tuple(sections))
 
+    def field(self, values: np.ndarray, j: int, name: str) -> float:
+        """Section ``j``'s value of the parameter ``name`` (one of :data:`SECTION_FIELDS`) in ``values``."""
+        return float(values[self.sections[j].block.start + SECTION_FIELDS.index(name)])
+
     def values(self, robot: Robot) -> np.ndarray:
         """The parameter vector of ``robot`` (count,), read-only.
 

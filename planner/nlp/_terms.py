@@ -16,7 +16,6 @@ import casadi as ca
 import numpy as np
 
 from planner.formulas import CA, arc_entries
-from planner.nlp._model import SECTION_FIELDS
 from planner.nlp._variables import ShapeVariables
 
 
@@ -92,7 +91,7 @@ def actuator_travel(v: ShapeVariables, margin: float) -> Constraints:
     for k, (sec, sym) in enumerate(zip(v.robot.sections, v.model.sections)):
         if sec.actuator_min is None and sec.actuator_max is None:
             continue
-        span = float(v.model_values[sym.block][SECTION_FIELDS.index("actuator_span")])
+        span = v.model.field(v.model_values, k, "actuator_span")
         for i, total in enumerate(v.tangled(k)):
             rows.append(
                 (

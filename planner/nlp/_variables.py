@@ -136,9 +136,9 @@ def shape_variables(robot: Robot, name: str = "z") -> ShapeVariables:
     n = robot.n_sections
     model, values = model_parameters(robot)
     z = ca.SX.sym(name, 3 * n)
-    s_low = np.array([values[sym.block][0] for sym in model.sections])
-    s_range = np.array([values[sym.block][1] for sym in model.sections])
-    k_scale = np.array([values[sym.block][2] for sym in model.sections])
+    s_low, s_range, k_scale = (
+        np.array([model.field(values, j, name) for j in range(n)]) for name in ("length_min", "length_range", "k_scale")
+    )
     s_high, bend_limited = trunk_bounds(robot)
     lbx = np.tile([0.0, -1.0, -1.0], n)
     ubx = np.tile([1.0, 1.0, 1.0], n)
