@@ -118,8 +118,8 @@ class FastSolver:
         self.max_iter = int(max_iter)
         self._nz = problem.variables.z.shape[0]
         *self._steps, self._slack = iteration_functions(problem)
-        # appended to every parameter vector: the model's values, then the finite bounds
-        self._tail = np.concatenate([problem.variables.model_values, bound_values(problem)])
+        # appended to every parameter vector after the model's values: the finite bounds
+        self._bounds = bound_values(problem)
         self._name = name
         self._lib = self._build = None
         self._build_lock = threading.Lock()
@@ -154,8 +154,10 @@ class FastSolver:
     ) -> SolveOutcome:
         """One run from ``z0`` (which must be strictly inside every row) with barrier parameter ``mu``.
 
-        ``exact``: Newton steps with the residuals' curvature instead of Gauss-Newton (for large residuals:
-        a goal out of reach). ``max_iter``: instead of the solver's.
+        ``params``: the problem's own parameters; the model's values and the finite bounds are appended
+        here (:meth:`ShapeVariables.with_model`, :func:`bound_values`). ``exact``: Newton steps with the
+        residuals' curvature instead of Gauss-Newton (for large residuals: a goal out of reach).
+        ``max_iter``: instead of the solver's.
 
         Returns
         -------
@@ -169,7 +171,7 @@ class FastSolver:
         state0 = np.empty(nz + 3)
         state0[:nz] = z0
         state0[nz:] = (mu, DELTA_INIT, RUNNING)
-        params = np.concatenate([np.asarray(params, dtype=float).ravel(), self._tail])
+        params = np.concatenate([self.problem.variables.with_model(params), self._bounds])
         if self._build is not None:
             self.wait()
         if self._lib is not None:

@@ -264,6 +264,9 @@ class ShapeSolver:
     ) -> SolveOutcome:
         """One IPOPT run from ``z0`` (clipped into the variable box); with ``warm`` multipliers, a polish.
 
+        ``params``: the problem's own parameters; the model's values are appended here
+        (:meth:`ShapeVariables.with_model`).
+
         ``deadline``: an instant on :func:`time.monotonic` (s) at which the run is stopped, between two of
         its iterations (status :data:`STOPPED`, the point it had reached, not converged); a deadline already
         past when the run would start returns ``z0`` at once.
