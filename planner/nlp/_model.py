@@ -27,7 +27,10 @@ limit needs a row of its own (``bend_limited``), which of its travel limits exis
 infinite bound: no row side, hence no slack of the fast path), and the backbone sample counts of the
 environment rows (:func:`environment_counts`, connector pieces included). Row and variable bounds are
 numbers too, but no parameters of this vector: IPOPT takes them at solve time, and the fast path takes
-them as parameters of its own (see :mod:`planner.nlp._fast`).
+them as parameters of its own (:func:`planner.nlp.bound_values`); the margin of the limits enters only
+there. Derived numbers (``k_scale``, the travel scaling, the upper bound of every trunk length) are
+computed once in numpy, not in the generated code. A connector of length 0 is a parameter like any other
+(it adds exact zeros); only the environment rows' connector samples depend on it.
 """
 
 from __future__ import annotations
