@@ -8,8 +8,11 @@ every answer is the goal by the planner's own kinematics, and every limit of *th
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
+import subprocess
 
+import casadi as ca
 import numpy as np
 import pytest
 from conftest import ALL_MODELS
@@ -18,7 +21,7 @@ import planner
 from oracles import feasible_mask, sample_configs
 from planner import ReachPlanner, ReachStatus, TipGoal, limit_violations, nlp
 from planner.grasp import grasp_problem
-from planner.reach import ReachOptions, reach_least_squares, reach_problem
+from planner.reach import ReachOptions, fast_parameters, reach_least_squares, reach_parameters, reach_problem
 
 
 def same_design(model: planner.RobotModel, factor: float = 1.07) -> planner.RobotModel:
@@ -131,3 +134,59 @@ def test_each_robot_of_one_layout_solves_its_own_goals(pairs, name):
             assert b.solver == "ipopt"
             answered_fast += a.solver == "fast"
         assert answered_fast >= len(configs) - 1
+
+
+def _compile(tmp_path, sources: dict, name: str) -> str:
+    """Compile C ``sources`` (file name -> text) into one shared library; its path."""
+    compiler = nlp.find_compiler()
+    objects = []
+    for file, text in sources.items():
+        (tmp_path / file).write_text(text, encoding="utf-8")
+        objects.append(str(tmp_path / (file[:-2] + ".o")))
+        subprocess.run([compiler, "-O1", "-fPIC", "-c", str(tmp_path / file), "-o", objects[-1]], check=True)
+    lib = str(tmp_path / f"{name}.so")
+    subprocess.run([compiler, "-shared", *objects, "-o", lib, "-lm"], check=True)
+    return lib
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(nlp.find_compiler() is None, reason="no C compiler")
+def test_a_library_compiled_for_one_robot_solves_the_others_goals(pairs, tmp_path):
+    """The IPOPT NLP and the fast path compiled from the shipped robot's code, called with the numbers of the
+    other robot of its layout (its parameters and bounds): its goals are reached inside its limits."""
+    a, b = pairs["tendon-3s"]
+    options = ReachOptions()
+    ipopt_lib = _compile(tmp_path, {"shape_nlp.c": nlp.nlp_source(reach_problem(a, options))}, "shape_nlp")
+    fast_main, fast_newton = nlp.fast_sources(reach_least_squares(a, options))
+    fast_lib = ctypes.CDLL(_compile(tmp_path, {"fast_main.c": fast_main, "fast_newton.c": fast_newton}, "fast"))
+    solver = ca.nlpsol("borrowed", "ipopt", ipopt_lib, {"ipopt": nlp.ipopt_options(), "print_time": False})
+    problem, least_squares = reach_problem(b, options), reach_least_squares(b, options)
+    v = problem.variables
+    bounds = {
+        "lbx": v.lbx,
+        "ubx": v.ubx,
+        "lbg": np.array(problem.constraints.lower),
+        "ubg": np.array(problem.constraints.upper),
+    }
+    dp = ctypes.POINTER(ctypes.c_double)
+    z0 = v.to_z(b.straight_config)
+    configs = sample_configs(b, np.random.default_rng(12), 6)
+    for T in planner.tip_transform(b, configs):
+        goal = TipGoal(T[:3, 3])
+        params = reach_parameters(goal, b.straight_lengths)
+        out = solver(x0=z0, p=v.with_model(params), **bounds)
+        assert solver.stats()["return_status"] in nlp.CONVERGED
+        answers = [v.to_config(np.asarray(out["x"]).ravel())]
+        full = np.concatenate(
+            [v.with_model(fast_parameters(goal, b.straight_lengths)), nlp.bound_values(least_squares)]
+        )
+        state0 = np.concatenate([z0, [nlp.MU_COLD, 1e-6, 0.0]])
+        state = np.empty_like(state0)
+        k = fast_lib.fast_solve(*(x.ctypes.data_as(dp) for x in (state0, full, state)), 60, 0)
+        assert k > 0 and state[-1] == 1  # reached
+        answers.append(v.to_config(state[: len(z0)]))
+        for config in answers:
+            assert np.linalg.norm(planner.tip_position(b, config) - goal.position) <= goal.position_tolerance
+            cables = planner.tangle(b, planner.section_lengths_from_configs(b, config))
+            assert limit_violations(b, cables) == []
+            assert feasible_mask(b, config[None])[0]
