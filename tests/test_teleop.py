@@ -222,8 +222,9 @@ def test_tip_mode_moves_the_tip_by_the_commanded_velocity_times_dt(reach_planner
 
 def test_the_follower_moves_a_rate_target_by_the_commands_integrated_over_the_times_they_were_held(reach_planners):
     """Tip mode, commands arriving at irregular times, each taken by an update up to 4 ms later, and more updates
-    at random times between (as the worker runs them): the target's tip moves by TIP_SPEED x sum(deflection x time held), each command held from its
-    arrival until the next one's, whatever the updates' times; the release (a zero command) stops it there."""
+    at random times between (as the worker runs them): the target's tip moves by TIP_SPEED x sum(deflection x
+    time held), each command held from its arrival until the next one's, whatever the updates' times; the
+    release (a zero command) stops it there."""
     from planner import MotionPlanner, TeleopFollower, TrackingCoordinates
 
     robot = planner.load_robot(MODEL)
