@@ -88,9 +88,33 @@ def copy(filled, tmp_path) -> Path:
 def test_a_cold_build_fills_the_cache_in_continuum_cache(filled):
     cache, report, log = filled
     assert report["compiled"] == 2 and report["loaded"] == 0 and _solved(report)
-    assert set(_entries(cache)) == {"reach_paper_section", "fast_paper_section"}
+    assert set(_entries(cache)) == {"reach_i3", "fast_i3"}
     assert log.count("compiled the library into the cache") == 2
     assert not [p for p in cache.iterdir() if p.is_dir()], "a build directory was left behind"
+
+
+def test_another_robot_of_the_same_layout_loads_the_libraries_without_compiling(copy, tmp_path):
+    """A second robot of the paper section's design with other numbers (lengths, radius, cable angles): its
+    planner, in a fresh process, loads both libraries the first robot's build compiled and reaches its own goal."""
+    text = (Path(__file__).parents[1] / "models" / f"{MODEL}.toml").read_text()
+    for old, new in (
+        ('name = "paper-section"', 'name = "another-section"'),
+        ("radius = 0.01", "radius = 0.012"),
+        ("cable_angles_deg = [-90.0, 30.0, 150.0]", "cable_angles_deg = [-85.0, 35.0, 155.0]"),
+        ("length_min = 0.25", "length_min = 0.22"),
+        ("length_max = 0.35", "length_max = 0.33"),
+    ):
+        assert old in text, old
+        text = text.replace(old, new)
+    other = tmp_path / "another-section.toml"
+    other.write_text(text)
+    out = subprocess.run(
+        [sys.executable, "-c", BUILD, str(other)], env=_env(copy), capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr
+    report = json.loads(out.stdout.splitlines()[-1])
+    assert report["loaded"] == 2 and report["compiled"] == 0, out.stderr
+    assert _solved(report)
 
 
 def test_a_fresh_process_loads_the_libraries_without_compiling(copy):
@@ -101,8 +125,8 @@ def test_a_fresh_process_loads_the_libraries_without_compiling(copy):
 
 def test_a_truncated_or_garbled_library_is_rebuilt_and_the_planner_still_solves(copy):
     entries = _entries(copy)
-    reach = copy / f"{entries['reach_paper_section']['key']}.so"
-    fast = copy / f"{entries['fast_paper_section']['key']}.so"
+    reach = copy / f"{entries['reach_i3']['key']}.so"
+    fast = copy / f"{entries['fast_i3']['key']}.so"
     reach.write_bytes(reach.read_bytes()[:1000])
     data = bytearray(fast.read_bytes())
     data[len(data) // 2 : len(data) // 2 + 64] = b"\xff" * 64
@@ -115,10 +139,10 @@ def test_a_truncated_or_garbled_library_is_rebuilt_and_the_planner_still_solves(
 
 def test_a_foreign_or_unreadable_manifest_is_rebuilt(copy):
     entries = _entries(copy)
-    reach = copy / f"{entries['reach_paper_section']['key']}.json"
-    foreign = {**entries["reach_paper_section"], "key": "0" * 64}
+    reach = copy / f"{entries['reach_i3']['key']}.json"
+    foreign = {**entries["reach_i3"], "key": "0" * 64}
     reach.write_text(json.dumps(foreign))
-    (copy / f"{entries['fast_paper_section']['key']}.json").write_text("{not json")
+    (copy / f"{entries['fast_i3']['key']}.json").write_text("{not json")
     report, log = _build(copy)
     assert report["compiled"] == 2 and report["loaded"] == 0 and _solved(report)
     assert "manifest names another key" in log and "cannot be read" in log, log
@@ -151,7 +175,7 @@ def test_two_processes_building_the_same_cold_entry_at_once_both_succeed(tmp_pat
         reports.append(json.loads(out.splitlines()[-1]))
     assert all(_solved(r) for r in reports)
     assert sum(r["compiled"] for r in reports) >= 2  # each library compiled at least once
-    assert set(_entries(cache)) == {"reach_paper_section", "fast_paper_section"}
+    assert set(_entries(cache)) == {"reach_i3", "fast_i3"}
     assert not [p for p in cache.iterdir() if p.is_dir()]
     again, _ = _build(cache)
     assert again["loaded"] == 2 and again["compiled"] == 0
@@ -199,8 +223,8 @@ def test_cache_info_and_clear(copy):
     assert info.returncode == 0, info.stderr
     lines = info.stdout.splitlines()
     assert lines[0] == f"compiled-code cache: {copy}" and lines[1].startswith("2 entries, ")
-    assert any(line.startswith("reach_paper_section ") and "kB" in line for line in lines[3:])
-    assert any(line.startswith("fast_paper_section ") for line in lines[3:])
+    assert any(line.startswith("reach_i3 ") and "kB" in line for line in lines[3:])
+    assert any(line.startswith("fast_i3 ") for line in lines[3:])
     payload = json.loads(_cli(copy, "info", "--json").stdout)
     assert payload["directory"] == str(copy) and len(payload["entries"]) == 2
     assert payload["total_size"] == sum(p.stat().st_size for p in copy.iterdir())
