@@ -22,6 +22,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 
 import numpy as np
@@ -43,6 +44,8 @@ TELEOP_RATE = 100.0
 DEADMAN = 0.5
 #: Attempts to take over a running trajectory before the command is refused (the stream moved on meanwhile).
 FOLLOW_ATTEMPTS = 5
+#: Commands kept between two teleop steps (a worker that falls behind still integrates every one it missed).
+ARRIVALS = 1024
 #: At the dead-man, a rate command let go (its target at rest) may settle onto its target for this long (s)
 #: before the stream brakes where it is.
 SETTLE = 2.0
@@ -102,6 +105,7 @@ class TeleopWorker:
         self._handover = threading.Lock()
         self._wake = threading.Event()
         self._latest = None  # (received at, command): the newest, not yet taken
+        self._arrived = deque(maxlen=ARRIVALS)  # (received at, command): every one since the last step
         self._held = None  # (received at, command): the one being followed
         self._live: str | None = None  # id of the live stream teleop drives
         self._preempted_at = -float("inf")
@@ -129,6 +133,7 @@ class TeleopWorker:
         with self._lock:
             self._counters["teleop"] += 1
             self._latest = (self._clock(), command)
+            self._arrived.append(self._latest)
         self._wake.set()
 
     def preempt(self) -> None:
@@ -138,6 +143,7 @@ class TeleopWorker:
             with self._lock:
                 self._preempted_at = self._clock()
                 self._latest = self._held = None
+                self._arrived.clear()
                 live, self._live = self._live, None
             if live is not None:
                 self.streamer.brake_live("teleop preempted")
@@ -185,6 +191,10 @@ class TeleopWorker:
         """One round: take the newest command, move the target of the held one, or brake on the dead-man."""
         with self._lock:
             latest, self._latest = self._latest, None
+            # (the ones before the newest still moved the target while they were held: a rate command's update
+            # integrates them)
+            between = [a for a in self._arrived if a[0] > self._preempted_at][:-1] if latest is not None else []
+            self._arrived.clear()
             if latest is not None and latest[0] > self._preempted_at:
                 self._held = latest
                 self._mode = latest[1].mode
@@ -196,10 +206,10 @@ class TeleopWorker:
             return
         command = held[1]
         if command.mode in ("velocity", "tip") or command != self._followed or self._live is None:
-            self._follow(*held)  # (else the same shape as last time: the stream is tracking it already)
+            self._follow(*held, between)  # (else the same shape as last time: the stream is tracking it already)
         self._measure()  # (after: a new command is not held up by it)
 
-    def _follow(self, received_at: float, command) -> None:
+    def _follow(self, received_at: float, command, between=()) -> None:
         now = self._clock()
         try:
             environment = self.environment.current()
@@ -212,7 +222,7 @@ class TeleopWorker:
             self._engage(received_at, command, now, environment)
             return
         try:
-            update = self.follower.update(command, received_at, now, environment)
+            update = self.follower.update(command, received_at, now, environment, between)
         except InvalidInputError as exc:
             self._refuse(str(exc))
             return

@@ -220,11 +220,15 @@ def test_tip_mode_moves_the_tip_by_the_commanded_velocity_times_dt(reach_planner
         Teleop(planner.load_robot("octarm"), reach=reach_planners["tendon-3s"])
 
 
-def test_the_follower_moves_a_rate_target_by_the_commands_integrated_over_the_times_they_were_held(reach_planners):
-    """Tip mode, commands arriving at irregular times, each taken by an update up to 4 ms later, and more updates
-    at random times between (as the worker runs them): the target's tip moves by TIP_SPEED x sum(deflection x
-    time held), each command held from its arrival until the next one's, whatever the updates' times; the
-    release (a zero command) stops it there."""
+@pytest.mark.parametrize("worker", ["keeping up", "falling behind"])
+def test_the_follower_moves_a_rate_target_by_the_commands_integrated_over_the_times_they_were_held(
+    reach_planners, worker
+):
+    """Tip mode, commands arriving at irregular times: the target's tip moves by TIP_SPEED x sum(deflection x time
+    held), each command held from its arrival until the next one's, whatever the updates' times -- a worker that
+    takes every command up to 4 ms after it arrives and at random times between, or one that falls behind by up to
+    0.25 s (more than MAX_STEP) and sees only the newest command and those that came before it since its last
+    update; the release (a zero command) stops the target there."""
     from planner import MotionPlanner, TeleopFollower, TrackingCoordinates
 
     robot = planner.load_robot(MODEL)
@@ -234,24 +238,34 @@ def test_the_follower_moves_a_rate_target_by_the_commands_integrated_over_the_ti
     env = planner.Environment.none()
     start = robot.straight_config.copy()
     start[0, 0] = start[1, 0] = 0.5 * (robot.sections[0].length_min + robot.sections[0].length_max)
-    arrivals = np.cumsum(rng.uniform(0.005, 0.04, size=30))  # s, after the first command at 0
-    arrivals = np.concatenate([[0.0], arrivals])
+    arrivals = np.concatenate([[0.0], np.cumsum(rng.uniform(0.005, 0.04, size=30))])  # s
     deflections = [np.array([0.6, 0.3 * math.sin(k), 0.0]) for k in range(len(arrivals) - 1)] + [np.zeros(3)]
+    if worker == "keeping up":
+        late = arrivals + rng.uniform(0.0, 0.004, size=len(arrivals))
+        updates = np.concatenate([late, rng.uniform(0.0, arrivals[-1] + 0.05, size=40)])
+    else:
+        updates = np.concatenate([arrivals[:1] + 0.001, np.cumsum(rng.uniform(0.01, 0.25, size=10)), arrivals[-1:]])
     follower.engage(start, 0.0)
     before = planner.tip_position(robot, start)
-    # every command is taken by an update soon after it arrives (the worker wakes on each), others between
-    late = arrivals + rng.uniform(0.0, 0.004, size=len(arrivals))
-    updates = np.sort(np.concatenate([late, rng.uniform(0.0, arrivals[-1] + 0.05, size=40)]))
-    k = -1
-    for now in updates:
-        if k + 1 < len(arrivals) and arrivals[k + 1] <= now:
-            k += 1
-        if k < 0:
+    taken = 0  # commands the updates have seen
+    for now in np.sort(updates):
+        new = int(np.searchsorted(arrivals, now, side="right"))  # arrived by now
+        if new == 0:
             continue
-        x, y, z = deflections[k]
-        target = follower.update(TeleopCommand("tip", None, x, y, z=z), arrivals[k], now, env)
+        commands = [(arrivals[k], TeleopCommand("tip", None, *deflections[k][:2], z=0.0)) for k in range(taken, new)]
+        taken = max(taken, new)
+        if commands:
+            received_at, command = commands[-1]
+            between = commands[:-1]
+        else:
+            received_at, command, between = (
+                arrivals[new - 1],
+                TeleopCommand("tip", None, *deflections[new - 1][:2], z=0.0),
+                [],
+            )
+        target = follower.update(command, received_at, now, env, between)
         assert target.refused is None and target.limited_by is None
-    holds = np.diff(arrivals)
+    holds = np.minimum(np.diff(arrivals), MAX_STEP)
     expected = TIP_SPEED * sum(d * h for d, h in zip(deflections[:-1], holds))
     np.testing.assert_allclose(follower.tip() - before, expected, atol=2e-5)  # (the tip solves' tolerance)
     assert not target.target.moving  # released: at rest where the commands took it
@@ -646,9 +660,7 @@ def test_a_second_of_full_deflection_moves_the_tip_tip_speed_times_the_time_held
     items = setpoints.since(start)
     moved = _tip(model, items[-1]) - before
     distance = float(np.linalg.norm(moved))
-    # (2 % is the aim; 97.5-104.7 % is measured: the tracker's return onto the target the release stopped, and when
-    # the first and the release command are taken against when the operator sent them)
-    assert abs(distance / (TIP_SPEED * (released - first)) - 1.0) <= 0.10, (distance, released - first)
+    assert abs(distance / (TIP_SPEED * (released - first)) - 1.0) <= 0.02, (distance, released - first)
     assert abs(distance / TIP_SPEED - 1.0) <= 0.15
     assert math.degrees(math.acos(moved[1] / distance)) <= 2.0
     assert items[-1]["final"]

@@ -12,6 +12,9 @@ it); a target that would enter the environment is refused and the previous one h
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -96,13 +99,17 @@ class TeleopFollower:
         self._time = check_number(now, "now", unit="s")
         self._rate = None
 
-    def update(self, command: TeleopCommand, received_at: float, now: float, environment: Environment) -> TeleopTarget:
+    def update(
+        self, command: TeleopCommand, received_at: float, now: float, environment: Environment, between=()
+    ) -> TeleopTarget:
         """The target after ``command`` (received at ``received_at``) is held until ``now`` (both s, one clock).
 
         A rate command holds from when it was received until the next one was (each for at most
-        :data:`planner.teleop.MAX_STEP` s): an update with a new command first moves the target by the one
-        held before it, up to the new one's arrival, and then by the new one, so the target's travel is
-        the time integral of the commands as they were received, whenever the updates run.
+        :data:`planner.teleop.MAX_STEP` s): an update with a new command first moves the target by the ones
+        held before it -- the command of the last update and ``between``, the ``(received_at, command)``
+        pairs that arrived since, oldest first (a worker that fell behind saw only the newest) -- up to the
+        new one's arrival, and then by the new one, so the target's travel is the time integral of the
+        commands as they were received, whenever the updates run.
 
         Raises
         ------
@@ -117,7 +124,7 @@ class TeleopFollower:
         received_at = check_number(received_at, "received_at", unit="s")
         before = self._config
         if command.mode in ("velocity", "tip"):
-            shape, lengths, target, limited_by = self._rate_step(command, received_at, now)
+            shape, lengths, target, limited_by = self._rate_step(command, received_at, now, between)
         else:
             self._rate = None
             shape, limited = self.teleop.shape(command, before, 0.0)
@@ -140,17 +147,36 @@ class TeleopFollower:
         self._config = shape
         return TeleopTarget(shape.copy(), target, limited_by, tip_speed)
 
-    def _rate_step(self, command: TeleopCommand, received_at: float, now: float):
+    def _held_before(self, command: TeleopCommand, received_at: float, between) -> tuple[TeleopCommand, float] | None:
+        """The commands held since the last update until ``command`` arrived, as one: their time-weighted mean
+        deflection (the rate modes are linear in it) and their total time (s); None when there was none."""
+        chain = [] if self._rate is None else [(self._rate[1], self._rate[0])]
+        chain += [(check_number(r, "received_at", unit="s"), c) for r, c in between if r > self._time]
+        chain.append((received_at, command))
+        total, weighted = 0.0, np.zeros(3)
+        for (held_at, held), (next_at, _) in itertools.pairwise(chain):
+            if not isinstance(held, TeleopCommand) or not held.same_axes(command):
+                continue
+            duration = min(next_at, held_at + MAX_STEP) - max(self._time, held_at)
+            if duration > 0.0:
+                total += duration
+                weighted += duration * np.array([held.x, held.y, held.z or 0.0])
+        if total <= 0.0:
+            return None
+        x, y, z = weighted / total
+        return dataclasses.replace(command, x=x, y=y, z=z if command.mode == "tip" else None), total
+
+    def _rate_step(self, command: TeleopCommand, received_at: float, now: float, between):
         """A rate command's update: the shape it moves the target to, the section lengths (2, n_sections, N) of
         the update's way (from the last target to it), the moving target, and what limited it."""
         start = self._time
         shape = before = self._config
-        previous = self._rate
-        if previous is not None and received_at > start and previous[0].same_axes(command):
-            held, held_at, held_scale = previous  # held from the last update until this one arrived
-            until = min(received_at, held_at + MAX_STEP)
-            if until > start:
-                shape, _ = self.teleop.shape(held, shape, (until - start) * held_scale)
+        held = self._held_before(command, received_at, between) if received_at > start else None
+        if held is not None:  # held from the last update until this one arrived (in steps of at most MAX_STEP)
+            scale = 1.0 if self._rate is None else self._rate[2]
+            steps = math.ceil(held[1] / MAX_STEP - 1e-9)
+            for _ in range(steps):
+                shape, _ = self.teleop.shape(held[0], shape, held[1] * scale / steps)
         begin, expires = max(start, received_at), received_at + MAX_STEP
         dt = max(0.0, min(now, expires) - begin)
         moved, limited = self.teleop.shape(command, shape, dt)
