@@ -1,19 +1,46 @@
 """The numpy check of shapes against an environment: what every answer and trajectory sample must pass.
 
-The trunk is sampled every :data:`CHECK_SPACING` along every section and connector
-(:func:`planner.trunk.trunk_points`). An obstacle's clearance at a sample is its signed distance from the
-backbone point minus the trunk radius and the obstacle's margin; the mount plane's is the height above the
-plane of the lowest point of the trunk's cross-section there (the disc of the trunk radius across the
-tangent: ``n . (p - p0) - r sqrt(1 - (n . t)^2)``). Where the base stands on the mount, the first trunk
-radius ``r`` of arc is exempt: a section leaving the base along the normal has, at arc ``s``, exactly
-``sin(kappa s) (1 / kappa - r) >= 0`` there (``kappa s <= pi`` and ``kappa r < 1``), and the minimum over
-the rest says how close the trunk comes to the mount (not the artefact of a sample just above the base).
-Between two samples ``h`` apart a clearance can dip below the smaller of its two sampled values: along a curve
-of curvature ``kappa`` the distance to a convex obstacle (or the height over a plane) has second derivative at
-least ``-kappa``, so it dips at most ``kappa h^2 / 8``; the mount's cross-section term adds ``r kappa^2 h^2 /
-8``. Every clearance the check reports is the sampled one minus that bound (:func:`dip_allowance`, with the
-largest curvature any section can take, eq. 3, and a factor 1.5): at most 0.02 mm for the shipped models. A
-reported clearance >= 0 is a proof, not a sample.
+The trunk is a tube of radius ``r`` (each section's ``outer_radius``) around a backbone of pieces: each
+section's circular arc ``(s, kappa, phi)`` and its straight connector (:mod:`planner.environment._arcs`).
+
+The mount plane (normal ``n`` through ``p0``) is exact. The lowest point of the trunk's cross-section (the
+disc of radius ``r`` across the tangent ``t``) at backbone point ``p`` is ``f = n.(p - p0) - r sqrt(1 -
+(n.t)^2)``. Along an arc, with ``theta = kappa u``, ``n.p = a + (b (1 - cos theta) + c sin theta) / kappa``
+and ``n.t = b sin theta + c cos theta`` (``a`` the arc's start height, ``c = n.t`` there and ``b = -n.e``
+with ``e`` its bending direction). With ``A = sqrt(b^2 + c^2) <= 1`` and ``psi = theta + delta`` (``A cos
+delta = b``, ``A sin delta = c``): ``f = a + (b - A cos psi) / kappa - r sqrt(1 - A^2 sin^2 psi)`` and
+``df/dpsi = A sin psi [1 / kappa + r A cos psi / sqrt(1 - A^2 sin^2 psi)]``. The second term of the bracket
+has magnitude at most ``r A`` (``A^2 cos^2 <= A^2 (1 - A^2 sin^2)``), so the bracket is positive where
+``kappa r A < 1`` and ``f``'s only interior minima are at ``psi = 0 mod 2 pi``; the least ``f`` over an arc is
+at an end or there. (Where ``kappa r >= 1``, which no shipped model allows -- their ``kappa_max r`` is at most
+2/3 -- but no model check forbids, minima can also sit at ``psi = pi mod 2 pi``; those points are evaluated
+too then, so the result stays exact.) The candidate points are evaluated with the arc formulas in sinc form
+(no division by kappa, exact at kappa = 0); a connector is straight, ``f`` is linear along it: its ends.
+Where the base stands on the mount, the first trunk radius ``r`` of arc is exempt: a section leaving the
+base along the normal has, at arc ``s``, exactly ``sin(kappa s) (1 / kappa - r) >= 0`` there (``kappa s <=
+pi`` and ``kappa r < 1``), and the minimum over the rest says how close the trunk comes to the mount (the
+interval starts at arc ``r``).
+
+Spheres are exact too: the squared distance from a point to the circle of an arc is ``K - 2 rho R cos(theta -
+theta*)`` in the angle, unimodal, so the least distance over the arc is at ``theta*`` (the nearest point of
+the full circle) if the arc reaches it, else at an end (:func:`planner.environment._arcs.sphere_distance_from_pieces`).
+
+Capsules and boxes are bounded first: every point of a piece is within half its chord of its midpoint, and
+a signed distance is 1-Lipschitz, so ``distance(midpoint) - half chord - r - margin`` bounds the piece's
+clearance from below. Only the pieces that bound leaves undecided (below 0; for :func:`clearances`, below
+``max(0, the least clearance at any midpoint)``, the pieces that can hold the least clearance) are sampled,
+``per_section`` points along each (default :func:`check_points`, every :data:`CHECK_SPACING` or closer).
+Between two samples ``h`` apart the signed distance ``g`` is at least the smaller less ``h / 2``
+(1-Lipschitz), so at least ``depth = r + margin + least - h / 2`` on the piece (``least`` its least sampled
+clearance); outside a convex obstacle its Hessian is at most ``1 / distance``, so along an arc of curvature
+``kappa`` ``g'' <= kappa + 1 / depth`` and ``g`` dips at most ``(kappa + 1 / depth) h^2 / 8`` below the chord
+of two samples (:func:`planner.environment._arcs.dip_from_samples`: 0.01-0.07 mm at the zero level for the
+shipped models). A sampled piece's clearance is its least sampled one less that, or its bound where that is
+larger. (A lower bound on ``g''``, such as ``-kappa``, bounds the dip from the other side only: it is not what
+:func:`dip_allowance` should rest on; the check no longer uses it.)
+
+Every clearance the check reports is at most the true least clearance (exact, up to rounding, for the mount
+and spheres): a reported clearance >= 0 is a proof, not a sample.
 """
 
 from __future__ import annotations
@@ -22,14 +49,18 @@ import math
 
 import numpy as np
 
+from planner.environment import _arcs as arcs
+from planner.environment import _single as single
 from planner.environment._environment import Environment
-from planner.errors import InvalidInputError
+from planner.environment._shapes import Sphere
+from planner.errors import InvalidInputError, check_int
+from planner.kinematics import check_config
 from planner.robot import Robot, as_robot
-from planner.trunk import trunk_points
 
 #: Largest spacing (m) of the check's sample points along the trunk.
 CHECK_SPACING = 0.002
-#: Spacing (m) of the first, coarse pass of :func:`least_clearances` (its dip allowance, 2-4 mm, is 150 times larger).
+#: Spacing (m) of the coarse pass :func:`least_clearances` made before the capsules' and boxes' midpoint bound
+#: replaced it (kept for callers; the check no longer uses it).
 COARSE_SPACING = 0.025
 
 
@@ -40,7 +71,10 @@ def check_points(robot: Robot) -> int:
 
 
 def dip_allowance(robot, per_section: int | None = None) -> float:
-    """How far (m) any clearance may dip between the check's samples (see the module notes)."""
+    """The dip allowance (m) the sampled check used to subtract: ``1.5 (kappa + r kappa^2) h^2 / 8`` with the
+    largest curvature and trunk radius and the spacing ``h`` of ``per_section`` samples. Kept for the grasp
+    object's clearance; it bounds how far a clearance can rise above its chord between samples, not how far
+    it can dip (see the module notes and :func:`planner.environment._arcs.dip_from_samples`)."""
     robot = as_robot(robot)
     per_section = per_section or check_points(robot)
     spacing = max(max(s.length_max, s.connector) for s in robot.sections) / (per_section - 1)
@@ -49,8 +83,66 @@ def dip_allowance(robot, per_section: int | None = None) -> float:
     return 1.5 * (kappa + radius * kappa**2) * spacing**2 / 8.0
 
 
+def _exempt(robot, mount) -> float:
+    """Arc (m) from the base the mount leaves unchecked: the first trunk radius where the base stands on it."""
+    on_mount = abs(float(mount.height([0.0, 0.0, 0.0]))) < 1e-9
+    return robot.sections[0].outer_radius if on_mount else 0.0
+
+
+def _single_clearances(robot, environment, config, per_section: int, accurate: bool) -> dict:
+    """:func:`clearances` of one shape (n_sections, 3), in plain ``math`` where the terms allow."""
+    pieces = single.pieces_from_rows(robot, single.rows_from_config(robot, config))
+    out = {}
+    arrays = None
+    for i, obstacle in enumerate(environment.obstacles):
+        margin = environment.margin_of(obstacle)
+        if isinstance(obstacle, Sphere):
+            distances = single.sphere_distances_from_pieces(pieces, obstacle.center)
+            value = min(d - piece[-1] for d, piece in zip(distances, pieces)) - obstacle.radius - margin
+        else:
+            arrays = arrays or single.arrays_from_pieces(pieces)
+            value = arcs.sampled_clearance_from_pieces(arrays, obstacle, margin, per_section, accurate)
+        out[environment.label(i)] = np.float64(value)
+    mount = environment.mount
+    if mount is not None:
+        value = single.mount_clearance_from_pieces(pieces, mount.point, mount.normal, _exempt(robot, mount))
+        out["mount"] = np.float64(value)
+    return out
+
+
+def _batch_clearances(robot, environment, config, per_section: int, accurate: bool) -> dict:
+    """:func:`clearances` of shapes (..., n_sections, 3), already validated."""
+    pieces = arcs.pieces_from_configs(robot, config)
+    out = {}
+    for i, obstacle in enumerate(environment.obstacles):
+        margin = environment.margin_of(obstacle)
+        if isinstance(obstacle, Sphere):
+            gap = arcs.sphere_distance_from_pieces(pieces, obstacle.center) - pieces.radius
+            value = np.min(gap, axis=-1) - obstacle.radius - margin
+        else:
+            value = arcs.sampled_clearance_from_pieces(pieces, obstacle, margin, per_section, accurate)
+        out[environment.label(i)] = value
+    mount = environment.mount
+    if mount is not None:
+        out["mount"] = arcs.mount_clearance_from_pieces(pieces, mount.point, mount.normal, _exempt(robot, mount))
+    return out
+
+
+def _terms(robot, environment, config, per_section, accurate: bool) -> dict:
+    robot = as_robot(robot)
+    per_section = check_int(per_section or check_points(robot), "per_section", low=2)
+    if np.ndim(config) == 2:
+        return _single_clearances(robot, environment, config, per_section, accurate)
+    config = check_config(config, robot.n_sections)
+    return _batch_clearances(robot, environment, config, per_section, accurate)
+
+
 def clearances(robot, environment: Environment, config, per_section: int | None = None) -> dict[str, np.ndarray]:
     """The least clearance (m) of every obstacle and the mount for shapes ``config`` (..., n_sections, 3).
+
+    Exact for the mount and spheres; capsules and boxes are sampled ``per_section`` points along every piece
+    that can hold their least clearance (default :func:`check_points`), less a bound on the dip between
+    samples (see the module notes). Every value is at most the true least clearance.
 
     Returns
     -------
@@ -58,74 +150,54 @@ def clearances(robot, environment: Environment, config, per_section: int | None 
         ``{label: ndarray (...)}``, one entry per obstacle (its :meth:`Environment.label`) and ``"mount"``;
         negative: the trunk is inside the obstacle's margin (or below the mount).
     """
-    robot = as_robot(robot)
-    per_section = per_section or check_points(robot)
-    trunk = trunk_points(robot, config, per_section)
-    dip = dip_allowance(robot, per_section)
-    out = {}
-    for i, obstacle in enumerate(environment.obstacles):
-        gap = obstacle.distance(trunk.points) - trunk.radii - environment.margin_of(obstacle)
-        out[environment.label(i)] = gap.min(axis=-1) - dip
-    mount = environment.mount
-    if mount is not None:
-        n = np.asarray(mount.normal)
-        across = np.sqrt(np.maximum(1.0 - (trunk.tangents @ n) ** 2, 0.0))
-        lowest = mount.height(trunk.points) - trunk.radii * across
-        on_mount = abs(float(mount.height([0.0, 0.0, 0.0]))) < 1e-9
-        if on_mount:  # the base stands on the mount: its first trunk radius is exempt (see the module notes)
-            lowest = np.where(trunk.arcs >= robot.sections[0].outer_radius, lowest, np.inf)
-        out["mount"] = lowest.min(axis=-1) - dip
-    return out
+    return _terms(robot, environment, config, per_section, accurate=True)
 
 
 def least_clearances(robot, environment: Environment, configs) -> np.ndarray:
     """The least clearance (m) of each of many shapes ``configs`` (K, n_sections, 3), for example every
     sample of a trajectory: shape (K,), ``inf`` for an empty environment.
 
-    Two passes: every shape at :data:`COARSE_SPACING` with its (larger) dip allowance, then the ones that
-    pass does not prove clear at :data:`CHECK_SPACING`. A value >= 0 proves the shape clear, exactly when
-    :func:`environment_clearance` does (about 5 times faster than it on a trajectory).
+    At most the true least clearance and >= 0 exactly when :func:`environment_clearance` is (the same exact
+    terms; a capsule's or box's pieces the midpoint bound proves clear are not sampled, so a positive value
+    may be that looser bound).
     """
-    robot = as_robot(robot)
     configs = np.asarray(configs, dtype=float)
     if environment.mount is None and not environment.obstacles:
         return np.full(configs.shape[:-2], np.inf)
-    longest = max(max(s.length_max, s.connector) for s in robot.sections)
-    coarse_points = max(3, math.ceil(longest / COARSE_SPACING) + 1)
-    out = np.min(np.stack(list(clearances(robot, environment, configs, coarse_points).values())), axis=0)
-    unsure = np.flatnonzero(out < 0.0)
-    if unsure.size:
-        fine = clearances(robot, environment, configs[unsure])
-        out[unsure] = np.min(np.stack(list(fine.values())), axis=0)
-    return out
+    values = _terms(robot, environment, configs, None, accurate=False)
+    return np.min(np.stack(list(values.values())), axis=0)
 
 
 def clear_shapes(robot, environment: Environment, configs, chunk: int = 8192) -> np.ndarray:
     """Whether each of many shapes ``configs`` (K, n_sections, 3) is clear of ``environment``: shape (K,) bool,
-    exactly ``least_clearances(robot, environment, configs) >= 0``, faster where many shapes collide.
+    exactly ``least_clearances(robot, environment, configs) >= 0``.
 
-    The coarse pass decides both ways: its clearance with the dip allowance >= 0 proves a shape clear, and
-    a coarse sample inside an obstacle (or below the mount) without it proves it collides (that point is
-    on the trunk; the fine pass's value, at most the true least clearance, is below 0 then too). Only the
-    shapes in between are sampled finely. ``chunk``: shapes per pass (memory).
+    The exact terms (the mount, spheres) decide first; only the shapes they leave clear are checked against
+    the capsules and boxes, each only while still clear. ``chunk``: shapes per pass (memory).
     """
     robot = as_robot(robot)
-    configs = np.asarray(configs, dtype=float)
+    configs = check_config(np.asarray(configs, dtype=float), robot.n_sections)
     out = np.ones(configs.shape[0], dtype=bool)
     if environment.mount is None and not environment.obstacles:
         return out
-    longest = max(max(s.length_max, s.connector) for s in robot.sections)
-    coarse_points = max(3, math.ceil(longest / COARSE_SPACING) + 1)
-    coarse_dip = dip_allowance(robot, coarse_points)
+    per_section = check_points(robot)
+    spheres = tuple(o for o in environment.obstacles if isinstance(o, Sphere))
+    exact = Environment(spheres, environment.mount, environment.margin)
+    others = [o for o in environment.obstacles if not isinstance(o, Sphere)]
     for begin in range(0, configs.shape[0], chunk):
         part = configs[begin : begin + chunk]
-        coarse = np.min(np.stack(list(clearances(robot, environment, part, coarse_points).values())), axis=0)
-        inside = coarse + coarse_dip < 0.0
-        unsure = np.flatnonzero((coarse < 0.0) & ~inside)
-        clear = ~inside
-        if unsure.size:
-            fine = np.min(np.stack(list(clearances(robot, environment, part[unsure]).values())), axis=0)
-            clear[unsure] = fine >= 0.0
+        clear = np.ones(part.shape[0], dtype=bool)
+        if not exact.empty:
+            exact_values = _batch_clearances(robot, exact, part, per_section, accurate=False).values()
+            clear = np.min(np.stack(list(exact_values)), axis=0) >= 0.0
+        for obstacle in others:
+            alive = np.flatnonzero(clear)
+            if not alive.size:
+                break
+            pieces = arcs.pieces_from_configs(robot, part[alive])
+            margin = environment.margin_of(obstacle)
+            value = arcs.sampled_clearance_from_pieces(pieces, obstacle, margin, per_section, False)
+            clear[alive] = value >= 0.0
         out[begin : begin + chunk] = clear
     return out
 
