@@ -216,30 +216,74 @@ def dip_from_samples(least, spacing, kappa, reach):
     return np.where(depth > 0.0, np.minimum(curved, 0.5 * spacing), 0.5 * spacing)
 
 
-def sampled_clearance_from_pieces(pieces: Pieces, obstacle, margin: float, count: int, accurate: bool) -> np.ndarray:
+def split_pieces(point, tangent, bend, kappa, length, parts: int):
+    """Each of the pieces (point, tangent, bend (Q, 3); kappa, length (Q,)) as ``parts`` equal consecutive
+    pieces: point, tangent, bend (Q, parts, 3); kappa, length (Q, parts)."""
+    u = length[:, None] * (np.arange(parts) / parts)
+    theta = (kappa[:, None] * u)[..., None]
+    inward = (kappa[:, None] * u * u)[..., None] * bow_from_angle(theta)
+    forward = u[..., None] * sinc_from_angle(theta)
+    b, t = bend[:, None, :], tangent[:, None, :]
+    points = point[:, None, :] - inward * b + forward * t
+    cos, sin = np.cos(theta), np.sin(theta)
+    shape = (len(kappa), parts)
+    return (
+        points,
+        cos * t - sin * b,
+        cos * b + sin * t,
+        np.broadcast_to(kappa[:, None], shape),
+        np.broadcast_to((length / parts)[:, None], shape),
+    )
+
+
+def sampled_clearance_from_pieces(
+    pieces: Pieces, obstacle, margin: float, count: int, accurate: bool, parts: int = 16
+) -> np.ndarray:
     """The least clearance (m) of the trunk from a convex ``obstacle`` (its signed ``distance``) with
     ``margin``, shape (...): at most the true one.
 
     Each piece first gets the bound ``distance(midpoint) - reach - radius - margin`` (the signed distance is
-    1-Lipschitz and every point of the piece is within ``reach`` of its midpoint, :func:`midpoints_from_pieces`);
-    the pieces whose bound is below 0 (``accurate``: below ``max(0, the least clearance at a midpoint)``, the
-    ones that can hold the least clearance) are sampled at ``count`` points and keep the larger of the bound
-    and their sampled minimum less :func:`dip_from_samples`. The sign of the result does not depend on
-    ``accurate``.
+    1-Lipschitz and every point of the piece is within ``reach`` of its midpoint, :func:`midpoints_from_pieces`).
+    The pieces whose bound is below a threshold -- 0, or with ``accurate`` ``max(0, the least clearance at
+    any midpoint)``, so that every piece that can hold the least clearance is refined -- are split into
+    ``parts`` pieces bounded the same way, and those still below it are sampled with the spacing of
+    ``count`` points per whole piece; a sampled part keeps the larger of its bound and its least sampled
+    clearance less :func:`dip_from_samples`. The sign of the result does not depend on ``accurate``.
     """
     mid, reach = midpoints_from_pieces(pieces)
     at_mid = obstacle.distance(mid) - pieces.radius - margin
     value = at_mid - reach
-    threshold = np.maximum(np.min(at_mid, axis=-1, keepdims=True), 0.0) if accurate else 0.0
-    index = np.nonzero(value < threshold)
-    if index[0].size:
-        kappa, length = pieces.kappa[index], pieces.length[index]
-        points = points_from_pieces(
-            pieces.point[index], pieces.tangent[index], pieces.bend[index], kappa, length, count
+    batch = value.shape[:-1]
+    flat_value = value.reshape(-1, value.shape[-1])
+    threshold = np.zeros(flat_value.shape[0])
+    if accurate:
+        threshold = np.maximum(np.min(at_mid.reshape(flat_value.shape), axis=-1), 0.0)
+    shape_index, piece_index = np.nonzero(flat_value < threshold[:, None])
+    if shape_index.size:
+        take = np.ravel_multi_index((shape_index, piece_index), flat_value.shape)
+        flat = [
+            x.reshape(-1, *x.shape[len(batch) + 1 :])[take]
+            for x in (pieces.point, pieces.tangent, pieces.bend, pieces.kappa, pieces.length)
+        ]
+        radius = pieces.radius[piece_index][:, None]
+        point, tangent, bend, kappa, length = split_pieces(*flat, parts)
+        sub = Pieces(point, tangent, bend, kappa, length, length, radius)
+        sub_mid, sub_reach = midpoints_from_pieces(sub)
+        sub_at_mid = obstacle.distance(sub_mid) - radius - margin
+        sub_value = sub_at_mid - sub_reach
+        if accurate:  # the parts' midpoints are points of the trunk too
+            np.minimum.at(threshold, shape_index, np.min(sub_at_mid, axis=-1))
+            threshold = np.maximum(threshold, 0.0)
+        q, k = np.nonzero(sub_value < threshold[shape_index][:, None])
+        if q.size:
+            per_part = max(2, math.ceil((count - 1) / parts) + 1)
+            samples = points_from_pieces(point[q, k], tangent[q, k], bend[q, k], kappa[q, k], length[q, k], per_part)
+            least = np.min(obstacle.distance(samples), axis=-1) - radius[q, 0] - margin
+            core = obstacle.radius if obstacle.kind == "capsule" else 0.0
+            spacing = length[q, k] / (per_part - 1)
+            dip = dip_from_samples(least, spacing, kappa[q, k], radius[q, 0] + margin + core)
+            sub_value[q, k] = np.maximum(least - dip, sub_value[q, k])
+        flat_value[shape_index, piece_index] = np.maximum(
+            np.min(sub_value, axis=-1), flat_value[shape_index, piece_index]
         )
-        radius = pieces.radius[index[-1]]
-        least = np.min(obstacle.distance(points), axis=-1) - radius - margin
-        core = obstacle.radius if obstacle.kind == "capsule" else 0.0
-        dip = dip_from_samples(least, length / (count - 1), kappa, radius + margin + core)
-        value[index] = np.maximum(least - dip, value[index])
-    return np.min(value, axis=-1)
+    return np.min(flat_value, axis=-1).reshape(batch)

@@ -59,6 +59,8 @@ from planner.robot import Robot, as_robot
 
 #: Largest spacing (m) of the check's sample points along the trunk.
 CHECK_SPACING = 0.002
+#: Up to this many shapes are checked one by one in plain math (numpy's per-call overhead dominates).
+SMALL_BATCH = 8
 #: Spacing (m) of the coarse pass :func:`least_clearances` made before the capsules' and boxes' midpoint bound
 #: replaced it (kept for callers; the check no longer uses it).
 COARSE_SPACING = 0.025
@@ -89,9 +91,9 @@ def _exempt(robot, mount) -> float:
     return robot.sections[0].outer_radius if on_mount else 0.0
 
 
-def _single_clearances(robot, environment, config, per_section: int, accurate: bool) -> dict:
-    """:func:`clearances` of one shape (n_sections, 3), in plain ``math`` where the terms allow."""
-    pieces = single.pieces_from_rows(robot, single.rows_from_config(robot, config))
+def _single_clearances(robot, environment, rows, per_section: int, accurate: bool) -> dict:
+    """:func:`clearances` of one shape (its rows of floats), in plain ``math`` where the terms allow."""
+    pieces = single.pieces_from_rows(robot, rows)
     out = {}
     arrays = None
     for i, obstacle in enumerate(environment.obstacles):
@@ -131,8 +133,18 @@ def _batch_clearances(robot, environment, config, per_section: int, accurate: bo
 def _terms(robot, environment, config, per_section, accurate: bool) -> dict:
     robot = as_robot(robot)
     per_section = check_int(per_section or check_points(robot), "per_section", low=2)
-    if np.ndim(config) == 2:
-        return _single_clearances(robot, environment, config, per_section, accurate)
+    shape = np.shape(config)
+    if len(shape) == 2:
+        rows = single.rows_from_configs(robot, config)
+        return _single_clearances(robot, environment, rows, per_section, accurate)
+    if len(shape) == 3 and shape[0] <= SMALL_BATCH:  # a few shapes: one by one in plain math is faster
+        each = [
+            _single_clearances(robot, environment, rows, per_section, accurate)
+            for rows in single.rows_from_configs(robot, config)
+        ]
+        labels = [environment.label(i) for i in range(len(environment.obstacles))]
+        labels += ["mount"] if environment.mount is not None else []
+        return {label: np.array([values[label] for values in each]) for label in labels}
     config = check_config(config, robot.n_sections)
     return _batch_clearances(robot, environment, config, per_section, accurate)
 
@@ -180,6 +192,8 @@ def clear_shapes(robot, environment: Environment, configs, chunk: int = 8192) ->
     out = np.ones(configs.shape[0], dtype=bool)
     if environment.mount is None and not environment.obstacles:
         return out
+    if configs.shape[0] <= SMALL_BATCH:  # the same path as least_clearances takes, bit for bit
+        return least_clearances(robot, environment, configs) >= 0.0
     per_section = check_points(robot)
     spheres = tuple(o for o in environment.obstacles if isinstance(o, Sphere))
     exact = Environment(spheres, environment.mount, environment.margin)

@@ -34,18 +34,19 @@ def _dot(a, b) -> float:
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def rows_from_config(robot, config) -> list[list[float]]:
-    """One shape ``config`` (n_sections, 3) as checked rows of floats (:func:`planner.kinematics.check_config`
-    raises on anything it would refuse)."""
-    rows = config.tolist() if isinstance(config, np.ndarray) else np.asarray(config, dtype=float).tolist()
-    good = len(rows) == robot.n_sections
-    for row in rows if good else ():
-        if len(row) != 3 or not (row[0] > 0.0 and 0.0 <= row[1] < math.inf and abs(row[2]) <= ANGLE_MAX):
-            good = False
-            break
-        if not math.isfinite(row[0]):
-            good = False
-            break
+def rows_from_configs(robot, config) -> list:
+    """Shapes ``config`` (n_sections, 3) or (K, n_sections, 3) as nested lists of floats, checked as
+    :func:`planner.kinematics.check_config` checks them (which raises, naming the entry, on anything it
+    would refuse)."""
+    array = config if isinstance(config, np.ndarray) else np.asarray(config, dtype=float)
+    rows = array.tolist()
+    shapes = [rows] if array.ndim == 2 else rows
+    good = array.ndim in (2, 3) and array.shape[-2:] == (robot.n_sections, 3)
+    for shape in shapes if good else ():
+        for s, kappa, phi in shape:
+            if not (0.0 < s < math.inf and 0.0 <= kappa < math.inf and abs(phi) <= ANGLE_MAX):
+                good = False
+                break
     if not good:
         check_config(config, robot.n_sections)
         rows = np.asarray(config, dtype=float).tolist()
