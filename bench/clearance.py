@@ -6,11 +6,13 @@ Run from the repository root::
 
 For every model, in one run and on the same seeded random feasible shapes: one shape against the mount
 only (:func:`planner.environment.clearances`), one shape against the mount and 3 obstacles (a sphere, a
-capsule and a box near the trunk), a batch of 1000 shapes against the mount and the 3 obstacles, a
-500-sample trajectory through :func:`planner.environment.least_clearances` and 200000 shapes through
-:func:`planner.environment.clear_shapes` (both with the mount and the 3 obstacles). ``old`` is the sampled
-check as it was (the trunk every 2 mm, :func:`planner.trunk.trunk_points`, less the old dip allowance; a
-coarse pass first for the many-shape functions), kept below as the reference; ``new`` is the package's.
+capsule and a box near the trunk), a teleop update's check of the way to its target
+(:func:`planner.motion.first_collision` on 2 shapes, mount only), a batch of 1000 shapes against the
+mount and the 3 obstacles, a 500-sample trajectory through :func:`planner.environment.least_clearances`
+and 200000 shapes through :func:`planner.environment.clear_shapes` (both with the mount and the 3
+obstacles). ``old`` is the sampled check as it was (the trunk every 2 mm,
+:func:`planner.trunk.trunk_points`, less the old dip allowance; a coarse pass first for the many-shape
+functions), kept below as the reference; ``new`` is the package's.
 Reported: median and p99 per call (ms). Then :meth:`planner.ReachPlanner.solve` on ``--goals`` goals with
 the default environment, the answer's check done the old way (patched in) and the new way.
 """
@@ -30,6 +32,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import planner
+import planner.motion as motion_module
 import planner.reach._planner as reach_module
 from planner import Box, Capsule, Environment, Sphere, TipGoal
 from planner.environment import check_points, clear_shapes, clearances, least_clearances
@@ -166,8 +169,28 @@ def run(name, repeats, seed):
             lambda: clear_shapes(robot, env, many),
         ),
     ]
+    way = np.stack([shapes[1], shapes[2]])  # a teleop update checks the way to its target: 2 shapes
+    cases.insert(
+        2,
+        (
+            "teleop update's first_collision (2 shapes), mount only",
+            repeats,
+            None,
+            lambda: motion_module.first_collision(robot, mount, way),
+        ),
+    )
     rows = []
     for label, count, old, new in cases:
+        if old is None:  # the same call with the sampled check patched in
+            motion_module.least_clearances, motion_module.clearances = old_least_clearances, old_clearances
+            old_median, old_p99 = timed(new, count)
+            motion_module.least_clearances, motion_module.clearances = least_clearances, clearances
+            new_median, new_p99 = timed(new, count)
+            rows.append(
+                f"| {name} | {label} | {count} | {old_median:.3f} | {old_p99:.3f} | {new_median:.3f} | {new_p99:.3f} | "
+                f"{old_median / new_median:.0f}x |"
+            )
+            continue
         old_median, old_p99 = timed(old, count)
         new_median, new_p99 = timed(new, count)
         rows.append(
