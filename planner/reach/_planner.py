@@ -189,7 +189,7 @@ class ReachPlanner:
         result : ReachResult
             Whatever the status, its configuration keeps every limit; unless the
             status is ``"failed"`` it keeps clear of the environment (checked with
-            numpy every 2 mm along the trunk), and a goal that cannot be reached
+            numpy, :func:`planner.environment_clearance`), and a goal that cannot be reached
             clear of it is ``"unreachable"`` with the closest clear shape. A goal
             proved out of reach without a solve -- under the mount plane, or
             inside an obstacle grown by the trunk radius and its margin, by more
