@@ -27,9 +27,11 @@ the full circle) if the arc reaches it, else at an end (:func:`planner.environme
 
 Capsules and boxes are bounded first: every point of a piece is within half its chord of its midpoint, and
 a signed distance is 1-Lipschitz, so ``distance(midpoint) - half chord - r - margin`` bounds the piece's
-clearance from below. Only the pieces that bound leaves undecided (below 0; for :func:`clearances`, below
-``max(0, the least clearance at any midpoint)``, the pieces that can hold the least clearance) are sampled,
-``per_section`` points along each (default :func:`check_points`, every :data:`CHECK_SPACING` or closer).
+clearance from below. The pieces that bound leaves undecided (below 0; for :func:`clearances`, below
+``max(0, the least clearance at any midpoint)``, the pieces that can hold the least clearance) are split
+into 16 parts bounded the same way, and only the parts still undecided are sampled, as densely as
+``per_section`` points along a whole piece (default :func:`check_points`, every :data:`CHECK_SPACING` or
+closer).
 Between two samples ``h`` apart the signed distance ``g`` is at least the smaller less ``h / 2``
 (1-Lipschitz), so at least ``depth = r + margin + least - h / 2`` on the piece (``least`` its least sampled
 clearance); outside a convex obstacle its Hessian is at most ``1 / distance``, so along an arc of curvature
