@@ -189,3 +189,34 @@ def test_capsules_and_boxes_stay_below_the_dense_truth_and_the_batch_functions_a
         least = least_clearances(robot, environment, configs)
         assert np.all(least <= total + 1e-12) and np.array_equal(least >= 0, total >= 0)
         np.testing.assert_array_equal(clear_shapes(robot, environment, configs, chunk=7), least >= 0)
+
+
+def test_the_mount_stays_exact_where_kappa_r_reaches_1():
+    # beyond any shipped model's kappa_max (the check takes any kappa >= 0): minima at half turns exist then
+    robot = planner.load_robot("air-octor")
+    rng = np.random.default_rng(SEED + 5)
+    plane = Plane((0.0, 0.0, -0.05), (0.0, 0.0, 1.0))
+    for config in shapes(robot, rng, 4):
+        config[:, 1] = [rng.uniform(1.0, 1.6) / s.outer_radius for s in robot.sections]
+        mine = float(clearances(robot, Environment((), plane), config)["mount"])
+        brute, bound = brute_mount(robot, config, plane, 0.0)
+        assert brute - bound <= mine <= brute + 1e-12, (config, mine, brute, bound)
+
+
+def test_a_half_turn_minimum_where_kappa_r_exceeds_1_is_found():
+    # a short arc bending away from a plane whose normal lies almost in its bending plane: psi runs through pi,
+    # where f = const - (r - 1 / kappa) cos(psi - pi) has its least value when kappa r > 1
+    robot = planner.load_robot("paper-section")
+    r = robot.sections[0].outer_radius
+    normal = np.array([1.0, 0.0, 0.3]) / math.hypot(1.0, 0.3)
+    plane = Plane(-0.05 * normal, normal)
+    config = np.array([[0.004, 1.5 / r, 0.0]])
+    mine = float(clearances(robot, Environment((), plane), config)["mount"])
+    brute, bound = brute_mount(robot, config, plane, 0.0)
+    assert brute - bound <= mine <= brute + 1e-12
+    points, tangents, radii, _ = arc_backbone(robot, config)
+    across = np.sqrt(1.0 - (tangents[[0, -1]] @ normal) ** 2)
+    ends = float(np.min((points[[0, -1]] - plane.point) @ normal - radii[[0, -1]] * across))
+    assert mine < ends - 5e-5  # the least is inside, not at an end
+    batch = clearances(robot, Environment((), plane), np.stack([config] * 9))["mount"]  # the numpy path
+    np.testing.assert_allclose(batch, mine, atol=1e-12)
