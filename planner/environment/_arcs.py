@@ -267,7 +267,7 @@ def sampled_clearance_from_pieces(
         ]
         radius = pieces.radius[piece_index][:, None]
         point, tangent, bend, kappa, length = split_pieces(*flat, parts)
-        sub = Pieces(point, tangent, bend, kappa, length, length, radius)
+        sub = Pieces(point, tangent, bend, kappa, length, np.zeros_like(length), radius)  # (start unused)
         sub_mid, sub_reach = midpoints_from_pieces(sub)
         sub_at_mid = obstacle.distance(sub_mid) - radius - margin
         sub_value = sub_at_mid - sub_reach
