@@ -89,7 +89,7 @@ def dip_allowance(robot, per_section: int | None = None) -> float:
 
 def _exempt(robot, mount) -> float:
     """Arc (m) from the base the mount leaves unchecked: the first trunk radius where the base stands on it."""
-    on_mount = abs(float(mount.height([0.0, 0.0, 0.0]))) < 1e-9
+    on_mount = abs(sum(p * n for p, n in zip(mount.point, mount.normal))) < 1e-9  # the base's height, -p0.n
     return robot.sections[0].outer_radius if on_mount else 0.0
 
 

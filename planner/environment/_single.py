@@ -56,58 +56,71 @@ def rows_from_configs(robot, config) -> list:
 def pieces_from_rows(robot, rows) -> list[tuple]:
     """The pieces of one shape: ``(point, tangent, bend, kappa, length, start, radius)`` each, vectors as
     3-tuples (see :class:`planner.environment._arcs.Pieces`)."""
-    x, y, z = (1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)
-    p = (0.0, 0.0, 0.0)
+    x0, x1, x2, y0, y1, y2, z0, z1, z2 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+    p0 = p1 = p2 = 0.0
     arc = 0.0
     out = []
     for (s, kappa, phi), section in zip(rows, robot.sections):
         r = section.outer_radius
         cp, sp = math.cos(phi), math.sin(phi)
-        e = (x[0] * cp + y[0] * sp, x[1] * cp + y[1] * sp, x[2] * cp + y[2] * sp)
-        b = (x[0] * sp - y[0] * cp, x[1] * sp - y[1] * cp, x[2] * sp - y[2] * cp)
-        out.append((p, z, e, kappa, s, arc, r))
+        e0, e1, e2 = x0 * cp + y0 * sp, x1 * cp + y1 * sp, x2 * cp + y2 * sp
+        b0, b1, b2 = x0 * sp - y0 * cp, x1 * sp - y1 * cp, x2 * sp - y2 * cp
+        out.append(((p0, p1, p2), (z0, z1, z2), (e0, e1, e2), kappa, s, arc, r))
         arc += s
         theta = kappa * s
         inward, forward = kappa * s * s * _bow(theta), s * _sinc(theta)
-        p = tuple(p[i] - inward * e[i] + forward * z[i] for i in range(3))
+        p0, p1, p2 = p0 - inward * e0 + forward * z0, p1 - inward * e1 + forward * z1, p2 - inward * e2 + forward * z2
         ct, st = math.cos(theta), math.sin(theta)
-        z, e = (
-            tuple(ct * z[i] - st * e[i] for i in range(3)),
-            tuple(ct * e[i] + st * z[i] for i in range(3)),
+        z0, z1, z2, e0, e1, e2 = (
+            ct * z0 - st * e0,
+            ct * z1 - st * e1,
+            ct * z2 - st * e2,
+            ct * e0 + st * z0,
+            ct * e1 + st * z1,
+            ct * e2 + st * z2,
         )
-        x = tuple(e[i] * cp + b[i] * sp for i in range(3))
-        y = tuple(e[i] * sp - b[i] * cp for i in range(3))
+        x0, x1, x2 = e0 * cp + b0 * sp, e1 * cp + b1 * sp, e2 * cp + b2 * sp
+        y0, y1, y2 = e0 * sp - b0 * cp, e1 * sp - b1 * cp, e2 * sp - b2 * cp
         if section.connector:
-            out.append((p, z, e, 0.0, section.connector, arc, r))
-            arc += section.connector
-            p = tuple(p[i] + section.connector * z[i] for i in range(3))
+            c = section.connector
+            out.append(((p0, p1, p2), (z0, z1, z2), (e0, e1, e2), 0.0, c, arc, r))
+            arc += c
+            p0, p1, p2 = p0 + c * z0, p1 + c * z1, p2 + c * z2
     return out
+
+
+def _lowest(a: float, b: float, c: float, kappa: float, r: float, u: float) -> float:
+    """Height of the lowest point of the cross-section at arc ``u`` of a piece (see the module of the arcs)."""
+    theta = kappa * u
+    st, ct = math.sin(theta), math.cos(theta)
+    if abs(theta) < _SERIES_BELOW:
+        sq = theta * theta
+        sinc, bow = 1.0 - sq / 6.0 + sq * sq / 120.0, 0.5 - sq / 24.0 + sq * sq / 720.0
+    else:
+        half = math.sin(0.5 * theta) / (0.5 * theta)
+        sinc, bow = st / theta, 0.5 * half * half
+    across = b * st + c * ct
+    return a + b * kappa * u * u * bow + c * u * sinc - r * math.sqrt(max(1.0 - across * across, 0.0))
 
 
 def mount_clearance_from_pieces(pieces, point, normal, exempt: float = 0.0) -> float:
     """:func:`planner.environment._arcs.mount_clearance_from_pieces` for one shape's pieces (floats)."""
     best = math.inf
+    n0, n1, n2 = normal
     for p, t, e, kappa, length, start, r in pieces:
-        low = max(exempt - start, 0.0)
+        low = exempt - start if exempt > start else 0.0
         if low > length:
             continue
-        a = (p[0] - point[0]) * normal[0] + (p[1] - point[1]) * normal[1] + (p[2] - point[2]) * normal[2]
-        c, b = _dot(t, normal), -_dot(e, normal)
-
-        def lowest(u, a=a, b=b, c=c, kappa=kappa, r=r):
-            theta = kappa * u
-            across = b * math.sin(theta) + c * math.cos(theta)
-            up = a + b * kappa * u * u * _bow(theta) + c * u * _sinc(theta)
-            return up - r * math.sqrt(max(1.0 - across * across, 0.0))
-
-        best = min(best, lowest(low), lowest(length))
+        a = (p[0] - point[0]) * n0 + (p[1] - point[1]) * n1 + (p[2] - point[2]) * n2
+        c, b = t[0] * n0 + t[1] * n1 + t[2] * n2, -(e[0] * n0 + e[1] * n1 + e[2] * n2)
+        best = min(best, _lowest(a, b, c, kappa, r, low), _lowest(a, b, c, kappa, r, length))
         if kappa > 0.0:
             delta = math.atan2(c, b)
             lo, hi = kappa * low, kappa * length
             for shift in (0.0, math.pi) if kappa * r >= 1.0 else (0.0,):
                 theta = TWO_PI * math.ceil((lo + delta - shift) / TWO_PI) - delta + shift
                 while theta <= hi:
-                    best = min(best, lowest(min(max(theta / kappa, low), length)))
+                    best = min(best, _lowest(a, b, c, kappa, r, min(max(theta / kappa, low), length)))
                     theta += TWO_PI
     return best
 
