@@ -27,8 +27,8 @@ the full circle) if the arc reaches it, else at an end (:func:`planner.environme
 
 Capsules and boxes are bounded first: every point of a piece is within half its chord of its midpoint, and
 a signed distance is 1-Lipschitz, so ``distance(midpoint) - half chord - r - margin`` bounds the piece's
-clearance from below. The pieces that bound leaves undecided (below ``max(0, the least clearance at any
-midpoint)``, the pieces that can hold the least clearance; for :func:`clear_shapes`, below 0) are split
+clearance from below. The pieces that bound leaves undecided (below 0; for :func:`clearances`, below
+``max(0, the least clearance at any midpoint)``, the pieces that can hold the least clearance) are split
 into 16 parts bounded the same way, and only the parts still undecided are sampled, as densely as
 ``per_section`` points along a whole piece (default :func:`check_points`, every :data:`CHECK_SPACING` or
 closer).
@@ -171,14 +171,14 @@ def least_clearances(robot, environment: Environment, configs) -> np.ndarray:
     """The least clearance (m) of each of many shapes ``configs`` (K, n_sections, 3), for example every
     sample of a trajectory: shape (K,), ``inf`` for an empty environment.
 
-    The least of :func:`clearances` (exact for the mount and spheres, within the dip bound for capsules and
-    boxes, never above the truth), computed per shape as :func:`environment_clearance` does: >= 0 exactly
-    when it is (:func:`clear_shapes` answers only that, faster).
+    At most the true least clearance and >= 0 exactly when :func:`environment_clearance` is (the same exact
+    terms; a capsule's or box's pieces the midpoint bound proves clear are not sampled, so a positive value
+    may be that looser bound).
     """
     configs = np.asarray(configs, dtype=float)
     if environment.mount is None and not environment.obstacles:
         return np.full(configs.shape[:-2], np.inf)
-    values = _terms(robot, environment, configs, None, accurate=True)
+    values = _terms(robot, environment, configs, None, accurate=False)
     return np.min(np.stack(list(values.values())), axis=0)
 
 
@@ -187,9 +187,7 @@ def clear_shapes(robot, environment: Environment, configs, chunk: int = 8192) ->
     exactly ``least_clearances(robot, environment, configs) >= 0``.
 
     The exact terms (the mount, spheres) decide first; only the shapes they leave clear are checked against
-    the capsules and boxes, each only while still clear, and a piece or part the midpoint bound proves clear
-    is not refined (the sign of a clearance does not depend on that, see the module notes). ``chunk``:
-    shapes per pass (memory).
+    the capsules and boxes, each only while still clear. ``chunk``: shapes per pass (memory).
     """
     robot = as_robot(robot)
     configs = check_config(np.asarray(configs, dtype=float), robot.n_sections)
