@@ -205,17 +205,20 @@ class GraspPlanner:
     def _best_wrap(self, goal: GraspGoal, wrapping, start: MotionState, start_config, env, budget: Deadline):
         """(wrap, clearance, config) of the best of the seeds with these wrapping sections, or None.
 
-        Every seed is tried (seeds that end in the same wrap are common, and a better one often follows),
-        unless one already wraps ``min_wrap`` + 5 deg or the deadline passes; when none wraps at all, as many
-        again are tried.
+        The grasp-mode seeds of the straight pose and the start come first (the wrap of a goal that admits a
+        full one is found from them; the NLP from the others often ends in a partial wrap), then the straight
+        pose and the start themselves, then the table's. Every seed is tried (seeds that end in the same wrap
+        are common, and a better one often follows), unless one already wraps ``min_wrap`` + 5 deg or the
+        deadline passes; when none but the grasp-mode seeds wraps at all, as many again are tried.
         """
         straight = np.array(self.robot.straight_config)
         first = [straight] if np.allclose(start_config, straight, atol=1e-6) else [straight, start_config]
+        mode = self._seeds.mode_seeds(goal, wrapping, first)
         table = self._seeds.seeds(goal, wrapping, 2 * self.max_seeds - len(first))
         enough = min(goal.max_wrap, goal.min_wrap + math.radians(5))
         best = None
-        for index, seed in enumerate([*first, *table]):
-            if (index == self.max_seeds and best is not None) or budget.expired():
+        for index, seed in enumerate([*mode, *first, *table]):
+            if (index == self.max_seeds + len(mode) and best is not None) or budget.expired():
                 break
             checked = self._solve_from(wrapping, seed, goal, start, env, budget)
             if checked is not None and (best is None or checked[0] > best[0] + AGREE):

@@ -7,6 +7,15 @@ axis (the bend radius of the wrap), bending towards the axis (the centre of curv
 bends in direction phi lies at ``-(cos phi, sin phi) / kappa`` in its base frame), and the longest trunk
 length the section's limits allow at that curvature and direction (``s_range``, eq. 14 corrected).
 
+The grasp-mode seeds (:meth:`GraspSeeds.mode_seeds`) keep a given shape's proximal sections (the straight
+pose, the start) and bend each wrapping section as the paper's grasp mode does (Sec. IV, eq. 10 and 11): in
+the maximal-curvature direction nearest the one towards the axis (:func:`planner.grasp.grasp_mode`), at the
+wrap's curvature where that direction reaches it (else at its tightest, ``kappa_max(phi)`` at
+``s_kappa_max(phi)``), with the longest trunk length allowed there. These are the shapes that wrap furthest
+per section; the table seeds' directions, towards the axis from wherever a table shape ends, are in general
+not maximal-curvature ones, so the length their limits allow there wraps less (the NLP from them often
+settles on a partial wrap even when a full one exists).
+
 (Placing the wrap start exactly with the reach planner on the proximal sections, and fitting the wrap
 circle before rewarding contact, were both tried: neither wrapped further on the test cylinders, and both
 cost time.)
@@ -18,7 +27,7 @@ import numpy as np
 
 from planner.grasp._types import GraspGoal
 from planner.kinematics import section_frames
-from planner.limits import s_range
+from planner.limits import kappa_max_at, s_at_kappa_max, s_range
 from planner.robot import Robot
 from planner.sampling import random_feasible_configs
 
@@ -39,6 +48,11 @@ class GraspSeeds:
             return []
         return self._from_table(goal, wrapping, count)
 
+    def mode_seeds(self, goal: GraspGoal, wrapping: tuple[int, ...], bases) -> list[np.ndarray]:
+        """The configurations ``bases`` (each (n, 3)) with their wrapping sections in the grasp mode towards
+        ``goal``'s axis (see the module docstring)."""
+        return [self._wrapped(np.array(base, dtype=float), goal, wrapping, mode=True) for base in bases]
+
     # -- the table -----------------------------------------------------------
 
     def _from_table(self, goal: GraspGoal, wrapping, count: int) -> list[np.ndarray]:
@@ -58,8 +72,9 @@ class GraspSeeds:
         order = np.argsort(score)[:count]
         return [self._wrapped(np.array(self.configs[i]), goal, wrapping) for i in order]
 
-    def _wrapped(self, config: np.ndarray, goal: GraspGoal, wrapping) -> np.ndarray:
-        """``config`` with its wrapping sections bent round the axis from where the first one starts."""
+    def _wrapped(self, config: np.ndarray, goal: GraspGoal, wrapping, mode: bool = False) -> np.ndarray:
+        """``config`` with its wrapping sections bent round the axis from where the first one starts; with
+        ``mode``, each in the maximal-curvature direction nearest that (the grasp mode)."""
         frame = section_frames(self.robot, config)[wrapping[0]]
         a = np.asarray(goal.axis)
         w = frame[:3, 3] - np.asarray(goal.center)
@@ -70,6 +85,11 @@ class GraspSeeds:
         for j in wrapping:  # the no-twist frame carries the same direction along a planar wrap
             section = self.robot.sections[j]
             kappa = 1.0 / (goal.radius + section.outer_radius + goal.clearance)
+            if mode:  # eq. (11) and (10) in this direction: the tightest bend, where the wrap's is out of reach
+                lo, hi = s_range(section, kappa, phi)
+                if not lo <= hi:
+                    config[j] = [float(s_at_kappa_max(section, phi)), float(kappa_max_at(section, phi)), phi]
+                    continue
             lo, hi = s_range(section, kappa, phi)
             if not lo <= hi:  # tighter than this section can bend in this direction: bend as far as it can
                 kappa, lo, hi = 0.95 * kappa, section.length_min, section.length_max
