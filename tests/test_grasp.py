@@ -175,6 +175,33 @@ def test_a_cylinder_that_admits_a_full_wrap_is_grasped(planners):
     np.testing.assert_allclose(traj.section_lengths[0], model.straight_lengths, atol=1e-12)
 
 
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"radius": 1 + 1e-9},
+        {"radius": 1 - 1e-9},
+        {"center": (1e-4, 0.0, 0.0)},
+        {"center": (0.0, -1e-4, 0.0)},
+        {"center": (0.0, 0.0, 1e-4)},
+    ],
+)
+def test_the_full_wrap_is_found_for_tiny_changes_of_the_cylinder(planners, change):
+    """The full wrap of the test cylinder is no knife edge: a radius 1e-9 larger or smaller, or the axis moved
+    by 0.1 mm, is wrapped a full turn too (these flipped between full and partial wraps before the grasp-mode
+    seeds)."""
+    model, grasp = planner.load_robot("tendon-3s"), planners["tendon-3s"]
+    goal = _full_wrap_goal(model)
+    goal = dataclasses.replace(
+        goal,
+        radius=goal.radius * change.get("radius", 1.0),
+        center=tuple(np.asarray(goal.center) + change.get("center", 0.0)),
+    )
+    result = grasp.solve(goal)
+    assert result.status == GraspStatus.GRASPED, result.reason
+    assert result.wrap_angle >= math.radians(350)
+    _assert_sound(model, result, goal)
+
+
 def test_an_object_far_out_of_reach_in_metres_says_in_which_units_it_is_within_reach(planners):
     grasp = planners["air-octor"]  # reach 1.13 m; the same check as a reach goal's
     with pytest.raises(planner.InvalidInputError) as info:
