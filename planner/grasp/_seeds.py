@@ -8,13 +8,13 @@ bends in direction phi lies at ``-(cos phi, sin phi) / kappa`` in its base frame
 length the section's limits allow at that curvature and direction (``s_range``, eq. 14 corrected).
 
 The grasp-mode seeds (:meth:`GraspSeeds.mode_seeds`) keep a given shape's proximal sections (the straight
-pose, the start) and bend each wrapping section as the paper's grasp mode does (Sec. IV, eq. 10 and 11): in
-the maximal-curvature direction nearest the one towards the axis (:func:`planner.grasp.grasp_mode`), at the
-wrap's curvature where that direction reaches it (else at its tightest, ``kappa_max(phi)`` at
-``s_kappa_max(phi)``), with the longest trunk length allowed there. These are the shapes that wrap furthest
-per section; the table seeds' directions, towards the axis from wherever a table shape ends, are in general
-not maximal-curvature ones, so the length their limits allow there wraps less (the NLP from them often
-settles on a partial wrap even when a full one exists).
+pose, the start) and bend every wrapping section the same way, in the one direction towards the axis (a
+planar wrap: snapping each section to its own maximal-curvature direction, as :func:`planner.grasp.grasp_mode`
+does, turns the later sections out of the wrap's plane and into the object): at the wrap's curvature with
+the longest trunk length allowed there, or, where that direction cannot reach the wrap's curvature, at the
+tightest bend it allows (eq. 11, ``kappa_max(phi)``, at eq. 10's ``s_kappa_max(phi)``; the table seeds
+instead take 0.95 of the wrap's curvature at any length). From these the NLP reaches the full wrap of the
+tendon-3s test cylinder in one seed; from the table seeds it mostly settles on a partial one (~207 deg).
 
 (Placing the wrap start exactly with the reach planner on the proximal sections, and fitting the wrap
 circle before rewarding contact, were both tried: neither wrapped further on the test cylinders, and both
