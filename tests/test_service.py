@@ -15,6 +15,7 @@ import pytest
 from streams import assert_in_order, consecutive_runs
 
 import planner
+from oracles import random_inside
 from planner.kinematics import tip_position
 from planner.safety import limit_violations
 from planner.tangle import untangle
@@ -302,20 +303,29 @@ def test_publisher_refuses_a_violating_setpoint_and_stops(rig):
     model, client, service, setpoints = rig["model"], rig["client"], rig["service"], rig["setpoints"]
     _wait_idle(client)
     start = planner.start_from_measured(model, rig["sim"].position)
-    goal = planner.Waypoints.from_section_lengths(model, model.straight_lengths())
+    # (somewhere else than where the trunk is, whatever the tests before left it at: a trajectory of many samples)
+    far = max(random_inside(model, np.random.default_rng(4), 8), key=lambda q: np.abs(q - start.section_lengths).max())
+    goal = planner.Waypoints.from_section_lengths(model, far)
     traj = planner.plan_trajectory(model, goal, start=start, rate_hz=service.rate_hz)
+    assert len(traj.t) > 100
     bad_index = len(traj.t) // 2
     cables = np.array(traj.cable_lengths)
     cables[bad_index, 1, 0] = model.sections[1].actuator_max + 0.01  # beyond the winch travel
     broken = dataclasses.replace(traj, cable_lengths=cables)
     setpoints.clear()
+    published = service.status()["counters"]["published"]
     assert service.streamer.install("broken", broken, None)
     deadline = time.monotonic() + traj.duration + 5
     while service.status()["state"] != "idle" and time.monotonic() < deadline:
         time.sleep(0.02)
-    time.sleep(0.1)
+    # the service put exactly the samples before the bad one on the wire (its own count: setpoints go out with
+    # congestion control DROP, so a starved subscriber may miss a few, at most 1 %) and none after it
+    assert service.status()["counters"]["published"] - published == bad_index, (
+        "streaming did not stop at the bad sample"
+    )
     got = [m for _, m in setpoints.snapshot() if m["trajectory"] == "broken"]
-    assert len(got) == bad_index, "streaming did not stop exactly at the bad sample"
+    assert len(got) >= 0.99 * bad_index
+    assert max(m["t"] for m in got) < traj.t[bad_index]
     assert all(limit_violations(model, np.array(m["cable_lengths"])) == [] for m in got)
     status = client.status()
     assert status["state"] == "idle"
