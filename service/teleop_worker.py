@@ -104,8 +104,7 @@ class TeleopWorker:
         # stream that starts from rest publishes the status, which reads this worker's snapshot.)
         self._handover = threading.Lock()
         self._wake = threading.Event()
-        self._latest = None  # (received at, command): the newest, not yet taken
-        self._arrived = deque(maxlen=ARRIVALS)  # (received at, command): every one since the last step
+        self._arrived = deque(maxlen=ARRIVALS)  # (received at, command): every one since the last step, newest last
         self._held = None  # (received at, command): the one being followed
         self._live: str | None = None  # id of the live stream teleop drives
         self._preempted_at = -float("inf")
@@ -132,8 +131,7 @@ class TeleopWorker:
             return
         with self._lock:
             self._counters["teleop"] += 1
-            self._latest = (self._clock(), command)
-            self._arrived.append(self._latest)
+            self._arrived.append((self._clock(), command))
         self._wake.set()
 
     def preempt(self) -> None:
@@ -142,7 +140,7 @@ class TeleopWorker:
         with self._handover:
             with self._lock:
                 self._preempted_at = self._clock()
-                self._latest = self._held = None
+                self._held = None
                 self._arrived.clear()
                 live, self._live = self._live, None
             if live is not None:
@@ -190,14 +188,14 @@ class TeleopWorker:
     def step(self) -> None:
         """One round: take the newest command, move the target of the held one, or brake on the dead-man."""
         with self._lock:
-            latest, self._latest = self._latest, None
-            # (the ones before the newest still moved the target while they were held: a rate command's update
-            # integrates them)
-            between = [a for a in self._arrived if a[0] > self._preempted_at][:-1] if latest is not None else []
+            # the newest is followed; the ones before it still moved the target while they were held (a rate
+            # command's update integrates them)
+            arrived = [a for a in self._arrived if a[0] > self._preempted_at]
             self._arrived.clear()
-            if latest is not None and latest[0] > self._preempted_at:
-                self._held = latest
-                self._mode = latest[1].mode
+            between = arrived[:-1]
+            if arrived:
+                self._held = arrived[-1]
+                self._mode = arrived[-1][1].mode
             held = self._held
         if held is None:
             return
