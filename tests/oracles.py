@@ -7,6 +7,7 @@
   chords between consecutive holes, through the rigid connectors.
 * :func:`feasible_mask` judges configurations against every limit with comparisons written here,
   from the per-section length formula and the tangle (both checked against the geometry above).
+* :func:`rot_z` and :func:`rot_y` are the elementary rotation matrices, written out.
 * the samplers draw shapes inside every limit by rejection; :func:`random_environment` draws seeded scenes
   of spheres, capsules and boxes in the workspace, clear of the base.
 """
@@ -20,6 +21,16 @@ from scipy.spatial.transform import Rotation
 
 import planner
 from planner import Box, Capsule, Environment, Sphere
+
+
+def rot_z(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rot_y(a):
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def disc_poses(s, kappa, phi, n):

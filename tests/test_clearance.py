@@ -16,22 +16,13 @@ import numpy as np
 import pytest
 
 import planner
+from oracles import rot_y, rot_z
 from planner import Capsule, Environment, Plane, Sphere
 from planner.environment import clear_shapes, clearances, least_clearances
 
 SEED = 20261224
 ALONG = 3000  # backbone points per piece
 AROUND = 48  # surface points around each
-
-
-def rot_z(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def rot_y(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def arc_backbone(robot, config, along=ALONG):

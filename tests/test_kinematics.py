@@ -15,6 +15,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import planner
+from oracles import rot_y, rot_z
 from planner import InvalidInputError
 from planner.kinematics import config_from_lengths, lengths_from_config, section_transform
 
@@ -25,16 +26,6 @@ ALL_MODELS = planner.available_models()
 # ---------------------------------------------------------------------------
 # Independent references
 # ---------------------------------------------------------------------------
-
-
-def rot_z(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def rot_y(a):
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
 
 def homogeneous(R, p):
