@@ -401,6 +401,7 @@ def test_service_killed_and_restarted_mid_stream():
     client = PlannerClient(client_session, "continuum/air-octor", timeout=10.0)
     try:
         _wait(lambda: client.alive(0.2), timeout=60, what="the service")
+        client.wait_for_controller(timeout=60.0)  # (the service sees the controller's token a little later)
         reply = client.reach(GOALS[1], execute=True, request_id="cut")
         assert reply["status"] == "solved", reply["message"]
         time.sleep(0.3 * reply["trajectory"]["duration"])
@@ -414,6 +415,7 @@ def test_service_killed_and_restarted_mid_stream():
         _wait(lambda: first_session not in sim._alive, what="the old session's token to go")
         service = subprocess.Popen(serve, stderr=subprocess.DEVNULL)
         _wait(lambda: client.alive(0.2), timeout=60, what="the restarted service")
+        client.wait_for_controller(timeout=60.0)
         reply = client.reach(GOALS[2], execute=True, request_id="again")
         assert reply["status"] == "solved", reply
         _idle(client)
