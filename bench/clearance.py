@@ -5,11 +5,11 @@ Run from the repository root::
     python bench/clearance.py [--models octarm air-octor] [--repeats 300] [--seed 0] [--goals 20]
 
 For every model, in one run and on the same seeded random feasible shapes: one shape against the mount
-only (:func:`planner.environment.clearances`), one shape against the mount and 3 obstacles (a sphere, a
+only (:func:`planner.clearance.clearances`), one shape against the mount and 3 obstacles (a sphere, a
 capsule and a box near the trunk), a teleop update's check of the way to its target
 (:func:`planner.motion.first_collision` on 2 shapes, mount only), a batch of 1000 shapes against the
-mount and the 3 obstacles, a 500-sample trajectory through :func:`planner.environment.least_clearances`
-and 200000 shapes through :func:`planner.environment.clear_shapes` (both with the mount and the 3
+mount and the 3 obstacles, a 500-sample trajectory through :func:`planner.clearance.least_clearances`
+and 200000 shapes through :func:`planner.clearance.clear_shapes` (both with the mount and the 3
 obstacles). ``old`` is the sampled check as it was (the trunk every 2 mm,
 :func:`planner.trunk.trunk_points`, less the old dip allowance; a coarse pass first for the many-shape
 functions), kept below as the reference; ``new`` is the package's.
@@ -35,7 +35,7 @@ import planner
 import planner.motion as motion_module
 import planner.reach._planner as reach_module
 from planner import Box, Capsule, Environment, Sphere, TipGoal
-from planner.environment import check_points, clear_shapes, clearances, least_clearances
+from planner.clearance import check_points, clear_shapes, clearances, least_clearances
 from planner.sampling import random_feasible_configs
 from planner.trunk import trunk_points
 

@@ -68,7 +68,7 @@ def environment_of(size, rng, robot) -> Environment:
 def clear_goals(robot, env, count, rng) -> list[np.ndarray]:
     """Tips of random feasible shapes clear of ``env`` (reachable goals)."""
     configs = random_feasible_configs(robot, 20 * count, rng)
-    clear = planner.environment.least_clearances(robot, env, configs) >= 0.0
+    clear = planner.clearance.least_clearances(robot, env, configs) >= 0.0
     return list(planner.tip_position(robot, configs[clear][:count]))
 
 
@@ -83,7 +83,7 @@ def run(name, goals, seed) -> list[str]:
         times, solved, bad, plan_times, routed, planned = [], 0, 0, [], 0, 0
         for _ in tqdm(range(max(1, goals // per_env)), desc=f"{name} {size}", file=sys.stderr, leave=False):
             env = environment_of(size, rng, robot)
-            reach.solver_for(planner.environment.near_environment(robot, env))  # built once per slot size, untimed
+            reach.solver_for(planner.clearance.near_environment(robot, env))  # built once per slot size, untimed
             for i, goal in enumerate(clear_goals(robot, env, per_env, rng)):
                 result = reach.solve(TipGoal(goal), environment=env)
                 times.append(result.solve_time)

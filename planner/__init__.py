@@ -5,16 +5,8 @@ pass it to every function; see the README for the conventions (SI units, the
 common phi frame) and the Python API.
 """
 
-from planner.environment import (
-    Box,
-    Capsule,
-    Environment,
-    Plane,
-    Sphere,
-    environment_clearance,
-    environment_violations,
-    load_environment,
-)
+from planner.clearance import environment_clearance, environment_violations
+from planner.environment import Box, Capsule, Environment, Plane, Sphere, load_environment
 from planner.errors import InvalidInputError
 from planner.feasibility import (
     config_violations,

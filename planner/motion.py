@@ -23,8 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.clearance import clearances, least_clearances, near_environment
 from planner.deadlines import check_deadline, passed
-from planner.environment import Environment, clearances, least_clearances, near_environment
+from planner.environment import Environment
 from planner.errors import InvalidInputError, check_array, check_bool, check_number
 from planner.feasibility import limit_report
 from planner.goals import Goal

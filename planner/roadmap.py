@@ -3,7 +3,7 @@
 A rest-to-rest leg of :func:`planner.plan_trajectory` is time-synchronised, so every actuator moves in the
 same proportion and the leg is a straight segment in (tangled, hence also untangled) length space. A route
 is a chain of such segments between collision-free shapes. :func:`clear_route` samples collision-free
-shapes uniformly (:func:`planner.workspace.sample_workspace`, :func:`planner.environment.least_clearances`),
+shapes uniformly (:func:`planner.workspace.sample_workspace`, :func:`planner.clearance.least_clearances`),
 links each to its nearest neighbours in length space (lengths scaled by their ranges) and searches the
 graph shortest first, checking a segment only when the search would use it (lazy PRM): shapes along it
 every :data:`STEP` of the largest length change. The route is then planned as a trajectory by the caller
@@ -20,8 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from planner.clearance import least_clearances
 from planner.deadlines import check_deadline, passed
-from planner.environment import Environment, least_clearances
+from planner.environment import Environment
 from planner.kinematics import configs_from_section_lengths, section_lengths_from_configs
 from planner.reach import ReachStatus
 from planner.robot import Robot, as_robot

@@ -18,7 +18,7 @@ import pytest
 import planner
 from oracles import rot_y, rot_z
 from planner import Capsule, Environment, Plane, Sphere
-from planner.environment import clear_shapes, clearances, least_clearances
+from planner.clearance import clear_shapes, clearances, least_clearances
 
 SEED = 20261224
 ALONG = 3000  # backbone points per piece

@@ -44,7 +44,7 @@ def hard(air_octor):
     rng = np.random.default_rng(HARD_SEED)
     env = random_environment(rng, robot, 16)
     goal = TipGoal(planner.tip_position(model, sample_configs(model, rng, 8)[HARD_GOAL]))
-    reach.solver_for(planner.environment.near_environment(robot, env))
+    reach.solver_for(planner.clearance.near_environment(robot, env))
     return env, goal
 
 
@@ -205,7 +205,7 @@ def test_a_route_search_is_abandoned_at_its_deadline():
     rng = np.random.default_rng(SEED_ROUTE)
     env = random_environment(rng, robot, 20)
     configs = sample_configs(planner.load_model("air-octor"), rng, 400)
-    clear = configs[planner.environment.least_clearances(robot, env, configs) >= 0.0]
+    clear = configs[planner.clearance.least_clearances(robot, env, configs) >= 0.0]
     a, b = planner.section_lengths_from_configs(robot, clear[:2])
     assert clear_route(robot, env, a, b, deadline=time.monotonic() - 1.0).status == ReachStatus.TIMEOUT
     deadline = time.monotonic() + 0.02  # checking the roadmap's 600 shapes against 20 obstacles takes longer

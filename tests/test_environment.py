@@ -18,14 +18,8 @@ import planner
 from oracles import environment_clearance_oracle, feasible_mask, random_environment, sample_configs
 from oracles import section_lengths as section_lengths_of
 from planner import Box, Capsule, Environment, Plane, ReachStatus, Sphere, TipGoal
-from planner.environment import (
-    BASE_PLANE,
-    MAX_OBSTACLES,
-    check_base_clear,
-    clearances,
-    environment_clearance,
-    environment_violations,
-)
+from planner.clearance import check_base_clear, clearances, environment_clearance, environment_violations
+from planner.environment import BASE_PLANE, MAX_OBSTACLES
 from planner.errors import InvalidInputError
 
 SEED = 20061206
@@ -467,7 +461,7 @@ def test_random_environments_never_get_a_colliding_trajectory(motion):
                 continue
             planned += 1
             # the oracle on every 20th sample, and on the samples the planner itself finds closest
-            least = planner.environment.least_clearances(robot, env, plan.trajectory.config)
+            least = planner.clearance.least_clearances(robot, env, plan.trajectory.config)
             assert least.min() >= 0.0
             closest = np.argsort(least)[:5]
             configs = np.asarray(plan.trajectory.config)
@@ -507,7 +501,7 @@ def test_a_grasp_keeps_its_wrap_and_approach_clear_of_the_environment():
 
 
 def test_the_commands_take_an_environment_file(tmp_path, capsys):
-    from service.cli import main
+    from service.cli.main import main
 
     env_file = tmp_path / "pole.toml"
     env_file.write_text(

@@ -156,6 +156,33 @@ def test_the_reported_clearance_is_the_least_and_keeps_the_requested_one(planner
         assert result.clearance >= goal.clearance and truth >= goal.clearance, (name, result.clearance, truth)
 
 
+@pytest.mark.parametrize("name", ["air-octor", "tendon-3s", "octarm"])
+def test_the_dense_grasp_clearance_never_exceeds_the_true_least_gap(name):
+    """:func:`planner.grasp.least_clearance_of` is a lower bound (it subtracts a bound on the dip between its
+    samples): at or below this test's point-to-axis gaps on 4000 oracle points per section, for random shapes
+    and cylinders near the trunk, and within 0.1 mm of them near contact."""
+    model = planner.load_robot(name)
+    rng = np.random.default_rng(2006)
+    near = 0
+    for config in sample_configs(model, rng, 12):
+        points, radii = backbone_oracle(model, config, 50)
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        away = rng.normal(size=3)
+        away -= (away @ axis) * axis
+        away /= np.linalg.norm(away)
+        k = rng.integers(len(points))  # a cylinder touching the trunk there, or a few mm off
+        center = points[k] + away * (0.03 + radii[k] + rng.uniform(-0.002, 0.01))
+        goal = GraspGoal(center=center, axis=axis, radius=0.03)
+        truth, _ = _geometry(model, config, goal, per_section=4000)
+        bound = float(planner.grasp.least_clearance_of(model, config, goal))
+        assert bound <= truth + 1e-12, (name, bound, truth)
+        if truth > -0.005:  # near contact (where a grasp's clearance lives), tight
+            assert bound >= truth - 1e-4, (name, bound, truth)
+            near += 1
+    assert near >= 3
+
+
 def test_a_cylinder_that_admits_a_full_wrap_is_grasped(planners):
     model, grasp = planner.load_robot("tendon-3s"), planners["tendon-3s"]
     # two wrapping sections at the tightest bend in one direction (eq. 10, 11): about 190 deg each
@@ -298,7 +325,7 @@ def test_a_smallest_wrap_beyond_the_largest_is_refused_with_both_values():
     # without min_wrap, a largest wrap under the default smallest one is what counts as grasped
     assert GraspGoal(**cylinder, max_wrap=3.0).min_wrap == 3.0
     assert GraspGoal(**cylinder).min_wrap == GRASPED_ANGLE
-    from service import messages
+    from service.protocol import messages
 
     request = {"id": "w", "kind": "grasp", "object": {**cylinder, "min_wrap": 6.0, "max_wrap": 3.0}}
     with pytest.raises(planner.InvalidInputError, match=r"object\.min_wrap: must be at most max_wrap"):
@@ -306,7 +333,7 @@ def test_a_smallest_wrap_beyond_the_largest_is_refused_with_both_values():
 
 
 def test_cli_grasp_writes_a_plot_and_json(tmp_path, capsys):
-    from service.cli import main
+    from service.cli.main import main
 
     model = planner.load_robot("tendon-3s")
     phi = planner.limits_summary(model.sections[1])["phi_kappa_max"][0]
@@ -360,12 +387,12 @@ def test_a_grasp_requested_over_zenoh_is_planned_and_streamed_inside_every_limit
     import threading
     import time
 
-    from service import messages
-    from service.client import PlannerClient
-    from service.controller_sim import ControllerSim
-    from service.demo import free_port
-    from service.server import PlannerService
-    from service.transport import make_config, open_session
+    from service.cli.demo import free_port
+    from service.node.server import PlannerService
+    from service.protocol import messages
+    from service.protocol.client import PlannerClient
+    from service.protocol.transport import make_config, open_session
+    from service.sim.controller import ControllerSim
 
     model = planner.load_robot("tendon-3s")
     goal = _full_wrap_goal(model)

@@ -6,7 +6,8 @@ import math
 
 import numpy as np
 
-from planner.environment import Environment, clear_shapes
+from planner.clearance import clear_shapes
+from planner.environment import Environment
 from planner.errors import InvalidInputError, check_int, check_number
 from planner.figures._common import Figure, figure_result, robot_of
 from planner.plots import draw_environment, pyplot, save_figure, set_equal_3d
@@ -49,7 +50,7 @@ def workspace_view(
     voxel : float, optional
         Voxel edge of the envelope (m), > 0. Default: 1/60 of the reach.
     environment : Environment, optional
-        What the trunk keeps clear of (the planner's check, :func:`planner.environment.clear_shapes`). Default:
+        What the trunk keeps clear of (the planner's check, :func:`planner.clearance.clear_shapes`). Default:
         the one every planner of the robot uses (its model's, else the base plane as mount);
         ``Environment.none()``: nothing. The envelope and the shadow count the clear shapes' tips only; the
         3-D view shows the others too, in grey: tips no plan goes to (their trunk crosses the mount or an

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from planner.environment._check import check_points, dip_allowance
+from planner.clearance import check_points, dip_from_samples
 from planner.grasp._types import CONTACT_BAND, GraspGoal
 from planner.nlp import SELF_ARC
 from planner.robot import Robot
@@ -50,15 +50,23 @@ def clearance_of(robot: Robot, config: np.ndarray, goal: GraspGoal, per_section:
 def least_clearance_of(robot: Robot, config: np.ndarray, goal: GraspGoal) -> np.ndarray:
     """The least clearance (m) between the trunk's surface and the cylinder's, proved: the check of an answer.
 
-    The trunk is sampled as the environment check samples it (:func:`planner.environment.check_points`: at
+    The trunk is sampled as the environment check samples it (:func:`planner.clearance.check_points`: at
     most 2 mm apart along every section and connector, ends included) and the least sampled gap is reduced by
-    how far the gap can dip between two samples (the distance to the axis is a distance to a convex set:
-    :func:`planner.environment._check.dip_allowance`, under 0.03 mm for the shipped models). The true least
-    clearance is at least this, and at most that much more. ``config`` (..., n_sections, 3); see
-    :func:`clearance_of` for a finite height.
+    how far the gap can dip between two samples. The gap is the distance to the axis, a convex set, less the
+    cylinder's and the trunk's radii, so :func:`planner.clearance.dip_from_samples` bounds the dip, with the
+    largest curvature and trunk radius and the longest spacing of any piece (a piece's sampled least less its
+    dip grows with the sampled least, so the least sampled gap less its dip bounds every piece). The true least
+    clearance is at least this. ``config`` (..., n_sections, 3); see :func:`clearance_of` for a finite height.
     """
     per_section = check_points(robot)
-    return clearance_of(robot, config, goal, per_section) - dip_allowance(robot, per_section)
+    least = np.asarray(clearance_of(robot, config, goal, per_section), dtype=float)
+    spacing = max(max(s.length_max, s.connector) for s in robot.sections) / (per_section - 1)
+    kappa = float(np.max(robot.kappa_max))
+    reach = max(s.outer_radius for s in robot.sections) + goal.radius
+    finite = np.isfinite(least)
+    dip = dip_from_samples(np.where(finite, least, 0.0), spacing, kappa, reach)
+    out = np.where(finite, least - dip, least)
+    return float(out) if out.ndim == 0 else out
 
 
 def wrap_angle_of(robot: Robot, config: np.ndarray, goal: GraspGoal, per_section: int = CHECK_POINTS) -> float:

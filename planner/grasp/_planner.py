@@ -8,14 +8,9 @@ import time
 
 import numpy as np
 
+from planner.clearance import check_base_clear, environment_clearance, least_clearances, near_environment
 from planner.deadlines import Deadline, check_deadline
-from planner.environment import (
-    Environment,
-    check_base_clear,
-    environment_clearance,
-    least_clearances,
-    near_environment,
-)
+from planner.environment import Environment
 from planner.errors import InvalidInputError, check_int, check_number, readonly_array
 from planner.feasibility import limit_report
 from planner.grasp._geometry import (
@@ -42,7 +37,7 @@ log = logging.getLogger("planner.grasp")
 #: its sample points only out of the object: keeping them the clearance away from the first solve on, IPOPT
 #: finds far smaller wraps), and the extra pad (m) beyond the measured shortfall.
 PAD_ROUNDS = 3
-PAD_STEP = 2e-4
+PAD_STEP = 1e-4
 #: Fractions of its curvature each wrapping section passes through (at rest) as the approach curls it.
 CURL = (0.5, 1.0)
 #: Points per section when checking the approach's samples against the object.

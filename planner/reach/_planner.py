@@ -10,14 +10,9 @@ import time
 import numpy as np
 
 from planner.arcs import chain_frames
+from planner.clearance import check_base_clear, environment_clearance, environment_violations, near_environment
 from planner.deadlines import Deadline, check_deadline
-from planner.environment import (
-    Environment,
-    check_base_clear,
-    environment_clearance,
-    environment_violations,
-    near_environment,
-)
+from planner.environment import Environment
 from planner.errors import InvalidInputError, check_shape, readonly_array
 from planner.feasibility import limit_report
 from planner.kinematics import check_config, configs_from_section_lengths, section_lengths_from_configs, tip_transform

@@ -1,7 +1,7 @@
 """Goals no shape clear of the environment can reach: the proof a reach answers at once, without a solve.
 
 Every shape the planner returns clear of an environment passes the numpy check
-(:func:`planner.environment.clearances`), and the tip -- the centre of the trunk's end, the last point of
+(:func:`planner.clearance.clearances`), and the tip -- the centre of the trunk's end, the last point of
 the last section (or of its connector) -- is one of the check's sample points. There:
 
 * the mount plane: the lowest point of the trunk's cross-section (the disc of the trunk radius across the

@@ -1,7 +1,7 @@
 """The numpy check of shapes against an environment: what every answer and trajectory sample must pass.
 
 The trunk is a tube of radius ``r`` (each section's ``outer_radius``) around a backbone of pieces: each
-section's circular arc ``(s, kappa, phi)`` and its straight connector (:mod:`planner.environment._arcs`).
+section's circular arc ``(s, kappa, phi)`` and its straight connector (:mod:`planner.clearance._arcs`).
 
 The mount plane (normal ``n`` through ``p0``) is exact. The lowest point of the trunk's cross-section (the
 disc of radius ``r`` across the tangent ``t``) at backbone point ``p`` is ``f = n.(p - p0) - r sqrt(1 -
@@ -23,7 +23,7 @@ interval starts at arc ``r``).
 
 Spheres are exact too: the squared distance from a point to the circle of an arc is ``K - 2 rho R cos(theta -
 theta*)`` in the angle, unimodal, so the least distance over the arc is at ``theta*`` (the nearest point of
-the full circle) if the arc reaches it, else at an end (:func:`planner.environment._arcs.sphere_distance_from_pieces`).
+the full circle) if the arc reaches it, else at an end (:func:`planner.clearance._arcs.sphere_distance_from_pieces`).
 
 Capsules and boxes are bounded first: every point of a piece is within half its chord of its midpoint, and
 a signed distance is 1-Lipschitz, so ``distance(midpoint) - half chord - r - margin`` bounds the piece's
@@ -36,10 +36,10 @@ Between two samples ``h`` apart the signed distance ``g`` is at least the smalle
 (1-Lipschitz), so at least ``depth = r + margin + least - h / 2`` on the piece (``least`` its least sampled
 clearance); outside a convex obstacle its Hessian is at most ``1 / distance``, so along an arc of curvature
 ``kappa`` ``g'' <= kappa + 1 / depth`` and ``g`` dips at most ``(kappa + 1 / depth) h^2 / 8`` below the chord
-of two samples (:func:`planner.environment._arcs.dip_from_samples`: 0.01-0.07 mm at the zero level for the
+of two samples (:func:`planner.clearance._arcs.dip_from_samples`: 0.01-0.07 mm at the zero level for the
 shipped models). A sampled piece's clearance is its least sampled one less that, or its bound where that is
-larger. (A lower bound on ``g''``, such as ``-kappa``, bounds the dip from the other side only: it is not what
-:func:`dip_allowance` should rest on; the check no longer uses it.)
+larger. (A lower bound on ``g''``, such as ``-kappa``, bounds the dip from the other side only: a dip bound
+cannot rest on it.)
 
 Every clearance the check reports is at most the true least clearance (exact, up to rounding, for the mount
 and spheres): a reported clearance >= 0 is a proof, not a sample.
@@ -51,10 +51,9 @@ import math
 
 import numpy as np
 
-from planner.environment import _arcs as arcs
-from planner.environment import _single as single
-from planner.environment._environment import Environment
-from planner.environment._shapes import Sphere
+from planner.clearance import _arcs as arcs
+from planner.clearance import _single as single
+from planner.environment import Environment, Sphere
 from planner.errors import InvalidInputError, check_int
 from planner.kinematics import check_config
 from planner.robot import Robot, as_robot
@@ -72,19 +71,6 @@ def check_points(robot: Robot) -> int:
     """Sample points per section for the check (spacing at most :data:`CHECK_SPACING`)."""
     longest = max(max(s.length_max for s in robot.sections), max(s.connector for s in robot.sections))
     return math.ceil(longest / CHECK_SPACING) + 1
-
-
-def dip_allowance(robot, per_section: int | None = None) -> float:
-    """The dip allowance (m) the sampled check used to subtract: ``1.5 (kappa + r kappa^2) h^2 / 8`` with the
-    largest curvature and trunk radius and the spacing ``h`` of ``per_section`` samples. Kept for the grasp
-    object's clearance; it bounds how far a clearance can rise above its chord between samples, not how far
-    it can dip (see the module notes and :func:`planner.environment._arcs.dip_from_samples`)."""
-    robot = as_robot(robot)
-    per_section = per_section or check_points(robot)
-    spacing = max(max(s.length_max, s.connector) for s in robot.sections) / (per_section - 1)
-    kappa = float(np.max(robot.kappa_max))
-    radius = max(s.outer_radius for s in robot.sections)
-    return 1.5 * (kappa + radius * kappa**2) * spacing**2 / 8.0
 
 
 def _exempt(robot, mount) -> float:

@@ -7,7 +7,7 @@ a piece with ``kappa = 0``. At arc ``u`` along it, with ``theta = kappa u``,
 ``p(u) = point - kappa u^2 B(theta) e + u sinc(theta) t`` and ``t(u) = -sin(theta) e + cos(theta) t``,
 
 ``B(theta) = (1 - cos theta) / theta^2 = sinc(theta / 2)^2 / 2``: no division by kappa, exact at kappa = 0.
-See :mod:`planner.environment._check` for the derivations of the closed forms.
+See :mod:`planner.clearance._check` for the derivations of the closed forms.
 """
 
 from __future__ import annotations
