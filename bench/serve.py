@@ -43,14 +43,14 @@ import numpy as np
 from tqdm import tqdm
 
 import planner
-from planner.environment import least_clearances
+from planner.clearance import least_clearances
 from planner.kinematics import tip_position
 from planner.reach import ReachPlanner, TipGoal, default_environment
 from planner.sampling import random_feasible_configs
-from service import messages
-from service.client import PlannerClient
-from service.demo import demo_configs, free_port
-from service.transport import default_prefix, make_config, open_session
+from service.cli.demo import demo_configs, free_port
+from service.protocol import messages
+from service.protocol.client import PlannerClient
+from service.protocol.transport import default_prefix, make_config, open_session
 
 
 def random_goals(model, count, rng):

@@ -35,13 +35,13 @@ from pathlib import Path
 import numpy as np
 
 import planner
-from planner.environment import least_clearances
+from planner.clearance import least_clearances
 from planner.kinematics import tip_position
 from planner.reach import default_environment
 from planner.sampling import random_feasible_configs
-from service import messages
-from service.demo import free_port
-from service.transport import default_prefix, make_config, open_session
+from service.cli.demo import free_port
+from service.protocol import messages
+from service.protocol.transport import default_prefix, make_config, open_session
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -37,12 +37,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import planner
 from planner.teleop import TIP_SPEED
-from service import messages
-from service.client import PlannerClient
-from service.controller_sim import ControllerSim
-from service.demo import free_port
-from service.server import PlannerService
-from service.transport import make_config, open_session
+from service.cli.demo import free_port
+from service.node.server import PlannerService
+from service.protocol import messages
+from service.protocol.client import PlannerClient
+from service.protocol.transport import make_config, open_session
+from service.sim.controller import ControllerSim
 
 RATE = 500.0
 

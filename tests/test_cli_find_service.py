@@ -12,10 +12,10 @@ import time
 import pytest
 
 import planner
-from service.client import PlannerClient
-from service.demo import free_port
-from service.server import PlannerService
-from service.transport import make_config, open_session
+from service.cli.demo import free_port
+from service.node.server import PlannerService
+from service.protocol.client import PlannerClient
+from service.protocol.transport import make_config, open_session
 
 pytestmark = pytest.mark.integration
 
@@ -55,7 +55,7 @@ def tendon():
 
 
 def test_request_finds_the_one_service_and_says_which(tendon, capsys):
-    from service.cli import main
+    from service.cli.main import main
 
     assert main(["request", "status", "--connect", tendon.endpoint]) == 0
     out, err = capsys.readouterr()
@@ -67,7 +67,7 @@ def test_request_finds_the_one_service_and_says_which(tendon, capsys):
 
 
 def test_teleop_finds_the_one_service(tendon, tmp_path, capsys):
-    from service.cli import main
+    from service.cli.main import main
 
     script = tmp_path / "stick.txt"
     script.write_text("0.0 0.0 0.0\n0.1 0.5 0.0\n0.2 0.9 0.1\n")
@@ -99,7 +99,7 @@ def test_environment_publish_finds_the_one_service(tendon, tmp_path):
 
 
 def test_several_services_are_not_guessed_between(tendon, capsys):
-    from service.cli import main
+    from service.cli.main import main
 
     other = _Service("air-octor")
     try:
@@ -120,7 +120,7 @@ def test_several_services_are_not_guessed_between(tendon, capsys):
 
 
 def test_no_service_says_it_looked_for_any(capsys):
-    from service.cli import main
+    from service.cli.main import main
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     expected = re.compile(

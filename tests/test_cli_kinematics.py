@@ -12,7 +12,7 @@ import pytest
 
 import planner
 import planner.modelfile
-from service.cli import main
+from service.cli.main import main
 
 
 def run(capsys, *argv):

@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from service.demo import free_port
+from service.cli.demo import free_port
 
 pytestmark = pytest.mark.integration
 

@@ -9,7 +9,7 @@ import pytest
 
 import planner
 from planner import plots
-from service import demo
+from service.cli import demo
 
 
 @pytest.fixture

@@ -15,7 +15,7 @@ import planner
 from oracles import backbone_oracle, disc_poses, environment_clearance_oracle, feasible_mask, random_environment
 from planner import figures
 from planner.errors import InvalidInputError
-from service.cli import build_parser, main
+from service.cli.main import build_parser, main
 
 CM = 0.01
 PAPER = planner.load_model("paper-section").sections[0]
@@ -226,7 +226,7 @@ def test_workspace_view_is_the_workspace_of_the_mount_plane(tmp_path, drawn):
     s = out.series
     same = planner.workspace.sample_workspace(robot, 3000, np.random.default_rng(5))
     np.testing.assert_array_equal(s["points"], same.points)
-    clear = planner.environment.least_clearances(robot, planner.Environment(), same.configs) >= 0.0
+    clear = planner.clearance.least_clearances(robot, planner.Environment(), same.configs) >= 0.0
     np.testing.assert_array_equal(s["clear"] == 1.0, clear)
     kept = int(clear.sum())
     assert 0.3 * 3000 < kept < 0.6 * 3000  # more than half the sampled shapes go below the base plane
@@ -253,8 +253,8 @@ def test_clear_shapes_decides_as_the_least_clearance_does():
     rng = np.random.default_rng(3)
     configs = planner.workspace.sample_workspace(robot, 1500, rng).configs
     for environment in (planner.Environment(), random_environment(rng, robot, 3), planner.Environment.none()):
-        mine = planner.environment.clear_shapes(robot, environment, configs, chunk=400)
-        np.testing.assert_array_equal(mine, planner.environment.least_clearances(robot, environment, configs) >= 0)
+        mine = planner.clearance.clear_shapes(robot, environment, configs, chunk=400)
+        np.testing.assert_array_equal(mine, planner.clearance.least_clearances(robot, environment, configs) >= 0)
 
 
 def test_backbone_view_is_the_disc_construction(tmp_path, drawn):

@@ -13,9 +13,8 @@ import sys
 import pytest
 
 from planner.errors import InvalidInputError
-from service import cli_teleop
-from service.cli import main
-from service.gamepad import (
+from service.cli import teleop as cli_teleop
+from service.cli.gamepad import (
     DeadmanGate,
     Gamepad,
     GamepadDisconnectedError,
@@ -25,6 +24,7 @@ from service.gamepad import (
     import_pygame,
     release_command,
 )
+from service.cli.main import main
 
 #: Instance ids for the posted events: far above those SDL gives real devices (counted from 0).
 PAD, OTHER = 40, 41

@@ -677,7 +677,7 @@ def test_a_phi_of_more_than_a_full_turn_is_refused_as_degrees_by_every_api_funct
 
 
 def test_the_phi_rule_allows_a_full_turn_either_way_and_is_the_command_lines():
-    from service.cli import angle
+    from service.cli.common import angle
 
     robot = planner.load_robot("air-octor")
     section = robot.sections[0]

@@ -26,7 +26,7 @@ import oracles
 import planner
 from planner import mjcf
 from planner.sampling import random_feasible_configs
-from service import cli_physics
+from service.cli import physics as cli_physics
 
 ALL_MODELS = planner.available_models()
 TENDON_MODELS = [name for name in ALL_MODELS if planner.load_model(name).sections[0].is_tendon]

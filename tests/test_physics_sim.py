@@ -28,13 +28,14 @@ import pytest
 import planner
 from planner import mjcf
 from planner.sampling import random_feasible_configs
-from service import cli_physics, messages
-from service.client import PlannerClient
-from service.controller_sim import ControllerSim
-from service.demo import demo_configs, free_port
-from service.physics_sim import PhysicsSim, SimulationUnstableError, TrunkPhysics
-from service.server import PlannerService
-from service.transport import make_config, open_session
+from service.cli import physics as cli_physics
+from service.cli.demo import demo_configs, free_port
+from service.node.server import PlannerService
+from service.protocol import messages
+from service.protocol.client import PlannerClient
+from service.protocol.transport import make_config, open_session
+from service.sim.controller import ControllerSim
+from service.sim.physics import PhysicsSim, SimulationUnstableError, TrunkPhysics
 
 log = logging.getLogger(__name__)
 
@@ -200,7 +201,7 @@ def test_over_zenoh_every_state_the_physics_controller_publishes_is_finite_and_w
 @pytest.mark.integration
 @pytest.mark.slow
 def test_the_demo_runs_on_the_physics_controller(capsys):
-    from service.cli import main
+    from service.cli.main import main
 
     assert main(["demo", "--model", "air-octor", "--physics", "mujoco", "--plot", "", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
@@ -211,7 +212,7 @@ def test_the_demo_runs_on_the_physics_controller(capsys):
 
 
 def test_physics_options_are_checked_before_anything_starts(capsys):
-    from service.cli import main
+    from service.cli.main import main
 
     assert main(["controller-sim", "--gravity", "9.81"]) == 2
     assert "only --physics mujoco simulates gravity" in capsys.readouterr().err

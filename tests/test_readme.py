@@ -42,7 +42,7 @@ def test_readme_python_example_prints_what_the_readme_shows(index):
 
 
 def test_every_command_the_readme_names_exists():
-    from service.cli import build_parser
+    from service.cli.main import build_parser
 
     parser = build_parser()
     commands = parser._subparsers._group_actions[0].choices

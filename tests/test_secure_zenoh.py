@@ -25,12 +25,12 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 import planner
 from planner.errors import InvalidInputError
-from service import messages
-from service.client import EnvironmentPublisher, PlannerClient
-from service.controller_sim import ControllerSim
-from service.demo import demo_configs, free_port
-from service.server import PlannerService
-from service.transport import live_tokens, make_config, open_session, service_token
+from service.cli.demo import demo_configs, free_port
+from service.node.server import PlannerService
+from service.protocol import messages
+from service.protocol.client import EnvironmentPublisher, PlannerClient
+from service.protocol.transport import live_tokens, make_config, open_session, service_token
+from service.sim.controller import ControllerSim
 
 pytestmark = pytest.mark.integration
 

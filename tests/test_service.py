@@ -19,12 +19,12 @@ from oracles import random_inside
 from planner.kinematics import tip_position
 from planner.safety import limit_violations
 from planner.tangle import untangle
-from service import messages
-from service.client import PlannerClient
-from service.controller_sim import ControllerSim
-from service.demo import demo_configs, free_port
-from service.server import PlannerService
-from service.transport import make_config, open_session
+from service.cli.demo import demo_configs, free_port
+from service.node.server import PlannerService
+from service.protocol import messages
+from service.protocol.client import PlannerClient
+from service.protocol.transport import make_config, open_session
+from service.sim.controller import ControllerSim
 
 pytestmark = pytest.mark.integration
 
@@ -314,7 +314,7 @@ def test_publisher_refuses_a_violating_setpoint_and_stops(rig):
     broken = dataclasses.replace(traj, cable_lengths=cables)
     setpoints.clear()
     published = service.status()["counters"]["published"]
-    assert service.streamer.install("broken", broken, None)
+    assert service.node.streamer.install("broken", broken, None)
     deadline = time.monotonic() + traj.duration + 5
     while service.status()["state"] != "idle" and time.monotonic() < deadline:
         time.sleep(0.02)
@@ -337,7 +337,7 @@ def test_publisher_refuses_a_violating_setpoint_and_stops(rig):
 
 
 def test_a_full_request_queue_answers_busy_at_once(rig):
-    from service.plan_worker import QUEUE_LENGTH
+    from service.node.plan_worker import QUEUE_LENGTH
 
     model, service, session = rig["model"], rig["service"], rig["client_session"]
     _wait_idle(rig["client"])

@@ -14,11 +14,11 @@ import pytest
 import planner
 from oracles import environment_clearance_oracle
 from planner import Capsule, Environment, Sphere
-from service.client import EnvironmentPublisher, PlannerClient
-from service.controller_sim import ControllerSim
-from service.demo import free_port
-from service.server import PlannerService
-from service.transport import make_config, open_session
+from service.cli.demo import free_port
+from service.node.server import PlannerService
+from service.protocol.client import EnvironmentPublisher, PlannerClient
+from service.protocol.transport import make_config, open_session
+from service.sim.controller import ControllerSim
 
 pytestmark = pytest.mark.integration
 

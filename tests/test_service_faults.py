@@ -17,15 +17,15 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import planner
-from service import messages
-from service.client import PlannerClient
-from service.controller_sim import ControllerSim
-from service.demo import demo_configs, free_port
-from service.plan_worker import PlanWorker
-from service.server import PlannerService, PrefixTakenError
-from service.state_intake import StateIntake
-from service.streamer import SetpointStreamer
-from service.transport import make_config, open_session
+from service.cli.demo import demo_configs, free_port
+from service.node.plan_worker import PlanWorker
+from service.node.server import PlannerService, PrefixTakenError
+from service.node.state_intake import StateIntake
+from service.node.streamer import SetpointStreamer
+from service.protocol import messages
+from service.protocol.client import PlannerClient
+from service.protocol.transport import make_config, open_session
+from service.sim.controller import ControllerSim
 
 pytestmark = pytest.mark.integration
 
@@ -286,16 +286,16 @@ def test_json_encoding_and_replies_on_the_concrete_key(peers):
 
 
 def test_connect_without_listen_does_not_take_the_default_port():
-    from service.cli import build_parser
-    from service.commands import _endpoints
+    from service.cli.main import build_parser
+    from service.cli.network import endpoints_from
 
     parser = build_parser()
     args = parser.parse_args(["serve", "--connect", "tcp/127.0.0.1:7448"])
-    assert _endpoints(args) == ([], ["tcp/127.0.0.1:7448"])
+    assert endpoints_from(args) == ([], ["tcp/127.0.0.1:7448"])
     args = parser.parse_args(["serve"])
-    assert _endpoints(args) == (["tcp/127.0.0.1:7447"], [])
+    assert endpoints_from(args) == (["tcp/127.0.0.1:7447"], [])
     args = parser.parse_args(["serve", "--mode", "client", "--connect", "tcp/127.0.0.1:7448"])
-    assert args.mode == "client" and _endpoints(args) == ([], ["tcp/127.0.0.1:7448"])
+    assert args.mode == "client" and endpoints_from(args) == ([], ["tcp/127.0.0.1:7448"])
 
 
 # ---------------------------------------------------------------------------

@@ -17,13 +17,13 @@ import numpy as np
 import pytest
 
 import planner
-from service import messages
-from service.client import EnvironmentPublisher, PlannerClient
-from service.controller_sim import ControllerSim
-from service.demo import demo_configs, free_port
-from service.server import PlannerService
-from service.state_intake import START_TOLERANCE
-from service.transport import live_tokens, make_config, open_session
+from service.cli.demo import demo_configs, free_port
+from service.node.server import PlannerService
+from service.node.state_intake import START_TOLERANCE
+from service.protocol import messages
+from service.protocol.client import EnvironmentPublisher, PlannerClient
+from service.protocol.transport import live_tokens, make_config, open_session
+from service.sim.controller import ControllerSim
 
 pytestmark = pytest.mark.integration
 

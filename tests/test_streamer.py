@@ -13,10 +13,10 @@ import pytest
 
 import planner
 from oracles import random_inside
-from service import messages
-from service.plan_worker import PlanWorker
-from service.state_intake import StateIntake
-from service.streamer import SetpointStreamer
+from service.node.plan_worker import PlanWorker
+from service.node.state_intake import StateIntake
+from service.node.streamer import SetpointStreamer
+from service.protocol import messages
 
 
 class Wire:

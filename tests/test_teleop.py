@@ -21,12 +21,12 @@ from oracles import feasible_mask
 from planner import Teleop, TeleopCommand
 from planner.errors import InvalidInputError
 from planner.teleop import KAPPA_RATE, MAX_STEP, PHI_RATE, TIP_SPEED
-from service import messages
-from service.client import PlannerClient
-from service.controller_sim import ControllerSim
-from service.demo import free_port
-from service.server import PlannerService
-from service.transport import make_config, open_session
+from service.cli.demo import free_port
+from service.node.server import PlannerService
+from service.protocol import messages
+from service.protocol.client import PlannerClient
+from service.protocol.transport import make_config, open_session
+from service.sim.controller import ControllerSim
 
 CM = 0.01
 LMIN, LMAX, D = 25.0, 35.0, 1.0  # the paper's section, cm
@@ -525,7 +525,7 @@ def test_tip_mode_over_zenoh_moves_the_tip_and_streams_inside_the_limits(rig):
 
 @pytest.mark.integration
 def test_the_teleop_command_sends_a_script(rig, tmp_path):
-    from service.cli import main
+    from service.cli.main import main
 
     _idle(rig["client"])
     script = tmp_path / "stick.txt"

@@ -762,7 +762,7 @@ def test_a_shipped_name_in_a_goals_file_is_the_shipped_model_even_beside_a_file_
 
 
 def test_cli_trajectory_plans_for_the_model_file_the_goals_file_names(tmp_path, capsys, monkeypatch):
-    from service.cli import main
+    from service.cli.main import main
 
     _own_model(tmp_path)
     goals = tmp_path / "goals.toml"
@@ -784,7 +784,7 @@ def test_cli_trajectory_plans_for_the_model_file_the_goals_file_names(tmp_path, 
 
 
 def test_cli_trajectory_writes_csv_and_png(tmp_path, capsys):
-    from service.cli import main
+    from service.cli.main import main
 
     model = planner.load_model("tendon-3s")
     goals = tmp_path / "goals.toml"
@@ -805,7 +805,7 @@ def test_cli_trajectory_writes_csv_and_png(tmp_path, capsys):
 
 
 def test_cli_unreachable_goal_writes_nothing(tmp_path, capsys):
-    from service.cli import main
+    from service.cli.main import main
 
     goals = tmp_path / "goals.toml"
     goals.write_text(UNREACHABLE)
@@ -824,7 +824,7 @@ def test_cli_unreachable_goal_writes_nothing(tmp_path, capsys):
 
 
 def test_cli_bad_goals_file_exits_2(tmp_path, capsys):
-    from service.cli import main
+    from service.cli.main import main
 
     goals = tmp_path / "goals.toml"
     goals.write_text("[[goals]]\nposition = [0, 0]\n")
@@ -864,7 +864,7 @@ def test_ruckig_is_the_pinned_minor_version():
 
 
 def test_cli_trajectory_checks_its_output_paths_before_planning(tmp_path, capsys):
-    from service.cli import main
+    from service.cli.main import main
 
     goals = tmp_path / "goals.toml"
     goals.write_text(GOALS)
@@ -877,7 +877,7 @@ def test_cli_trajectory_checks_its_output_paths_before_planning(tmp_path, capsys
 
 
 def test_cli_trajectory_uses_the_goals_files_model_and_refuses_another(tmp_path, capsys):
-    from service.cli import main
+    from service.cli.main import main
 
     goals = tmp_path / "goals.toml"
     goals.write_text(GOALS)  # model = "tendon-3s"
@@ -889,7 +889,7 @@ def test_cli_trajectory_uses_the_goals_files_model_and_refuses_another(tmp_path,
 
 
 def test_cli_pass_through_on_dwelling_goals_says_it_does_nothing(tmp_path, capsys):
-    from service.cli import main
+    from service.cli.main import main
 
     goals = tmp_path / "goals.toml"
     goals.write_text(GOALS)  # the first goal dwells, the second is the last

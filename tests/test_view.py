@@ -26,8 +26,8 @@ from streams import assert_in_order
 import oracles
 import planner
 from planner import view
-from service import messages
-from service.streamer import SetpointStreamer
+from service.node.streamer import SetpointStreamer
+from service.protocol import messages
 
 MODEL = "air-octor"
 POSITION = 2e-6  # m: positions are stored as float32 (about 1e-7 relative)
@@ -452,11 +452,11 @@ def test_on_setpoint_costs_microseconds(robot, tmp_path):
 def test_service_stream_over_zenoh_is_all_recorded(robot, tmp_path):
     """A real service with a recorder and a simulated controller over zenoh on 127.0.0.1: every setpoint an
     operator session receives is in the recording, with its seq and its values, and so is the plan."""
-    from service.client import PlannerClient
-    from service.controller_sim import ControllerSim
-    from service.demo import free_port
-    from service.server import PlannerService
-    from service.transport import make_config, open_session
+    from service.cli.demo import free_port
+    from service.node.server import PlannerService
+    from service.protocol.client import PlannerClient
+    from service.protocol.transport import make_config, open_session
+    from service.sim.controller import ControllerSim
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     sim_endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -517,7 +517,7 @@ def test_service_stream_over_zenoh_is_all_recorded(robot, tmp_path):
 
 
 def test_the_commands_write_recordings_and_refuse_bad_paths_first(tmp_path, capsys):
-    from service.cli import main
+    from service.cli.main import main
 
     rrd = tmp_path / "reach.rrd"
     assert main(["reach", "--x", "0.25", "--y", "-0.2", "--z", "0.62", "--rerun", str(rrd)]) == 0

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 from planner.errors import InvalidInputError
-from service.cli import main
-from service.transport import DEFAULT_ENDPOINT, make_config
+from service.cli.main import main
+from service.protocol.transport import DEFAULT_ENDPOINT, make_config
 
 SECURE = Path(__file__).resolve().parent.parent / "examples" / "secure"
 
@@ -24,7 +24,9 @@ def _file(tmp_path, text: str, name: str = "zenoh.json5") -> str:
 
 
 def _added(caplog) -> list[str]:
-    return [r.getMessage() for r in caplog.records if r.name == "service.zenoh_file" and r.levelno == logging.INFO]
+    return [
+        r.getMessage() for r in caplog.records if r.name == "service.protocol.zenoh_file" and r.levelno == logging.INFO
+    ]
 
 
 def _get(conf, key):
@@ -33,7 +35,7 @@ def _get(conf, key):
 
 def test_a_file_that_sets_nothing_listens_on_the_roles_default_and_does_not_scout(tmp_path, caplog):
     path = _file(tmp_path, "{}")
-    caplog.set_level(logging.INFO, logger="service.zenoh_file")
+    caplog.set_level(logging.INFO, logger="service.protocol.zenoh_file")
     conf = make_config(config_file=path, listen=[DEFAULT_ENDPOINT])  # continuum serve's default
     assert _get(conf, "listen/endpoints") == [DEFAULT_ENDPOINT]
     assert _get(conf, "scouting/multicast/enabled") is False
@@ -50,7 +52,7 @@ def test_a_file_that_sets_nothing_listens_on_the_roles_default_and_does_not_scou
 
 
 def test_what_the_file_sets_is_kept(tmp_path, caplog):
-    caplog.set_level(logging.INFO, logger="service.zenoh_file")
+    caplog.set_level(logging.INFO, logger="service.protocol.zenoh_file")
     path = _file(
         tmp_path,
         """// a comment, unquoted keys and a trailing comma: JSON5
@@ -69,7 +71,7 @@ def test_what_the_file_sets_is_kept(tmp_path, caplog):
 
 
 def test_the_mode_is_the_files_or_the_roles(tmp_path, caplog):
-    caplog.set_level(logging.INFO, logger="service.zenoh_file")
+    caplog.set_level(logging.INFO, logger="service.protocol.zenoh_file")
     path = _file(tmp_path, "{scouting: {multicast: {enabled: false}}}")
     conf = make_config(config_file=path, listen=[DEFAULT_ENDPOINT], mode="router")  # continuum router
     assert _get(conf, "mode") == "router" and _get(conf, "listen/endpoints") == [DEFAULT_ENDPOINT]
@@ -85,7 +87,7 @@ def test_the_mode_is_the_files_or_the_roles(tmp_path, caplog):
 
 
 def test_the_shipped_secure_files_leave_nothing_to_the_defaults(caplog):
-    caplog.set_level(logging.INFO, logger="service.zenoh_file")
+    caplog.set_level(logging.INFO, logger="service.protocol.zenoh_file")
     files = sorted(SECURE.glob("*.json5"))
     assert [f.name for f in files] == [
         "controller.json5",
@@ -142,8 +144,8 @@ def test_the_command_line_takes_the_file_or_the_endpoints_not_both(tmp_path, cap
 
 
 def test_the_command_line_gives_a_file_the_commands_own_listen_default(tmp_path, monkeypatch):
-    from service import commands
-    from service.cli import build_parser
+    from service.cli import network as commands
+    from service.cli.main import build_parser
 
     opened = []
     monkeypatch.setattr(commands, "open_session", opened.append)

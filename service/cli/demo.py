@@ -22,11 +22,11 @@ import numpy as np
 import planner
 from planner import configs_from_section_lengths, limit_violations, plots, tangle, tip_position, untangle
 from planner.robot import as_robot
-from service import messages
-from service.cli import check_output_paths
-from service.client import PlannerClient
-from service.server import PlannerService
-from service.transport import make_config, open_session
+from service.cli.common import check_output_paths
+from service.node.server import PlannerService
+from service.protocol import messages
+from service.protocol.client import PlannerClient
+from service.protocol.transport import make_config, open_session
 
 log = logging.getLogger(__name__)
 
@@ -98,7 +98,7 @@ def run_demo(
     simulated tip's distance from the goal (``sim_tip_error``, m, in the JSON).
     ``rerun`` (a .rrd path) and ``rerun_spawn`` record the service in 3-D (:class:`planner.view.ServiceRecorder`).
     """
-    from service.cli_physics import controller_factory
+    from service.cli.physics import controller_factory
 
     model = planner.load_robot(model_name)
     controller = controller_factory(physics, gravity)

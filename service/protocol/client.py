@@ -11,8 +11,8 @@ import zenoh
 
 from planner.environment import Environment
 from planner.errors import InvalidInputError
-from service import messages
-from service.transport import JSON, environment_token, live_tokens
+from service.protocol import messages
+from service.protocol.transport import JSON, environment_token, live_tokens
 
 log = logging.getLogger(__name__)
 

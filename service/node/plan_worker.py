@@ -24,12 +24,12 @@ from collections.abc import Callable
 import numpy as np
 
 from planner import GraspPlanner, InvalidInputError, MotionPlanner, MotionState, ReachStatus, tangle
-from service import messages
-from service.brake import Brake, BrakeStatus
-from service.environment_intake import EnvironmentIntake, StaleEnvironmentError
-from service.messages import ReplyStatus
-from service.state_intake import START_TOLERANCE, StateIntake
-from service.streamer import SetpointStreamer, StreamPoint
+from service.node.brake import Brake, BrakeStatus
+from service.node.environment_intake import EnvironmentIntake, StaleEnvironmentError
+from service.node.state_intake import START_TOLERANCE, StateIntake
+from service.node.streamer import SetpointStreamer, StreamPoint
+from service.protocol import messages
+from service.protocol.messages import ReplyStatus
 
 log = logging.getLogger(__name__)
 

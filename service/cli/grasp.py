@@ -8,7 +8,7 @@ import numpy as np
 
 import planner
 from planner.grasp import CONTACT_BAND, GraspGoal, GraspPlanner
-from service.cli import (
+from service.cli.common import (
     add_config_option,
     add_deg_option,
     add_environment_option,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 
 from planner import nlp
-from service.cli import add_json_option, emit
+from service.cli.common import add_json_option, emit
 
 
 def fmt_bytes(size: int) -> str:

@@ -7,7 +7,7 @@ import sys
 import numpy as np
 
 import planner
-from service.cli import (
+from service.cli.common import (
     DEFAULT_MODEL,
     InterruptedWorkError,
     add_config_option,

@@ -11,7 +11,7 @@ import functools
 
 from planner import mjcf
 from planner.errors import InvalidInputError, check_number
-from service.cli import add_json_option, add_model_option, check_output_paths, emit, load_robot_arg
+from service.cli.common import add_json_option, add_model_option, check_output_paths, emit, load_robot_arg
 
 PHYSICS = ("pd", "mujoco")
 
@@ -81,12 +81,12 @@ def controller_factory(physics: str = "pd", gravity: float = 0.0):
     if physics == "pd":
         if gravity:
             raise InvalidInputError("gravity: only --physics mujoco simulates gravity; drop --gravity or add it")
-        from service.controller_sim import ControllerSim
+        from service.sim.controller import ControllerSim
 
         return ControllerSim
     if physics == "mujoco":
         try:
-            from service.physics_sim import PhysicsSim
+            from service.sim.physics import PhysicsSim
         except ImportError as exc:
             raise InvalidInputError(
                 f"physics: --physics mujoco needs MuJoCo ({exc}); install it with pip install -e '.[physics]'"

@@ -13,11 +13,11 @@ Keys under the prefix (``continuum/<robot>`` by default; see the README):
 ``<prefix>/controller/alive/<id>``  liveliness token of the robot's controller (watched: it is followed)
 
 :class:`PlannerService` only wires its roles to zenoh: the
-:class:`~service.plan_worker.PlanWorker` (requests -> :class:`planner.MotionPlanner`),
-the :class:`~service.streamer.SetpointStreamer` (trajectories -> setpoints, with
-the safety gate), the :class:`~service.brake.Brake` (stop requests, the controller's loss),
-the :class:`~service.state_intake.StateIntake` (the followed controller and its measured
-state) and the :class:`~service.environment_intake.EnvironmentIntake` (the map in
+:class:`~service.node.plan_worker.PlanWorker` (requests -> :class:`planner.MotionPlanner`),
+the :class:`~service.node.streamer.SetpointStreamer` (trajectories -> setpoints, with
+the safety gate), the :class:`~service.node.brake.Brake` (stop requests, the controller's loss),
+the :class:`~service.node.state_intake.StateIntake` (the followed controller and its measured
+state) and the :class:`~service.node.environment_intake.EnvironmentIntake` (the map in
 force). It holds no kinematics. One service owns a prefix, for its whole life: a second one on
 the same prefix refuses to start, and when two owners meet later (two services started apart,
 then linked), the one with the smaller session id keeps the prefix and the other halts its
@@ -35,14 +35,14 @@ import zenoh
 
 from planner import InvalidInputError, MotionPlanner
 from planner.robot import as_robot
-from service import messages
-from service.brake import Brake
-from service.environment_intake import EnvironmentIntake
-from service.plan_worker import GRASP_BUDGET, REACH_BUDGET, PlanWorker
-from service.state_intake import StateIntake
-from service.streamer import SetpointStreamer
-from service.teleop_worker import DEADMAN, TeleopWorker
-from service.transport import (
+from service.node.brake import Brake
+from service.node.environment_intake import EnvironmentIntake
+from service.node.plan_worker import GRASP_BUDGET, REACH_BUDGET, PlanWorker
+from service.node.state_intake import StateIntake
+from service.node.streamer import SetpointStreamer
+from service.node.teleop_worker import DEADMAN, TeleopWorker
+from service.protocol import messages
+from service.protocol.transport import (
     JSON,
     controller_tokens,
     default_prefix,

@@ -5,9 +5,9 @@ from __future__ import annotations
 import logging
 
 import planner
-from planner.environment import check_base_clear
-from service.cli import add_json_option, add_model_option, emit, load_robot_arg
-from service.environment_intake import describe
+from planner.clearance import check_base_clear
+from service.cli.common import add_json_option, add_model_option, emit, load_robot_arg
+from service.node.environment_intake import describe
 
 log = logging.getLogger("continuum")
 
@@ -28,8 +28,8 @@ def cmd_environment_publish(args) -> int:
     With ``--model`` the file is checked against that model first; the service checks it against its own
     on arrival either way (a map it refuses is counted as ``bad_environment`` in its status).
     """
-    from service import commands
-    from service.client import EnvironmentPublisher
+    from service.cli import network as commands
+    from service.protocol.client import EnvironmentPublisher
 
     environment = planner.load_environment(args.file)
     if args.model is not None:
@@ -55,7 +55,7 @@ def cmd_environment_publish(args) -> int:
 
 def register(sub) -> None:
     """Add the ``environment`` command to the ``continuum`` parser."""
-    from service import commands
+    from service.cli import network as commands
 
     p = sub.add_parser("environment", help="check an environment file, or publish it to a running service")
     actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)

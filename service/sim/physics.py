@@ -5,7 +5,7 @@
 winch servo, a PI loop on the measured cable length (``ctrl = setpoint + I``,
 ``dI/dt = integral_gain (setpoint - measured)``, ``|I| <= integral_limit``) that takes out the
 cable's stretch under tension. :class:`PhysicsSim` runs it on the zenoh protocol exactly as
-:class:`service.controller_sim.ControllerSim` does (it is one: same session following, lost and
+:class:`service.sim.controller.ControllerSim` does (it is one: same session following, lost and
 replayed counts, ``<prefix>/controller/alive/<id>``); it publishes MuJoCo's tendon lengths as the
 measured cable lengths on ``<prefix>/state`` and answers ``<prefix>/controller/status`` with the
 measured tip, the simulated time and the real-time factor.
@@ -28,9 +28,9 @@ from planner.kinematics import configs_from_section_lengths
 from planner.robot import as_robot
 from planner.safety import limit_violations
 from planner.tangle import untangle
-from service import messages
-from service.controller_sim import ControllerSim
-from service.transport import JSON
+from service.protocol import messages
+from service.protocol.transport import JSON
+from service.sim.controller import ControllerSim
 
 log = logging.getLogger(__name__)
 

@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from planner import MotionPlanner, Trajectory, TrajectoryError, plan_stop
-from service.streamer import SetpointStreamer
+from service.node.streamer import SetpointStreamer
 
 log = logging.getLogger(__name__)
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import planner
 from planner.errors import InvalidInputError
-from service.cli import (
+from service.cli.common import (
     add_config_option,
     add_deg_option,
     add_json_option,

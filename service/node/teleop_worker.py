@@ -13,7 +13,7 @@ A goal or grasp request that executes, and every brake (a stop request, the cont
 preempts teleop: the live stream brakes to rest from the next tick and ends, and commands received
 before it are dropped; the next command takes over again, from the stream's last setpoint (a running
 trajectory is left at the next tick without a jump) or, from rest, by the start rule of every plan
-(:func:`service.plan_worker.start_for`). When no command arrives for ``deadman`` seconds while teleop
+(:func:`service.node.plan_worker.start_for`). When no command arrives for ``deadman`` seconds while teleop
 drives the trunk, the live stream brakes to rest and ends.
 """
 
@@ -29,12 +29,12 @@ import numpy as np
 
 from planner import InvalidInputError, MotionPlanner, MotionState, TeleopFollower, Tracker, TrackingCoordinates
 from planner.kinematics import configs_from_section_lengths, tip_position
-from service import messages
-from service.brake import Brake
-from service.environment_intake import EnvironmentIntake, StaleEnvironmentError
-from service.plan_worker import start_for
-from service.state_intake import StateIntake
-from service.streamer import SetpointStreamer
+from service.node.brake import Brake
+from service.node.environment_intake import EnvironmentIntake, StaleEnvironmentError
+from service.node.plan_worker import start_for
+from service.node.state_intake import StateIntake
+from service.node.streamer import SetpointStreamer
+from service.protocol import messages
 
 log = logging.getLogger(__name__)
 

@@ -6,7 +6,7 @@ from the start, the deflection, an optional trunk length in m; in tip mode ``t x
 tip mode: the tip round a horizontal circle); ``--keyboard`` reads the arrow keys or WASD from the
 terminal (each press moves the stick by 0.1, R/F move z in tip mode, space centres it, q quits) and sends
 the stick at ``--rate`` Hz, so the service's dead-man keeps the trunk moving only while this runs.
-``--gamepad`` reads a gamepad with pygame (:mod:`service.gamepad`; ``--gamepad-index``, ``--deadman-button``,
+``--gamepad`` reads a gamepad with pygame (:mod:`service.cli.gamepad`; ``--gamepad-index``, ``--deadman-button``,
 ``--dead-zone``, ``--z-axis``) and sends the left stick (tip mode: and the right stick's vertical as z) at
 ``--rate`` Hz only while the dead-man button is held; letting it go stops sending (in velocity and tip mode
 after one zero command, which stops the target at once), and Ctrl-C ends it the same way.
@@ -119,7 +119,7 @@ def _keyboard(args, publisher) -> None:
 def _open_gamepad(args, tip: bool):
     """The pad of ``--gamepad-index`` and the mapping of ``--deadman-button``, ``--dead-zone`` and ``--z-axis``,
     each checked (the pad has the button and the axes)."""
-    from service.gamepad import DEAD_ZONE, DEADMAN_BUTTON, MAX_DEAD_ZONE, Z_AXIS, Gamepad, GamepadMapping
+    from service.cli.gamepad import DEAD_ZONE, DEADMAN_BUTTON, MAX_DEAD_ZONE, Z_AXIS, Gamepad, GamepadMapping
 
     index = 0 if args.gamepad_index is None else args.gamepad_index
     if index < 0:
@@ -149,8 +149,8 @@ def _open_gamepad(args, tip: bool):
 
 def _gamepad(args, publisher, pad, mapping, sleep=time.sleep, clock=time.monotonic) -> None:
     """Send the stick at ``--rate`` Hz while the dead-man button is held, until Ctrl-C or the pad is lost
-    (:class:`service.gamepad.DeadmanGate` says what a release sends)."""
-    from service.gamepad import DeadmanGate
+    (:class:`service.cli.gamepad.DeadmanGate` says what a release sends)."""
+    from service.cli.gamepad import DeadmanGate
 
     tip = args.teleop_mode == "tip"
     gate = DeadmanGate(mapping, args.teleop_mode)
@@ -190,7 +190,7 @@ def _gamepad(args, publisher, pad, mapping, sleep=time.sleep, clock=time.monoton
 
 def cmd_teleop(args) -> int:
     """Send operator commands to ``<prefix>/teleop``."""
-    from service import commands
+    from service.cli import network as commands
 
     sources = (args.script, args.circle, args.keyboard or None, args.gamepad or None)
     if sum(v is not None for v in sources) != 1:
@@ -236,7 +236,7 @@ def _send(args, rows, prefix: str | None, pad, mapping) -> int:
 
     ``prefix`` None: the one planner service running (exit 1 when there is none).
     """
-    from service import commands
+    from service.cli import network as commands
 
     session = commands.session_from(args)
     try:
@@ -265,7 +265,7 @@ def _send(args, rows, prefix: str | None, pad, mapping) -> int:
 
 def register(sub) -> None:
     """Add the ``teleop`` command to the ``continuum`` parser."""
-    from service import commands
+    from service.cli import network as commands
 
     p = sub.add_parser(
         "teleop",

@@ -8,7 +8,7 @@ import logging
 import zenoh
 
 from planner.errors import InvalidInputError
-from service.zenoh_file import load_config_file
+from service.protocol.zenoh_file import load_config_file
 
 log = logging.getLogger(__name__)
 
@@ -72,7 +72,7 @@ def make_config(
         kept; ``listen``, ``connect`` and ``mode`` are then the defaults for what it leaves out, and it
         is closed by default: a file that sets no listen endpoints listens on ``listen`` (nowhere if
         None) instead of zenoh's every interface, and one that does not set multicast scouting has it
-        off, each said in one INFO line (see :func:`service.zenoh_file.load_config_file`).
+        off, each said in one INFO line (see :func:`service.protocol.zenoh_file.load_config_file`).
     mode : str
         ``"peer"`` (default), ``"client"`` (talks through the peer or router it connects to) or ``"router"``.
 

@@ -14,8 +14,7 @@ import numpy as np
 
 from planner.errors import InvalidInputError
 from planner.modelfile import load_model
-from service import cli_physics
-from service.cli import (
+from service.cli.common import (
     DEFAULT_MODEL,
     add_environment_option,
     add_json_option,
@@ -25,8 +24,9 @@ from service.cli import (
     environment_arg,
     load_robot_arg,
 )
-from service.plan_worker import GRASP_BUDGET, REACH_BUDGET
-from service.transport import (
+from service.cli import physics as cli_physics
+from service.node.plan_worker import GRASP_BUDGET, REACH_BUDGET
+from service.protocol.transport import (
     DEFAULT_ENDPOINT,
     MODES,
     default_prefix,
@@ -103,7 +103,7 @@ def check_zenoh_args(args) -> None:
             )
 
 
-def _endpoints(args) -> tuple[list[str], list[str]]:
+def endpoints_from(args) -> tuple[list[str], list[str]]:
     """The endpoints asked for; the default ones only when neither --listen nor --connect is given."""
     if args.listen is None and args.connect is None:
         listen = [] if args.mode == "client" else args.listen_default
@@ -120,7 +120,7 @@ def session_from(args):
     check_zenoh_args(args)
     if args.zenoh_config:
         return open_session(make_config(listen=args.listen_default, config_file=args.zenoh_config))
-    listen, connect = _endpoints(args)
+    listen, connect = endpoints_from(args)
     return open_session(make_config(listen=listen, connect=connect, mode=args.mode or "peer"))
 
 
@@ -139,7 +139,7 @@ def wait_for_interrupt(also: threading.Event | None = None) -> None:
 def where(args) -> str:
     if args.zenoh_config:
         return f"zenoh configuration {args.zenoh_config}"
-    listen, connect = _endpoints(args)
+    listen, connect = endpoints_from(args)
     parts = [
         f"listening on {', '.join(listen)}" if listen else "",
         f"connected to {', '.join(connect)}" if connect else "",
@@ -149,7 +149,7 @@ def where(args) -> str:
 
 def cmd_serve(args) -> int:
     from planner import MotionPlanner
-    from service.server import PlannerService, PrefixTakenError
+    from service.node.server import PlannerService, PrefixTakenError
 
     check_zenoh_args(args)
     robot = load_robot_arg(args)
@@ -263,7 +263,7 @@ def find_service(session, command: str, wait: float = SERVICE_SEARCH_WAIT) -> st
     InvalidInputError
         Several services are alive: the user must say which.
     """
-    from service.client import NoServiceError
+    from service.protocol.client import NoServiceError
 
     t0 = time.monotonic()
     deadline = t0 + wait
@@ -309,7 +309,7 @@ def cmd_router(args) -> int:
 def service_prefix(session, args, prefix: str | None) -> str | None:
     """``prefix``, or that of the one planner service found (:func:`find_service`); None when none is found, said
     on stderr (the command then exits 1)."""
-    from service.client import NoServiceError
+    from service.protocol.client import NoServiceError
 
     if prefix is not None:
         return prefix
@@ -321,7 +321,7 @@ def service_prefix(session, args, prefix: str | None) -> str | None:
 
 
 def cmd_request(args) -> int:
-    from service.client import NoServiceError, PlannerClient
+    from service.protocol.client import NoServiceError, PlannerClient
 
     prefix = request_prefix(args)
     environment = environment_arg(args) if args.action in ("reach", "grasp") else None
@@ -395,7 +395,7 @@ def _status_text(status: dict) -> str:
 
 
 def cmd_demo(args) -> int:
-    from service.demo import run_demo
+    from service.cli.demo import run_demo
 
     check_rerun_args(args)
     return run_demo(

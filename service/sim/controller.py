@@ -28,8 +28,8 @@ import zenoh
 
 from planner import InvalidInputError
 from planner.robot import as_robot
-from service import messages
-from service.transport import JSON, controller_token, default_prefix, last_chunk
+from service.protocol import messages
+from service.protocol.transport import JSON, controller_token, default_prefix, last_chunk
 
 log = logging.getLogger(__name__)
 

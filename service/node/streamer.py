@@ -34,7 +34,7 @@ from planner import (
     TrajectoryState,
     limit_violations,
 )
-from service import messages
+from service.protocol import messages
 
 log = logging.getLogger(__name__)
 

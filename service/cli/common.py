@@ -1,4 +1,6 @@
-"""The ``continuum`` command line: a thin layer over the public functions.
+"""What the ``continuum`` commands share: the model, JSON, angle and output options, and the printing helpers.
+
+The ``continuum`` command line is a thin layer over the public functions.
 
 Commands that use a robot take ``--model`` (a shipped model name or a TOML path;
 ``--force`` loads a file with implausible SI values); commands that print a
@@ -16,7 +18,6 @@ import json
 import logging
 import math
 import os
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -225,73 +226,3 @@ def fmt_lengths(robot, lengths, title: str) -> str:
 
 
 # ---------------------------------------------------------------------------
-# parser and entry point
-# ---------------------------------------------------------------------------
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the ``continuum`` command."""
-    from service import (
-        cli_cache,
-        cli_environment,
-        cli_figures,
-        cli_grasp,
-        cli_physics,
-        cli_plan,
-        cli_shapes,
-        cli_teleop,
-        commands,
-    )
-
-    parser = argparse.ArgumentParser(
-        prog="continuum",
-        description="Shape planner for multi-section continuum robots (SI units: m, rad, 1/m, s).",
-    )
-    parser.add_argument("--version", action="version", version=f"%(prog)s {planner.__version__}")
-    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-v info, -vv debug)")
-    parser.add_argument("-q", "--quiet", action="store_true", help="only warnings and errors in the log")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    modules = (cli_shapes, cli_plan, cli_grasp, cli_figures, cli_environment, cli_teleop, cli_physics, commands)
-    for module in (*modules, cli_cache):
-        module.register(sub)
-    for command in sub.choices.values():
-        command.set_defaults(command_parser=command)  # the nested request actions set their own
-    return parser
-
-
-def main(argv=None) -> int:
-    """Entry point of the ``continuum`` console script."""
-    parser = build_parser()
-    args, extra = parser.parse_known_args(argv)
-    if extra:  # refused by the command they were given to, with its usage
-        getattr(args, "command_parser", parser).error(f"unrecognized arguments: {' '.join(extra)}")
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
-    # Long-running commands say when they are ready (INFO); one-shot commands only warn.
-    base = logging.INFO if getattr(args, "long_running", False) and not args.quiet else logging.WARNING
-    level = base - 10 * min(args.verbose, 2)
-    logging.basicConfig(level=level, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    try:
-        return args.func(args)
-    except InvalidInputError as exc:
-        print(f"continuum {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except InterruptedWorkError as exc:
-        print(f"continuum {args.command}: {exc}", file=sys.stderr)
-        return 130
-    except KeyboardInterrupt:
-        print(f"continuum {args.command}: interrupted; nothing was written", file=sys.stderr)
-        return 130
-    except BrokenPipeError:
-        # The reader went away (| head): stop quietly, like any Unix tool.
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        return 141
-
-
-if __name__ == "__main__":
-    # Run the module as the commands import it, not this __main__ copy (one InterruptedWorkError class).
-    from service import cli
-
-    sys.exit(cli.main())

@@ -10,7 +10,7 @@ import planner
 from planner import limits
 from planner.errors import InvalidInputError
 from planner.modelfile import read_toml
-from service.cli import (
+from service.cli.common import (
     add_config_option,
     add_deg_option,
     add_json_option,

@@ -27,7 +27,7 @@ import numpy as np
 
 from planner import InvalidInputError, MotionState, Robot, start_from_measured
 from planner.safety import step_violation
-from service import messages
+from service.protocol import messages
 
 log = logging.getLogger(__name__)
 

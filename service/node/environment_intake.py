@@ -18,8 +18,9 @@ import time
 from collections.abc import Callable
 
 from planner import InvalidInputError
-from planner.environment import Environment, check_base_clear
-from service import messages
+from planner.clearance import check_base_clear
+from planner.environment import Environment
+from service.protocol import messages
 
 log = logging.getLogger(__name__)
 
