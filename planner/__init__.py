@@ -40,7 +40,15 @@ from planner.limits import (
 )
 from planner.model import RobotModel, Section
 from planner.modelfile import available_models, load_model, model_from_dict, plausibility_warnings
-from planner.motion import MotionPlan, MotionPlanner, choose_start, plan_motion, start_from_measured
+from planner.motion import (
+    MotionPlan,
+    MotionPlanner,
+    StartChoice,
+    choose_start,
+    plan_motion,
+    splice_lead,
+    start_from_measured,
+)
 from planner.reach import ReachOptions, ReachPlanner, ReachResult, ReachStatus, TipGoal, plan_reach
 from planner.robot import ActuatorMap, Robot
 from planner.safety import limit_violations
@@ -115,6 +123,7 @@ __all__ = [
     "RobotModel",
     "Section",
     "Sphere",
+    "StartChoice",
     "Teleop",
     "TeleopCommand",
     "TeleopFollower",
@@ -173,6 +182,7 @@ __all__ = [
     "section_lengths_feasible",
     "section_lengths_from_configs",
     "section_transform",
+    "splice_lead",
     "start_from_measured",
     "tangle",
     "theta_max_at",

@@ -202,3 +202,14 @@ class GraspResult:
     def success(self) -> bool:
         """True when grasped."""
         return self.status == GraspStatus.GRASPED
+
+    @property
+    def executable(self) -> Trajectory | None:
+        """The trajectory a controller may be given: the approach of a grasped object (None otherwise)."""
+        return self.approach if self.success else None
+
+    def why_not_executed(self) -> str:
+        """Why :attr:`executable` is None, for a reply ("" when it is not)."""
+        if self.executable is not None:
+            return ""
+        return f"{self.reason}; not executed (only grasps with an approach are executed)"

@@ -14,6 +14,7 @@ import numpy as np
 
 from planner.errors import InvalidInputError
 from planner.modelfile import load_model
+from service.cli import physics as cli_physics
 from service.cli.common import (
     DEFAULT_MODEL,
     add_environment_option,
@@ -24,7 +25,6 @@ from service.cli.common import (
     environment_arg,
     load_robot_arg,
 )
-from service.cli import physics as cli_physics
 from service.node.plan_worker import GRASP_BUDGET, REACH_BUDGET
 from service.protocol.transport import (
     DEFAULT_ENDPOINT,

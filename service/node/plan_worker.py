@@ -7,10 +7,11 @@ the queue; the worker takes them one at a time, each with a planning budget (its
 capped by :attr:`PlanWorker.reach_budget` or :attr:`PlanWorker.grasp_budget`) after which the planner
 abandons it ("timeout").
 
-One start rule (:meth:`PlanWorker.start_for`): while the stream runs, a plan starts from its commanded
-state a little ahead (and is spliced in there); from rest it starts from the followed controller's
-fresh, trusted measured state, which an execute request requires (a plan-only request starts from the
-last commanded state without one). A plan made from a point a stop has voided is never executed.
+The policy is the planner's: a goal or a grasp is one call, :meth:`planner.MotionPlanner.plan_to`, from
+the start the one start rule gives (:func:`planner.choose_start`, fed by :func:`service.node.start.start_for`),
+spliced into a running stream at the lead of the one splice rule (:func:`planner.splice_lead`), and only
+what the answer calls ``executable`` is streamed. This module translates requests to those calls and
+answers to replies. A plan made from a point a stop has voided is never executed.
 """
 
 from __future__ import annotations
@@ -21,12 +22,11 @@ import threading
 import time
 from collections.abc import Callable
 
-import numpy as np
-
-from planner import GraspPlanner, InvalidInputError, MotionPlanner, MotionState, ReachStatus, tangle
+from planner import GraspResult, InvalidInputError, MotionPlan, MotionPlanner, StartChoice, splice_lead
 from service.node.brake import Brake, BrakeStatus
 from service.node.environment_intake import EnvironmentIntake, StaleEnvironmentError
-from service.node.state_intake import START_TOLERANCE, StateIntake
+from service.node.start import start_for
+from service.node.state_intake import StateIntake
 from service.node.streamer import SetpointStreamer, StreamPoint
 from service.protocol import messages
 from service.protocol.messages import ReplyStatus
@@ -128,9 +128,8 @@ class PlanWorker:
         self._counters = dict.fromkeys(
             ("requests", "rejected", "busy", "dropped", "unavailable", "failed", "timeout", "stopped", "stops"), 0
         )
-        self._last_plan_seconds = 0.01
-        self._last_grasp_seconds = 1.0
-        self._grasp_planner: GraspPlanner | None = None  # built at the first grasp request
+        #: How long the last plan of each kind took (s): the splice lead of the next (:func:`planner.splice_lead`).
+        self._planning_seconds = {"reach": 0.01, "grasp": 1.0}
         #: Called when an execute request starts planning and again just before its trajectory is handed to the
         #: stream (the service points it at teleop: its commands received until then are dropped).
         self.on_execute: Callable[[], None] | None = None
@@ -258,8 +257,6 @@ class PlanWorker:
             if request.execute and self.on_execute is not None:
                 self.on_execute()  # teleop stops driving (and its dead-man braking) while this is planned
             try:
-                if request.kind == "grasp":
-                    return self._grasp(request, environment, until, budget, epoch)
                 return self._plan(request, environment, until, budget, epoch)
             except InvalidInputError as exc:
                 return rejected(request.id, str(exc))
@@ -275,102 +272,43 @@ class PlanWorker:
             log.warning("%s did not come to rest in %g s", point.live, LIVE_BRAKE_WAIT)
         return self.streamer.point(lead)
 
-    def start_for(self, point: StreamPoint, execute: bool) -> tuple[MotionState | None, str | None, str]:
-        """The one start rule (:func:`start_for`) with this worker's intake and stream."""
+    def start_for(self, point: StreamPoint, execute: bool) -> StartChoice:
+        """The one start rule (:func:`planner.choose_start`) with this worker's intake and stream."""
         return start_for(point, self.intake, self.streamer, execute)
 
     def _plan(self, request: messages.PlanRequest, environment, until: float, budget: float, epoch: int) -> dict:
+        """Plan a goal or a grasp from where the robot will be (:meth:`planner.MotionPlanner.plan_to`), and
+        stream the motion when it may be executed, spliced in by :func:`planner.splice_lead`."""
+        goal = request.grasp if request.kind == "grasp" else request.goal
         for attempt in range(SPLICE_ATTEMPTS):
             t0 = time.perf_counter()
-            # each attempt the stream outran splices twice as far ahead as the one before
-            lead = max(0.02, 3.0 * self._last_plan_seconds) * 2.0**attempt
-            point = self._point(lead, request)
-            start, controller, why = self.start_for(point, request.execute)
-            if start is None:
-                return unavailable(request.id, f"{why}; nothing was executed; plan-only requests still work")
-            plan = self.motion.plan(
-                start, [request.goal], reach_only=not request.execute, environment=environment, deadline=until
+            point = self._point(splice_lead(self._planning_seconds[request.kind], attempt), request)
+            start = self.start_for(point, request.execute)
+            if start.state is None:
+                return unavailable(request.id, f"{start.why}; nothing was executed; plan-only requests still work")
+            result = self.motion.plan_to(
+                start.state, goal, execute=request.execute, environment=environment, deadline=until
             )
-            reach = plan.reaches[0]
-            reply = {
-                "id": request.id,
-                "status": ReplyStatus(plan.status),
-                "message": plan.message,
-                "config": reach.config,
-                "section_lengths": reach.section_lengths,
-                "cable_lengths": reach.cable_lengths,
-                "position_error": reach.position_error,
-                "direction_error": reach.direction_error,
-                "solve_time": reach.solve_time,
-                "solver": reach.solver,
-                "wrap_angle": None,
-                "clearance": None,
-                "environment_clearance": _finite(min(reach.clearance, plan.clearance)),
-                "via": plan.via,
-                "trajectory": None,
-            }
-            if plan.status == ReplyStatus.TIMEOUT:
-                reply["message"] = f"abandoned: the planning budget of {budget:.3g} s ran out ({plan.message})"
-                return reply
-            if not request.execute:
-                return reply
-            if point.epoch != epoch:
-                return self._overtaken(reply, epoch)
-            if plan.status != ReachStatus.SOLVED:
-                if reach.status == ReachStatus.SOLVED:  # the trajectory failed
-                    return reply
-                reply["message"] = f"{plan.message}; not executed (only solved plans are executed)"
-                return reply
-            self._last_plan_seconds = time.perf_counter() - t0
-            outcome = self._install(request.id, plan.trajectory, point, controller, reply, request.goal)
-            if outcome is not None:
-                return outcome
-        return {
-            **rejected(request.id, "could not splice the new trajectory into the running stream; try again"),
-            "status": ReplyStatus.FAILED,
-        }
-
-    def _grasp(self, request: messages.PlanRequest, environment, until: float, budget: float, epoch: int) -> dict:
-        """Plan a whole-arm grasp from where the robot will be, and stream its approach when grasped."""
-        if self._grasp_planner is None:
-            self._grasp_planner = GraspPlanner(
-                self.motion.robot, rate_hz=self.motion.rate_hz, limits=self.motion.limits
+            self._planning_seconds[request.kind] = time.perf_counter() - t0
+            reply = (
+                reply_from_grasp(request.id, result) if request.kind == "grasp" else reply_from_plan(request.id, result)
             )
-        for attempt in range(SPLICE_ATTEMPTS):
-            t0 = time.perf_counter()
-            point = self._point(max(0.05, 3.0 * self._last_grasp_seconds) * 2.0**attempt, request)
-            start, controller, why = self.start_for(point, request.execute)
-            if start is None:
-                return unavailable(request.id, f"{why}; nothing was executed; plan-only requests still work")
-            result = self._grasp_planner.solve(request.grasp, start, environment=environment, deadline=until)
-            self._last_grasp_seconds = time.perf_counter() - t0
-            reply = {
-                **rejected(request.id, result.reason),
-                "status": _GRASP_REPLY[result.status],
-                "config": result.config,
-                "section_lengths": result.section_lengths,
-                "cable_lengths": result.cable_lengths,
-                "wrap_angle": result.wrap_angle,
-                "clearance": result.clearance,
-                "environment_clearance": _finite(result.environment_clearance),
-                "solve_time": result.solve_time,
-            }
             if reply["status"] == ReplyStatus.TIMEOUT:
-                reply["message"] = f"abandoned: the planning budget of {budget:.3g} s ran out ({result.reason})"
+                reply["message"] = f"abandoned: the planning budget of {budget:.3g} s ran out ({reply['message']})"
                 return reply
             if not request.execute:
                 return reply
             if point.epoch != epoch:
                 return self._overtaken(reply, epoch)
-            if reply["status"] != ReplyStatus.SOLVED or result.approach is None:
-                reply["message"] = f"{result.reason}; not executed (only grasps with an approach are executed)"
+            if result.executable is None:
+                reply["message"] = result.why_not_executed()
                 return reply
-            traj = result.approach
-            outcome = self._install(request.id, traj, point, controller, reply, None)
+            outcome = self._install(request.id, result.executable, point, start.controller, reply, request.goal)
             if outcome is not None:
                 return outcome
+        what = "the grasp's approach" if request.kind == "grasp" else "the new trajectory"
         return {
-            **rejected(request.id, "could not splice the grasp's approach into the running stream; try again"),
+            **rejected(request.id, f"could not splice {what} into the running stream; try again"),
             "status": ReplyStatus.FAILED,
         }
 
@@ -416,38 +354,41 @@ class PlanWorker:
         return self._tally(reply) if reply["status"] == ReplyStatus.FAILED else reply
 
 
-def start_for(
-    point: StreamPoint, intake: StateIntake, streamer: SetpointStreamer, execute: bool
-) -> tuple[MotionState | None, str | None, str]:
-    """The one start rule of every plan for the stream: ``(start, controller, why)`` for a plan from ``point``.
+def reply_from_plan(request_id: str, plan: MotionPlan) -> dict:
+    """The reply message of a goal's :class:`planner.MotionPlan` (not yet executed)."""
+    reach = plan.reaches[0]
+    return {
+        "id": request_id,
+        "status": ReplyStatus(plan.status),
+        "message": plan.message,
+        "config": reach.config,
+        "section_lengths": reach.section_lengths,
+        "cable_lengths": reach.cable_lengths,
+        "position_error": reach.position_error,
+        "direction_error": reach.direction_error,
+        "solve_time": reach.solve_time,
+        "solver": reach.solver,
+        "wrap_angle": None,
+        "clearance": None,
+        "environment_clearance": _finite(min(reach.clearance, plan.clearance)),
+        "via": plan.via,
+        "trajectory": None,
+    }
 
-    While the stream runs: the point's commanded state, for the controller it streams to (a plan that
-    is to execute needs that controller to be the followed one: a stream still braking for a controller
-    that went takes nothing new). From rest: where the followed controller is, by its fresh, trusted
-    measured state; when the last setpoint went to this controller and the measured state is within
-    :data:`START_TOLERANCE` of it, from that setpoint (at rest) instead, so that the stream it follows
-    goes on without a step. Without a usable measured state, a plan that is to execute has no start
-    (``start`` None, ``why`` says what is missing) and a plan-only one starts from the last commanded
-    state.
-    """
-    if point.index is not None:
-        if execute and point.controller != intake.followed():
-            return (
-                None,
-                None,
-                f"no controller: {point.controller}, which the stream is for, is gone (it brakes to rest)",
-            )
-        return point.state, point.controller, ""
-    commanded = MotionState.at_rest(streamer.commanded().section_lengths)
-    controller, measured, why = intake.start()
-    if measured is None:
-        return (None, None, why) if execute else (commanded, None, "")
-    last = streamer.last_setpoint()
-    if last is not None and last[0] == controller:
-        gap = np.abs(tangle(intake.robot, measured.section_lengths) - last[1]).max()
-        if gap <= START_TOLERANCE:
-            return commanded, controller, ""
-    return measured, controller, ""
+
+def reply_from_grasp(request_id: str, result: GraspResult) -> dict:
+    """The reply message of a :class:`planner.GraspResult` (not yet executed)."""
+    return {
+        **rejected(request_id, result.reason),
+        "status": _GRASP_REPLY[result.status],
+        "config": result.config,
+        "section_lengths": result.section_lengths,
+        "cable_lengths": result.cable_lengths,
+        "wrap_angle": result.wrap_angle,
+        "clearance": result.clearance,
+        "environment_clearance": _finite(result.environment_clearance),
+        "solve_time": result.solve_time,
+    }
 
 
 def _finite(value: float) -> float | None:

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planner import InvalidInputError, MotionState, Robot, start_from_measured
+from planner.motion import START_TOLERANCE
 from planner.safety import step_violation
 from service.protocol import messages
 
@@ -34,9 +35,6 @@ log = logging.getLogger(__name__)
 #: How much longer (s) than the time between their arrivals two states of a controller may say lay between them
 #: (the network delayed the first more than the second).
 CLOCK_SLACK = 0.1
-#: Farthest (m) a measured state may be outside the limits and still be a start: the projection onto
-#: the limits moves no cable farther, so a motion's first setpoint is within this of the measured state.
-START_TOLERANCE = 1e-3
 
 
 @dataclass(frozen=True)

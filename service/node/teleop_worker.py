@@ -13,7 +13,7 @@ A goal or grasp request that executes, and every brake (a stop request, the cont
 preempts teleop: the live stream brakes to rest from the next tick and ends, and commands received
 before it are dropped; the next command takes over again, from the stream's last setpoint (a running
 trajectory is left at the next tick without a jump) or, from rest, by the start rule of every plan
-(:func:`service.node.plan_worker.start_for`). When no command arrives for ``deadman`` seconds while teleop
+(:func:`planner.choose_start`). When no command arrives for ``deadman`` seconds while teleop
 drives the trunk, the live stream brakes to rest and ends.
 """
 
@@ -31,7 +31,7 @@ from planner import InvalidInputError, MotionPlanner, MotionState, TeleopFollowe
 from planner.kinematics import configs_from_section_lengths, tip_position
 from service.node.brake import Brake
 from service.node.environment_intake import EnvironmentIntake, StaleEnvironmentError
-from service.node.plan_worker import start_for
+from service.node.start import start_for
 from service.node.state_intake import StateIntake
 from service.node.streamer import SetpointStreamer
 from service.protocol import messages
@@ -244,10 +244,11 @@ class TeleopWorker:
             if point.live is not None:
                 self._refuse(f"{point.live} is still braking; teleop takes over when it is at rest")
                 return
-            start, controller, why = start_for(point, self.intake, self.streamer, execute=True)
-            if start is None:
-                self._refuse(f"{why}; teleop moves nothing")
+            choice = start_for(point, self.intake, self.streamer, execute=True)
+            if choice.state is None:
+                self._refuse(f"{choice.why}; teleop moves nothing")
                 return
+            start, controller = choice.state, choice.controller
             origin = self.streamer.commanded() if point.index is not None else start
             # (from when the command arrived: a rate command moves the target for the time it took to get here)
             self.follower.engage(configs_from_section_lengths(self.robot, origin.section_lengths), received_at)
