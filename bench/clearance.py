@@ -21,13 +21,12 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import platform
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from machine import machine_footer, start_run
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -232,6 +231,7 @@ def main(argv=None) -> int:
     parser.add_argument("--goals", type=int, default=20, help="reach goals per model and check (default 20)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     args = parser.parse_args(argv)
+    run = start_run(argv)
     lines = [
         "| model | case | calls | old median [ms] | old p99 [ms] | new median [ms] | new p99 [ms] | speed-up |",
         "|---|---|---:|---:|---:|---:|---:|---:|",
@@ -241,16 +241,13 @@ def main(argv=None) -> int:
         lines += run(name, args.repeats, args.seed)
         if args.goals:
             reach_lines += run_reach(name, args.goals, args.seed)
-    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
-    print(
-        f"clearance benchmark: {args.repeats} single-shape calls, seed {args.seed}; "
-        f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-        f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}\n"
-    )
+    print(f"clearance benchmark: {args.repeats} single-shape calls, seed {args.seed}\n")
     print("\n".join(lines))
     if args.goals:
         print()
         print("\n".join(reach_lines))
+    print()
+    print(machine_footer(run))
     return 0
 
 

@@ -19,13 +19,12 @@ solvers for each obstacle-slot size are built before the timing (once per planne
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from machine import machine_footer, start_run
 from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -114,6 +113,7 @@ def main(argv=None) -> int:
     parser.add_argument("--models", nargs="+", default=["air-octor", "tendon-3s"], help="models")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     args = parser.parse_args(argv)
+    run = start_run(argv)
     lines = [
         "| model | environment | goals | solved | solve median [ms] | p99 [ms] | colliding answers "
         "| plans | with a trajectory | plan median [ms] | p99 [ms] |",
@@ -121,13 +121,10 @@ def main(argv=None) -> int:
     ]
     for name in args.models:
         lines += run(name, args.goals, args.seed)
-    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
-    print(
-        f"environment benchmark: {args.goals} goals per model and size, seed {args.seed}; "
-        f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-        f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}\n"
-    )
+    print(f"environment benchmark: {args.goals} goals per model and size, seed {args.seed}\n")
     print("\n".join(lines))
+    print()
+    print(machine_footer(run))
     return 0
 
 

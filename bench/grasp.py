@@ -29,13 +29,12 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import platform
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from machine import machine_footer, start_run
 from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -91,7 +90,7 @@ def main(argv=None) -> int:
     parser.add_argument("--models", nargs="+", default=list(MODELS))
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()}")
+    run = start_run(argv)
     print(f"command: python bench/grasp.py --cylinders {args.cylinders} --seed {args.seed}\n")
     print(
         "| model | planner | grasped / partial / infeasible / failed | wrap >= known | median wrap (deg) "
@@ -127,6 +126,8 @@ def main(argv=None) -> int:
                 f"| {better}/{len(cases)} | {np.median(wraps):.0f} | {approaches}/{len(cases)} "
                 f"| {np.median(times):.2f} | {percentile(times, 99):.2f} |"
             )
+    print()
+    print(machine_footer(run))
     return 0
 
 

@@ -35,13 +35,12 @@ from __future__ import annotations
 import argparse
 import gc
 import json
-import os
-import platform
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from machine import machine_footer, start_run
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -168,17 +167,11 @@ def main(argv=None) -> int:
     parser.add_argument("--save", help="write the medians to this JSON file")
     parser.add_argument("--compare", help="also print a table against medians saved with --save")
     args = parser.parse_args(argv)
+    run = start_run(argv)
 
     rows = [row for name in args.models for row in run_model(name, args.repeats)]
 
-    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
-    command = "python bench/kinematics.py" + (" " + " ".join(sys.argv[1:]) if sys.argv[1:] else "")
-    print(f"`{command}`")
-    print()
-    print(
-        f"{platform.python_implementation()} {platform.python_version()}, numpy {np.__version__}, "
-        f"{os.cpu_count()} CPUs, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; times in µs per call"
-    )
+    print(f"kinematics benchmark: models {', '.join(args.models)}, repeat scale {args.repeats:g}; times in µs per call")
     print()
     print(
         "| model | function | 1 sample median | 1 sample p99 | 1000 median | 1000 p99 "
@@ -218,6 +211,8 @@ def main(argv=None) -> int:
             else:
                 cells += ["", "", ""]
             print(f"| {key} | " + " | ".join(cells) + " |")
+    print()
+    print(machine_footer(run))
     return 0
 
 

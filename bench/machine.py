@@ -39,9 +39,14 @@ class Run:
     argv: tuple[str, ...] = field(default_factory=lambda: tuple(sys.argv))
 
 
-def start_run() -> Run:
-    """Note the load average, the time and the command line at the start of a benchmark."""
-    return Run()
+def start_run(argv: list[str] | None = None) -> Run:
+    """Note the load average, the time and the command line at the start of a benchmark.
+
+    ``argv``: the arguments the benchmark's ``main`` was given (default: the process's own).
+    """
+    if argv is None:
+        return Run()
+    return Run(argv=(sys.argv[0] if sys.argv else "?", *argv))
 
 
 def cpu_model() -> str:

@@ -37,8 +37,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import platform
 import sys
 import time
 import warnings
@@ -46,6 +44,7 @@ from pathlib import Path
 
 import casadi as ca
 import numpy as np
+from machine import machine_footer, start_run
 from scipy.optimize import minimize
 from tqdm import tqdm
 
@@ -333,6 +332,7 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--track-seconds", type=float, default=10.0, help="tracking path length at 200 Hz (default 10)")
     args = parser.parse_args(argv)
+    run = start_run(argv)
     if args.targets < 1 or args.baseline_targets < 0 or not 0 < args.track_seconds <= 600:
         parser.error("--targets >= 1, --baseline-targets >= 0 and 0 < --track-seconds <= 600")
     n_base = min(args.baseline_targets, args.targets)
@@ -382,12 +382,9 @@ def main(argv=None) -> int:
             rows = run_tracking(model, planners["fast" if use_track else "ipopt"], path, label, track=use_track)
             tracking.append({"model": name, "planner": label, **summary(rows), "err_max": np.nanmax(rows[:, 1])})
 
-    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     print(
         f"reach benchmark: {args.targets} targets per model and goal kind (slsqp, ipopt-polar: {n_base}), "
-        f"seed {args.seed}, tracking {args.track_seconds:g} s at 200 Hz; "
-        f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-        f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}\n"
+        f"seed {args.seed}, tracking {args.track_seconds:g} s at 200 Hz\n"
     )
     print(
         "| model | goals | planner | targets | success | infeasible | answered by the fast path | error median "
@@ -409,6 +406,8 @@ def main(argv=None) -> int:
             f"| {r['model']} | {r['planner']} | {r['n']} | {100 * r['success']:.1f} % | {r['err_max']:.1e} m "
             f"| {r['t_med']:.3f} ms | {r['t_p99']:.3f} ms |"
         )
+    print()
+    print(machine_footer(run))
     return 0
 
 

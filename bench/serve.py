@@ -31,8 +31,6 @@ Prints markdown tables.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import signal
 import subprocess
 import sys
@@ -40,6 +38,7 @@ import threading
 import time
 
 import numpy as np
+from machine import machine_footer, start_run
 from tqdm import tqdm
 
 import planner
@@ -276,6 +275,7 @@ def main(argv=None) -> int:
     parser.add_argument("--load-below", type=float, default=0.4, help="share of load goals under the mount")
     parser.add_argument("--stops", type=int, default=20, help="stops sent while grasps are planned")
     args = parser.parse_args(argv)
+    run = start_run(argv)
 
     model = planner.load_robot(args.model)
     rng = np.random.default_rng(args.seed)
@@ -289,10 +289,7 @@ def main(argv=None) -> int:
     ]
     client_session = open_session(make_config(connect=[endpoint]))
     prefix = default_prefix(model.name)
-    print(
-        f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-        f"{platform.platform()}; model {model.name}"
-    )
+    print(f"service benchmark: model {model.name}, control rate {args.rate:g} Hz")
     try:
         client = PlannerClient(client_session, prefix, timeout=10.0)
         client.wait_for_controller(timeout=120.0)
@@ -434,6 +431,8 @@ def main(argv=None) -> int:
             proc.send_signal(signal.SIGINT)
         for proc in procs:
             proc.wait(timeout=20)
+    print()
+    print(machine_footer(run))
     return 0
 
 

@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shutil
 import statistics
 import subprocess
@@ -33,6 +32,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from machine import machine_footer, start_run
 
 import planner
 from planner.clearance import least_clearances
@@ -130,6 +130,7 @@ def main(argv=None) -> int:
     parser.add_argument("--repeat", type=int, default=3, help="fresh processes per figure (the median is shown)")
     parser.add_argument("--tree", type=Path, default=ROOT, help="planner source tree the children run on")
     args = parser.parse_args(argv)
+    run = start_run(argv)
     args.tree = args.tree.resolve()
     models = [m for m in args.models.split(",") if m]
     scratch = Path(tempfile.mkdtemp(prefix="continuum-startup-"))
@@ -160,11 +161,7 @@ def main(argv=None) -> int:
             )
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
-    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
-    print(
-        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-        f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}; tree {args.tree}; median of {args.repeat}\n"
-    )
+    print(f"start-up benchmark: tree {args.tree}; median of {args.repeat}\n")
     print(f"`import planner`: {statistics.median(imports):.2f} s\n")
     print(
         "| model | build, cold cache | build, warm cache | libraries loaded | `continuum reach` wall, warm "
@@ -176,6 +173,8 @@ def main(argv=None) -> int:
             f"| {r['model']} | {r['cold']:.2f} s | {r['warm']:.2f} s | {r['loaded']} | {r['reach']:.2f} s "
             f"| {r['serve']:.2f} s |"
         )
+    print()
+    print(machine_footer(run))
     return 0
 
 

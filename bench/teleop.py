@@ -24,14 +24,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import platform
 import sys
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
+from machine import machine_footer, start_run
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -194,16 +193,12 @@ def main(argv=None) -> int:
     parser.add_argument("--commands", type=int, default=20, help="commands from rest per mode and model (default 20)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     args = parser.parse_args(argv)
+    run = start_run(argv)
     if args.commands < 1:
         parser.error(f"--commands: at least 1, got {args.commands}")
     rng = np.random.default_rng(args.seed)
     results = [run_model(name, args.commands, rng) for name in args.models]
-    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
-    print(
-        f"teleop benchmark: {args.commands} commands from rest per mode, control rate {RATE:g} Hz; "
-        f"{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-        f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}\n"
-    )
+    print(f"teleop benchmark: {args.commands} commands from rest per mode, control rate {RATE:g} Hz\n")
     tick = 1e3 / RATE
     print("| model | from rest to the wire, position mode: median / p99 [ms] | tip mode [ms] |")
     print("|---|---:|---:|")
@@ -223,6 +218,8 @@ def main(argv=None) -> int:
         worst = max(a for _, a in r["lines"])
         circle, drift = r["circle"]
         print(f"| {r['model']} | {ratios} | {worst:.2f} | {circle:.3f} | {drift * 1e3:.3f} |")
+    print()
+    print(machine_footer(run))
     return 0
 
 

@@ -24,14 +24,13 @@ command and the load average with the numbers.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import ruckig
+from machine import machine_footer, start_run
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
@@ -85,6 +84,7 @@ def main(argv=None) -> int:
     parser.add_argument("--rate", type=float, default=1000.0, help="sample rate (Hz)")
     parser.add_argument("--repeats", type=int, default=300)
     args = parser.parse_args(argv)
+    run = start_run(argv)
 
     model = planner.load_robot(args.model)
     start, goal = one_second_goal(model, args.rate)
@@ -147,14 +147,9 @@ def main(argv=None) -> int:
     np.testing.assert_allclose(vectorised(), traj.cable_lengths, atol=1e-12)
     np.testing.assert_allclose(generate(), traj.cable_lengths, atol=1e-12)
 
-    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     print(f"`python bench/trajectory.py --model {args.model} --rate {args.rate:g} --repeats {args.repeats}`")
     print()
-    print(
-        f"{model.name}: {traj.duration:.3f} s of motion, {samples} samples at {args.rate:g} Hz, "
-        f"{n * N} DOF; {platform.python_implementation()} {platform.python_version()}, "
-        f"numpy {np.__version__}, {os.cpu_count()} CPUs, load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}"
-    )
+    print(f"{model.name}: {traj.duration:.3f} s of motion, {samples} samples at {args.rate:g} Hz, {n * N} DOF")
     print()
     print("| path | median [ms / 1000 samples] | p99 [ms / 1000 samples] | repeats |")
     print("|---|---:|---:|---:|")
@@ -168,6 +163,8 @@ def main(argv=None) -> int:
         f"solve + sample + tangle {base / np.median(rows[2][1]):.0f}x, "
         f"full plan_trajectory {base / np.median(rows[3][1]):.1f}x"
     )
+    print()
+    print(machine_footer(run))
     return 0
 
 

@@ -34,13 +34,12 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import platform
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from machine import machine_footer, start_run
 from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
@@ -219,16 +218,17 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--no-reach", action="store_true", help="only benchmark the sampling")
     args = parser.parse_args(argv)
+    run = start_run(argv)
     lines = sampling_table(args.models, args.shapes, args.runs, args.seed)
     if not args.no_reach:
         lines += ["", *reach_table(args.models, args.points, args.seed)]
-    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     print(
         f"workspace benchmark: {args.shapes} shapes x {args.runs} runs, {args.points} reachability points per model, "
-        f"seed {args.seed}; {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
-        f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}\n"
+        f"seed {args.seed}\n"
     )
     print("\n".join(lines))
+    print()
+    print(machine_footer(run))
     return 0
 
 
