@@ -7,6 +7,7 @@ import io
 import json
 import logging
 import math
+import threading
 
 import numpy as np
 import pytest
@@ -14,7 +15,7 @@ import pytest
 import planner
 from oracles import feasible_mask, sample_configs, section_lengths
 from planner.errors import InvalidInputError
-from planner.reach import ReachOptions, ReachPlanner, ReachResult, ReachStatus, TipGoal, plan_reach
+from planner.reach import ReachOptions, ReachPlanner, ReachResult, ReachSolvers, ReachStatus, TipGoal, plan_reach
 from planner.safety import limit_violations
 from service import cli
 
@@ -388,6 +389,32 @@ def test_bad_input_raises_and_the_planner_keeps_working(planners):
     result = reach.solve(TipGoal(planner.tip_position(model, config)))
     assert result.status == ReachStatus.SOLVED
     assert_feasible(model, result)
+
+
+def test_two_threads_asking_for_a_new_layout_get_one_solver_built_once():
+    """Two threads that ask the solver set for the same new obstacle layout at the same instant get the same
+    solver object, and it is built once."""
+    robot = planner.load_robot("paper-section")
+    solvers = ReachSolvers(robot, ReachOptions(jit=False, fast=False))
+    environment = planner.Environment([planner.Sphere((0.1, 0.0, 0.2), 0.02), planner.Box((0.3, 0, 0.1), (0.02,) * 3)])
+    builds = solvers.builds
+    barrier = threading.Barrier(2)
+    found = [None, None]
+
+    def ask(i):
+        barrier.wait()
+        found[i] = solvers.solver_for(environment)
+
+    threads = [threading.Thread(target=ask, args=(i,)) for i in range(2)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    (first, slots), (second, other_slots) = found
+    assert first is not None and first is second and slots == other_slots
+    assert solvers.builds == builds + 1
+    assert solvers[slots] is first
+    assert solvers.solver_for(environment)[0] is first and solvers.builds == builds + 1
 
 
 def test_compiled_and_interpreted_solvers_agree(planners):

@@ -63,6 +63,7 @@ Polishing
 from planner.reach._planner import ReachPlanner, check_environment, default_environment, plan_reach
 from planner.reach._problem import fast_parameters, reach_least_squares, reach_parameters, reach_problem
 from planner.reach._proof import TipExclusion, unreachable_tip
+from planner.reach._solvers import ReachSolvers
 from planner.reach._types import (
     FARTHEST_GOAL,
     SLIP_UNITS,
@@ -82,6 +83,7 @@ __all__ = [
     "ReachOptions",
     "ReachPlanner",
     "ReachResult",
+    "ReachSolvers",
     "ReachStatus",
     "TipExclusion",
     "TipGoal",

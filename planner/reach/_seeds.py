@@ -8,6 +8,10 @@ fixed seed) whose tips (and tangents) lie nearest the goal, and, second, a
 ``-(cos phi, sin phi)`` when a section bends in direction ``phi``). Seeds within
 ``spread`` of a seed already tried, or of a point a solve ended at, are skipped:
 they lead back into a basin already explored.
+
+A planner builds its :class:`SeedBank` once: the seed table and, when asked for, the reachability map
+(:class:`planner.workspace.ReachabilityMap`), whose nearest sample seeds the one solve for the closest
+shape of a goal it proves out of reach.
 """
 
 from __future__ import annotations
@@ -19,8 +23,9 @@ import numpy as np
 
 from planner.kinematics import tip_transform
 from planner.nlp import ShapeVariables
-from planner.reach._types import TipGoal
+from planner.reach._types import ReachOptions, TipGoal
 from planner.sampling import random_feasible_configs
+from planner.workspace import ReachabilityMap
 
 TABLE_SEED = 20060101
 POOL_SIZE = 64
@@ -157,3 +162,51 @@ class Seeds:
                 return z
             spread *= 0.5
         return None
+
+
+@dataclass(frozen=True, eq=False)
+class SeedBank:
+    """What the solves of one planner seed from: its seed table and, optionally, its reachability map.
+
+    Attributes
+    ----------
+    variables : ShapeVariables
+    table : SeedTable
+    reach_map : ReachabilityMap or None
+        ``None`` unless the planner's ``reachability`` option is on.
+    max_seeds : int
+        Fallback seeds per search (the ``max_seeds`` option).
+    spread : float
+        The ``seed_spread`` option (solver coordinates).
+    """
+
+    variables: ShapeVariables
+    table: SeedTable
+    reach_map: ReachabilityMap | None
+    max_seeds: int
+    spread: float
+
+    @classmethod
+    def build(cls, robot, variables: ShapeVariables, options: ReachOptions) -> SeedBank:
+        """The seed table of ``options.table_size`` poses, and the reachability map if ``options.reachability``."""
+        table = SeedTable.sample(variables, options.table_size)
+        reach_map = ReachabilityMap.build(robot) if options.reachability else None
+        return cls(variables, table, reach_map, options.max_seeds, options.seed_spread)
+
+    def seeds(self, goal: TipGoal, start_z: np.ndarray, *, from_start: bool = True) -> Seeds:
+        """The initial guesses of one search for ``goal`` from ``start_z`` (see :class:`Seeds`)."""
+        return Seeds(self.variables, self.table, goal, start_z, self.max_seeds, self.spread, from_start=from_start)
+
+    def could_reach(self, point: np.ndarray) -> bool:
+        """Whether the tip could reach ``point`` (m): within the reach, and not proved outside by the map."""
+        if math.hypot(*point) > self.variables.robot.reach:
+            return False
+        return self.reach_map is None or not self.reach_map.check(point).outside
+
+    def beyond_map(self, goal: TipGoal):
+        """The map's verdict on ``goal`` when it proves the goal out of reach, else ``None`` (also without a
+        map)."""
+        if self.reach_map is None:
+            return None
+        verdict = self.reach_map.check(goal.position, tolerance=goal.position_tolerance)
+        return verdict if verdict.outside else None
