@@ -30,6 +30,7 @@ like Ruckig's result codes. Nothing is ever returned that is not finite or that
 """
 
 from planner.trajectory._brake import brake_duration, brake_excess, brake_state, brakeable_share
+from planner.trajectory._coordinates import TARGET_SPEED_SHARE, TrackingCoordinates, TrackTarget
 from planner.trajectory._limits import MotionLimits, limits_from_robot
 from planner.trajectory._plan import END_GAP, RATE_TOLERANCE, plan_stop, plan_trajectory, rate_violations, time_grid
 from planner.trajectory._profile import (
@@ -41,14 +42,7 @@ from planner.trajectory._profile import (
     solve_ruckig,
 )
 from planner.trajectory._segments import Motion, Segment, make_segment
-from planner.trajectory._tracking import (
-    TARGET_SPEED_SHARE,
-    Tracker,
-    TrackingCoordinates,
-    TrackStatus,
-    TrackStep,
-    TrackTarget,
-)
+from planner.trajectory._tracking import Tracker, TrackStatus, TrackStep
 from planner.trajectory._types import MotionState, Trajectory, TrajectoryState, Waypoints
 
 __all__ = [
