@@ -8,7 +8,7 @@ import time
 
 import numpy as np
 
-from planner.errors import InvalidInputError, check_array, check_bool, check_number
+from planner.errors import InvalidInputError, check_number
 from planner.feasibility import limit_report
 from planner.kinematics import configs_from_section_lengths, tip_position
 from planner.robot import Robot, as_robot
@@ -16,6 +16,7 @@ from planner.safety import limit_violations
 from planner.tangle import tangle
 from planner.trajectory._limits import MotionLimits, checked_limits
 from planner.trajectory._profile import PiecewiseCubic, TrajectoryError, TrajectoryStatus
+from planner.trajectory._request import check_dwell, check_request, through_points
 from planner.trajectory._segments import Motion, chain_segments, fix_legs, make_segment, pass_velocity
 from planner.trajectory._types import MotionState, Trajectory, Waypoints, check_shapes_inside
 
@@ -96,49 +97,47 @@ def plan_trajectory(
     """
     t_begin = time.perf_counter()
     robot = as_robot(robot)
-    if not isinstance(waypoints, Waypoints):
-        raise InvalidInputError(
-            f"waypoints: expected planner.Waypoints, got {type(waypoints).__name__}; say what the numbers are with "
-            "Waypoints.from_configs(robot, configs) or Waypoints.from_section_lengths(robot, lengths)"
-        )
-    n, N = robot.n_sections, robot.n_cables
-    if waypoints.robot_name != robot.name or waypoints.section_lengths.shape[1:] != (n, N):
-        raise InvalidInputError(f"waypoints: built for robot {waypoints.robot_name!r}, not {robot.name!r}")
-    if start is not None and not isinstance(start, MotionState):
-        raise InvalidInputError(
-            f"start: expected a planner.MotionState (MotionState.at_rest(lengths), MotionState.at_rest_config(robot, "
-            f"config), or a trajectory's state_at(t)), got {type(start).__name__}"
-        )
-    rate_hz = check_number(rate_hz, "rate_hz", low=0.0, high=1e6, strict=False, unit="Hz")
-    if rate_hz <= 0:
-        raise InvalidInputError(f"rate_hz: must be > 0 Hz and <= 1 MHz, got {rate_hz!r}")
-    pass_through = check_bool(pass_through, "pass_through")
-    D = n * N
-    wp_lengths = np.array(waypoints.section_lengths)
-    wp_cables = np.array(waypoints.cable_lengths)
-    W = wp_lengths.shape[0]
-
-    if start is None:
-        start = MotionState.at_rest(wp_lengths[0])
-        points_l, points_c, wp_offset = wp_lengths, wp_cables, 0  # waypoint w is point w
-    else:
-        if start.section_lengths.shape != (n, N):
-            raise InvalidInputError(f"start: expected lengths of shape ({n}, {N}), got {start.section_lengths.shape}")
-        start_cables = check_shapes_inside(robot, np.array(start.section_lengths), "start")
-        points_l = np.concatenate([np.array(start.section_lengths)[None], wp_lengths])
-        points_c = np.concatenate([start_cables[None], wp_cables])
-        wp_offset = 1
+    rate_hz, pass_through = check_request(robot, waypoints, start, rate_hz, pass_through)
+    D = robot.n_sections * robot.n_cables
+    W = waypoints.section_lengths.shape[0]
+    start, points_l, points_c, wp_offset = through_points(robot, waypoints, start)
     start_lengths = np.array(start.section_lengths)
 
-    dwell_w = _check_dwell(dwell, W)
+    dwell_w = check_dwell(dwell, W)
     limits = checked_limits(robot, limits)
-    v0_s, a0_s, v0, a0 = _start_rates(robot, limits, start)
-    moving_start = bool(np.any(v0) or np.any(a0))
+    start_rates = _start_rates(robot, limits, start)
 
     points = points_c.reshape(-1, D)  # (P, D) actuator coordinates
     P = points.shape[0]
     point_dwell = np.zeros(P)
     point_dwell[wp_offset:] = dwell_w
+    rest, pass_v = _passing(robot, limits, points, point_dwell, pass_through)
+    sampled, factor, arrival = _sample_inside_limits(
+        robot, limits, rate_hz, points, pass_v, rest, point_dwell, start_rates, start_lengths, points_l[-1]
+    )
+    traj = _finish(robot, sampled, limits, rate_hz, factor, arrival, rest, point_dwell, wp_offset)
+    log.debug(
+        "planned %d waypoints: %.3f s, %d samples in %.2f ms",
+        W,
+        traj.duration,
+        traj.n_samples,
+        1e3 * (time.perf_counter() - t_begin),
+    )
+    return traj
+
+
+def _passing(robot: Robot, limits: MotionLimits, points, point_dwell, pass_through: bool):
+    """Which points the trajectory rests at, and the velocity it passes the others with.
+
+    Every point is a rest point unless ``pass_through``: then an interior point without a dwell is passed
+    with the heuristic velocity of :func:`pass_velocity` (a rest point where that is zero).
+
+    Returns
+    -------
+    rest : ndarray of bool, shape (P,)
+    pass_v : ndarray, shape (P, D)
+    """
+    P = points.shape[0]
     rest = np.ones(P, dtype=bool)
     pass_v = np.zeros_like(points)
     vmax, amax, jmax = limits.flat(robot)
@@ -149,13 +148,56 @@ def plan_trajectory(
         ]
         pass_v = pass_velocity(points, np.array([0.0 if s is None else s.duration for s in legs]), vmax)
         rest[1:-1] = ~np.any(pass_v[1:-1] != 0, axis=1) | (point_dwell[1:-1] > 0)
+    return rest, pass_v
 
+
+def _sample_inside_limits(
+    robot: Robot,
+    limits: MotionLimits,
+    rate_hz,
+    points,
+    pass_v,
+    rest,
+    point_dwell,
+    start_rates,
+    start_lengths,
+    end_lengths,
+):
+    """Chain the segments through ``points`` and sample them until every sample keeps every limit.
+
+    Legs whose samples leave a box are fixed (:func:`fix_legs`: rest at their pass-through points, ``rest``
+    updated in place; a moving start brakes first); samples that exceed a rate limit are re-timed with the
+    limits scaled down by ``_RETIME_FACTOR`` (at most ``_MAX_RETIME`` times).
+
+    Parameters
+    ----------
+    start_rates : tuple
+        :func:`_start_rates` of the start.
+    start_lengths, end_lengths : ndarray, shape (n, N)
+        The section lengths of the first and the last point.
+
+    Returns
+    -------
+    sampled : dict
+        :func:`_sample`'s samples.
+    factor : float
+        The scale of the limits the samples keep (1.0 unless re-timed).
+    arrival
+        :func:`chain_segments`'s arrival times.
+
+    Raises
+    ------
+    TrajectoryError
+        A box left where no leg can be fixed (``LIMITS``), or a rate limit exceeded after re-timing (``RATES``).
+    """
+    v0_s, a0_s, v0, a0 = start_rates
+    moving_start = bool(np.any(v0) or np.any(a0))
     factor = 1.0
     brake = None  # how a moving start first comes to rest, once needed: BRAKE, then STOP
     while True:
         used = limits if factor == 1.0 else limits.scaled(factor)
         segments, arrival = chain_segments(points, pass_v * factor, rest, point_dwell, v0, a0, brake, *used.flat(robot))
-        sampled = _sample(segments, points, v0, a0, rate_hz, robot, start_lengths, points_l[-1], v0_s, a0_s)
+        sampled = _sample(segments, points, v0, a0, rate_hz, robot, start_lengths, end_lengths, v0_s, a0_s)
         report = limit_report(robot, sampled["section_lengths"], sampled["cable_lengths"])
         bad = ~report.ok
         if np.any(bad):
@@ -174,17 +216,7 @@ def plan_trajectory(
                 log.warning("sampled setpoints exceed a rate limit (%s); re-timing with factor %.4f", rates[0], factor)
                 continue
             raise TrajectoryError(TrajectoryStatus.RATES, f"setpoints exceed a rate limit after re-timing: {rates[0]}")
-        break
-
-    traj = _finish(robot, sampled, limits, rate_hz, factor, arrival, rest, point_dwell, wp_offset)
-    log.debug(
-        "planned %d waypoints: %.3f s, %d samples in %.2f ms",
-        W,
-        traj.duration,
-        traj.n_samples,
-        1e3 * (time.perf_counter() - t_begin),
-    )
-    return traj
+        return sampled, factor, arrival
 
 
 def plan_stop(robot, start: MotionState, *, rate_hz: float = 500.0, limits: MotionLimits | None = None) -> Trajectory:
@@ -296,17 +328,6 @@ def rate_violations(t, cable_lengths, limits: MotionLimits, robot) -> list[str]:
                 f"{bound[d]:.6g} {unit} near t = {t[i]:.4f} s"
             )
     return out
-
-
-def _check_dwell(dwell, W: int) -> np.ndarray:
-    if dwell is None:
-        return np.zeros(W)
-    dwell_w = check_array(dwell, "dwell")
-    if dwell_w.shape != (W,):
-        raise InvalidInputError(f"dwell: expected one value per waypoint, shape ({W},), got {dwell_w.shape}")
-    if np.any(dwell_w < 0):
-        raise InvalidInputError(f"dwell: must be >= 0 s, got min {dwell_w.min():g}")
-    return dwell_w
 
 
 def _start_rates(robot: Robot, limits: MotionLimits, start: MotionState):
