@@ -30,6 +30,7 @@ from planner.reach._seeds import SeedBank
 from planner.reach._solvers import ReachSolvers
 from planner.reach._types import ReachResult, ReachStatus
 from planner.reach._verify import Candidate
+from planner.robot import Robot
 from planner.tangle import tangle
 
 log = logging.getLogger("planner.reach")
@@ -74,7 +75,7 @@ class SolveParts:
     memo : Memo
     """
 
-    robot: object
+    robot: Robot
     solvers: ReachSolvers
     seeds: SeedBank
     memo: Memo
