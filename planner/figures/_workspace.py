@@ -78,11 +78,7 @@ def workspace_view(
     pick = rng.choice(samples, size=min(SCATTER, samples), replace=False)
     scatter = cloud.points[pick]
     reach = robot.straight_reach
-    bounds = (np.array([-reach, -reach, -reach]) - voxel, np.array([reach, reach, reach]) + voxel)
-    shadow = occupancy_grid(kept, voxel, bounds=bounds)
-    turned = np.stack([np.hypot(kept[:, 0], kept[:, 1]), np.zeros(len(kept)), kept[:, 2]], 1)
-    half = (np.array([0.0, -0.5 * voxel, -reach - voxel]), np.array([reach + voxel, 0.5 * voxel, reach + voxel]))
-    envelope = occupancy_grid(turned, voxel, bounds=half)
+    envelope, shadow = _tip_grids(kept, voxel, reach)
     envelope_rz, shadow_xy = envelope.slice(1, 0.0), shadow.projection(2)
     what = describe_environment(environment)
     title = f"{robot.name}: workspace from {samples} uniformly sampled shapes"
@@ -91,8 +87,41 @@ def workspace_view(
 
     plt = pyplot()
     fig = plt.figure(figsize=(15.0, 5.5), layout="constrained")
-    ax = fig.add_subplot(1, 3, 1, projection="3d")
-    shown = clear[pick]
+    _draw_tips(fig.add_subplot(1, 3, 1, projection="3d"), scatter, clear[pick], environment, what, reach)
+    _draw_envelopes(fig, envelope, shadow, (envelope_rz, shadow_xy), voxel, reach, environment, what)
+    fig.suptitle(title)
+    series = {
+        "points": cloud.points,
+        "clear": clear,
+        "scatter": scatter,
+        "envelope_rz": envelope_rz,
+        "shadow_xy": shadow_xy,
+        "extent_rz": envelope.extent(1),
+        "extent_xy": shadow.extent(2),
+        "voxel": voxel,
+        "reach": reach,
+    }
+    return figure_result(save_figure(fig, path), "workspace", title, series)
+
+
+def _tip_grids(kept: np.ndarray, voxel: float, reach: float):
+    """Voxel counts of the tips ``kept`` (k, 3) (m): turned about z into the x-z half-plane (``r = hypot(x,
+    y)``: the envelope over all azimuths), and in the cube of side twice the ``reach`` (the shadow).
+
+    Returns
+    -------
+    envelope, shadow : planner.workspace.OccupancyGrid
+    """
+    bounds = (np.array([-reach, -reach, -reach]) - voxel, np.array([reach, reach, reach]) + voxel)
+    shadow = occupancy_grid(kept, voxel, bounds=bounds)
+    turned = np.stack([np.hypot(kept[:, 0], kept[:, 1]), np.zeros(len(kept)), kept[:, 2]], 1)
+    half = (np.array([0.0, -0.5 * voxel, -reach - voxel]), np.array([reach + voxel, 0.5 * voxel, reach + voxel]))
+    return occupancy_grid(turned, voxel, bounds=half), shadow
+
+
+def _draw_tips(ax, scatter: np.ndarray, shown: np.ndarray, environment: Environment, what: str, reach: float) -> None:
+    """The 3-D panel on ``ax``: the tips ``scatter`` (k, 3) (m) of clear shapes (``shown``) coloured by z, the
+    others in grey, the base and the ``environment`` (``what``: :func:`describe_environment` of it)."""
     ax.scatter(
         *scatter[shown].T,
         c=scatter[shown, 2],
@@ -117,8 +146,15 @@ def workspace_view(
     for handle in legend.legend_handles[: 2 - shown.all()]:  # the tips' dots, big enough to tell apart
         handle.set_sizes([12.0])
         handle.set_alpha(1.0)
+
+
+def _draw_envelopes(fig, envelope, shadow, images, voxel: float, reach: float, environment: Environment, what: str):
+    """The two 2-D panels of ``fig``: the envelope over all azimuths and the shadow on the x-y plane
+    (``images``: their voxel counts, of the grids ``envelope`` and ``shadow``), with the reach circle and a
+    level mount's plane."""
     of = "" if what == "nothing" else "\nof the clear shapes' tips"
     circles = (np.linspace(-0.5 * math.pi, 0.5 * math.pi, 100), np.linspace(0.0, 2.0 * math.pi, 200))
+    envelope_rz, shadow_xy = images
     for k, (image, extent, labels, name) in enumerate(
         (
             (envelope_rz, envelope.extent(1), ("r = hypot(x, y) [m]", "z [m]"), f"envelope over all azimuths{of}"),
@@ -139,16 +175,3 @@ def workspace_view(
         axis.set_aspect("equal")
         axis.set_title(name, fontsize="medium")
         axis.legend(loc="upper right", fontsize="x-small")
-    fig.suptitle(title)
-    series = {
-        "points": cloud.points,
-        "clear": clear,
-        "scatter": scatter,
-        "envelope_rz": envelope_rz,
-        "shadow_xy": shadow_xy,
-        "extent_rz": envelope.extent(1),
-        "extent_xy": shadow.extent(2),
-        "voxel": voxel,
-        "reach": reach,
-    }
-    return figure_result(save_figure(fig, path), "workspace", title, series)
