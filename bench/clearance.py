@@ -31,8 +31,8 @@ from machine import machine_footer, start_run
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import planner
-import planner.motion as motion_module
-import planner.reach._planner as reach_module
+import planner.motion._planner as motion_module
+import planner.reach._flow as reach_module
 from planner import Box, Capsule, Environment, Sphere, TipGoal
 from planner.clearance import check_points, clear_shapes, clearances, least_clearances
 from planner.sampling import random_feasible_configs
