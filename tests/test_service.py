@@ -314,7 +314,7 @@ def test_publisher_refuses_a_violating_setpoint_and_stops(rig):
     broken = dataclasses.replace(traj, cable_lengths=cables)
     setpoints.clear()
     published = service.status()["counters"]["published"]
-    assert service.node.streamer.install("broken", broken, None)
+    assert service.streamer.install("broken", broken, None)
     deadline = time.monotonic() + traj.duration + 5
     while service.status()["state"] != "idle" and time.monotonic() < deadline:
         time.sleep(0.02)
