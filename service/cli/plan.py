@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -94,12 +95,30 @@ def cmd_reach(args) -> int:
 
 def cmd_trajectory(args) -> int:
     """Goals file -> reach plans -> one checked trajectory -> CSV (+ NPZ, PNG)."""
-    from tqdm import tqdm
-
-    from planner import plots, trajio
-
     check_output_paths(args.output, args.npz, args.plot)
     want_rerun = check_rerun_args(args)
+    robot, environment, goal_list, start = _trajectory_inputs(args)
+    work = _TrajectoryWork()
+    try:
+        motion, plan = _plan_goals(args, robot, environment, goal_list, start)
+        if not _writable(plan):
+            return 1
+        shown = motion.reach.environment if environment is None else environment
+        _write_trajectory(args, robot, plan.trajectory, goal_list[: plan.reached], shown, want_rerun, work)
+    except KeyboardInterrupt:
+        wanted = [p for p in (args.output, args.npz, args.plot, args.rerun) if p]
+        missing = [str(p) for p in wanted if str(p) not in work.written]
+        done = f"written: {', '.join(work.written)}" if work.written else "nothing was written"
+        raise InterruptedWorkError(
+            f"interrupted while {work.stage}; {done}; not written: {', '.join(missing)}"
+        ) from None
+    _report_trajectory(args, robot, plan, len(goal_list), work.written)
+    return 0
+
+
+def _trajectory_inputs(args):
+    """The robot (the goals file's unless ``--model``), environment, goals and start state of ``continuum
+    trajectory``; warns when ``--pass-through`` cannot change the motion."""
     goals = planner.load_goals(args.goals)
     if args.model is None:
         args.model = goals.model_ref or DEFAULT_MODEL
@@ -117,72 +136,91 @@ def cmd_trajectory(args) -> int:
             "dwell, so the motion stops at each of them",
             file=sys.stderr,
         )
-    stage = "reach-planning the goals"
-    written: list[str] = []
-    try:
-        bar = tqdm(total=len(goal_list), desc="reach goals", unit="goal", file=sys.stderr, disable=None, delay=0.5)
-        try:
-            # Compiling the NLP to C (1-2.5 s) pays off only over many solves.
-            motion = planner.MotionPlanner(
-                robot, rate_hz=args.rate, environment=environment, jit=None if len(goal_list) >= 200 else False
-            )
-            plan = motion.plan(
-                start,
-                goal_list,
-                pass_through=args.pass_through,
-                allow_partial=args.allow_partial,
-                on_goal=lambda _i, _r: bar.update(1),
-            )
-        finally:
-            bar.close()
-        if plan.trajectory_status is not None:
-            print(
-                f"continuum trajectory: trajectory failed ({plan.trajectory_status}): {plan.message}; nothing written",
-                file=sys.stderr,
-            )
-            return 1
-        if plan.status != "solved":
-            print(f"continuum trajectory: {plan.message}", file=sys.stderr)
-            if plan.trajectory is None:
-                hint = "nothing written (use --allow-partial to keep the goals reached)"
-                print(f"continuum trajectory: {hint}", file=sys.stderr)
-                return 1
-        traj = plan.trajectory
-        stage = f"writing {args.output}"
-        with tqdm(total=traj.n_samples, desc="write csv", unit="row", file=sys.stderr, disable=None, delay=0.5) as wbar:
-            written.append(str(trajio.write_csv(args.output, robot, traj, progress=wbar.update)))
-        if args.npz:
-            stage = f"writing {args.npz}"
-            written.append(str(trajio.write_npz(args.npz, robot, traj)))
-        if args.plot:
-            stage = f"plotting {args.plot}"
-            shown = motion.reach.environment if environment is None else environment
-            written.append(
-                str(plots.plot_trajectory(args.plot, robot, traj, goals=goal_list[: plan.reached], environment=shown))
-            )
-        if want_rerun:
-            from planner import view
+    return robot, environment, goal_list, start
 
-            stage = f"recording {args.rerun or 'to the Rerun viewer'}"
-            rrd = view.record_trajectory(
-                args.rerun,
-                robot,
-                traj,
-                goals=goal_list[: plan.reached],
-                spawn=args.rerun_spawn,
-                environment=motion.reach.environment if environment is None else environment,
-            )
-            if rrd is not None:
-                written.append(str(rrd))
-    except KeyboardInterrupt:
-        wanted = [p for p in (args.output, args.npz, args.plot, args.rerun) if p]
-        missing = [str(p) for p in wanted if str(p) not in written]
-        done = f"written: {', '.join(written)}" if written else "nothing was written"
-        raise InterruptedWorkError(f"interrupted while {stage}; {done}; not written: {', '.join(missing)}") from None
+
+def _plan_goals(args, robot, environment, goal_list, start):
+    """The motion planner and its plan through the goals, with a progress bar of the goals reach-planned."""
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(goal_list), desc="reach goals", unit="goal", file=sys.stderr, disable=None, delay=0.5)
+    try:
+        # Compiling the NLP to C (1-2.5 s) pays off only over many solves.
+        motion = planner.MotionPlanner(
+            robot, rate_hz=args.rate, environment=environment, jit=None if len(goal_list) >= 200 else False
+        )
+        plan = motion.plan(
+            start,
+            goal_list,
+            pass_through=args.pass_through,
+            allow_partial=args.allow_partial,
+            on_goal=lambda _i, _r: bar.update(1),
+        )
+    finally:
+        bar.close()
+    return motion, plan
+
+
+def _writable(plan) -> bool:
+    """Whether the plan has a trajectory to write; says why not (or what it left out) on stderr."""
+    if plan.trajectory_status is not None:
+        print(
+            f"continuum trajectory: trajectory failed ({plan.trajectory_status}): {plan.message}; nothing written",
+            file=sys.stderr,
+        )
+        return False
+    if plan.status != "solved":
+        print(f"continuum trajectory: {plan.message}", file=sys.stderr)
+        if plan.trajectory is None:
+            hint = "nothing written (use --allow-partial to keep the goals reached)"
+            print(f"continuum trajectory: {hint}", file=sys.stderr)
+            return False
+    return True
+
+
+@dataclass
+class _TrajectoryWork:
+    """What ``continuum trajectory`` is doing and the files it has written so far (told when interrupted)."""
+
+    stage: str = "reach-planning the goals"
+    written: list[str] = field(default_factory=list)
+
+
+def _write_trajectory(args, robot, traj, reached_goals, environment, want_rerun, work: _TrajectoryWork) -> None:
+    """Write the CSV and, when asked, the NPZ, the plot and the Rerun recording, noting each in ``work``."""
+    from tqdm import tqdm
+
+    from planner import plots, trajio
+
+    work.stage = f"writing {args.output}"
+    with tqdm(total=traj.n_samples, desc="write csv", unit="row", file=sys.stderr, disable=None, delay=0.5) as wbar:
+        work.written.append(str(trajio.write_csv(args.output, robot, traj, progress=wbar.update)))
+    if args.npz:
+        work.stage = f"writing {args.npz}"
+        work.written.append(str(trajio.write_npz(args.npz, robot, traj)))
+    if args.plot:
+        work.stage = f"plotting {args.plot}"
+        work.written.append(
+            str(plots.plot_trajectory(args.plot, robot, traj, goals=reached_goals, environment=environment))
+        )
+    if want_rerun:
+        from planner import view
+
+        work.stage = f"recording {args.rerun or 'to the Rerun viewer'}"
+        rrd = view.record_trajectory(
+            args.rerun, robot, traj, goals=reached_goals, spawn=args.rerun_spawn, environment=environment
+        )
+        if rrd is not None:
+            work.written.append(str(rrd))
+
+
+def _report_trajectory(args, robot, plan, n_goals: int, written: list[str]) -> None:
+    """Print what was planned and written (as text, or JSON with ``--json``)."""
+    traj = plan.trajectory
     payload = {
         "model": robot.name,
         "status": str(plan.status),
-        "goals": len(goal_list),
+        "goals": n_goals,
         "reached": plan.reached,
         "duration": traj.duration,
         "samples": traj.n_samples,
@@ -199,7 +237,6 @@ def cmd_trajectory(args) -> int:
         ]
     )
     emit(args, payload, text)
-    return 0
 
 
 def _start_option(parser) -> None:
