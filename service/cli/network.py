@@ -413,6 +413,15 @@ def cmd_demo(args) -> int:
 
 def register(sub) -> None:
     """Add the transport commands to the ``continuum`` parser."""
+    _register_serve(sub)
+    _register_controller_sim(sub)
+    _register_router(sub)
+    _register_request(sub)
+    _register_demo(sub)
+
+
+def _register_serve(sub) -> None:
+    """``continuum serve``: the planner service."""
     p = sub.add_parser("serve", help="run the planner service over zenoh")
     add_model_option(p)
     p.add_argument("--rate", type=float, default=500.0, help="setpoint rate in Hz (default: 500)")
@@ -439,6 +448,9 @@ def register(sub) -> None:
     add_zenoh_options(p, listen_default=[DEFAULT_ENDPOINT], connect_default=[])
     p.set_defaults(func=cmd_serve, long_running=True)
 
+
+def _register_controller_sim(sub) -> None:
+    """``continuum controller-sim``: the simulated controller."""
     p = sub.add_parser("controller-sim", help="run a simulated PD controller that follows the setpoints")
     add_model_option(p)
     p.add_argument("--rate", type=float, default=1000.0, help="servo loop rate in Hz (default: 1000)")
@@ -449,6 +461,9 @@ def register(sub) -> None:
     add_zenoh_options(p, listen_default=[], connect_default=[DEFAULT_ENDPOINT])
     p.set_defaults(func=cmd_controller_sim, long_running=True)
 
+
+def _register_router(sub) -> None:
+    """``continuum router``: a zenoh router."""
     p = sub.add_parser("router", help="run a zenoh router where services, controllers and operators meet")
     p.add_argument(
         "--listen",
@@ -467,6 +482,9 @@ def register(sub) -> None:
     )
     p.set_defaults(func=cmd_router, long_running=True)
 
+
+def _register_request(sub) -> None:
+    """``continuum request ACTION``: one request to a running service."""
     p = sub.add_parser("request", help="send a request to a running service and print the reply")
     actions = p.add_subparsers(dest="action", metavar="ACTION", required=True)
     for name, text in (
@@ -505,6 +523,9 @@ def register(sub) -> None:
         add_json_option(q)
         add_zenoh_options(q, listen_default=[], connect_default=[DEFAULT_ENDPOINT], prefix_help=FOUND_PREFIX_HELP)
 
+
+def _register_demo(sub) -> None:
+    """``continuum demo``: the whole product on loopback."""
     p = sub.add_parser("demo", help="service + simulated controller + goals on loopback, with a table and a plot")
     p.add_argument("--model", default=DEFAULT_MODEL, help="model name or TOML file (default: air-octor)")
     p.add_argument("--rate", type=float, default=500.0, help="setpoint rate in Hz (default: 500)")
