@@ -112,23 +112,7 @@ def run_demo(
     # controller too, to see its state.
     sim_endpoint = f"tcp/127.0.0.1:{free_port()}"
     goals = [tip_position(model, c) for c in demo_configs(model)]
-    recorded = {"setpoint_t": [], "setpoints": [], "trajectory": [], "state_t": [], "state": []}
-    t0 = time.perf_counter()
-    rec_lock = threading.Lock()
-
-    def on_setpoint(sample):
-        msg = messages.decode(sample.payload.to_bytes())
-        with rec_lock:
-            recorded["setpoint_t"].append(time.perf_counter() - t0)
-            recorded["setpoints"].append(msg["cable_lengths"])
-            recorded["trajectory"].append(msg["trajectory"])
-
-    def on_state(sample):
-        msg = messages.decode(sample.payload.to_bytes())
-        with rec_lock:
-            recorded["state_t"].append(time.perf_counter() - t0)
-            recorded["state"].append(msg["cable_lengths"])
-
+    recorded, on_setpoint, on_state = _recording()
     if not as_json:
         print(f"continuum demo: robot {model.name} ({model.n_sections} sections), zenoh peers on {endpoint}")
     recorder = None
@@ -139,7 +123,6 @@ def run_demo(
     server_session = open_session(make_config(listen=[endpoint]))
     sim_session = open_session(make_config(listen=[sim_endpoint], connect=[endpoint]))
     client_session = open_session(make_config(connect=[endpoint, sim_endpoint]))
-    rows, followed = [], []
     try:
         with (
             PlannerService(model, server_session, rate_hz=rate_hz, recorder=recorder) as service,
@@ -151,25 +134,7 @@ def run_demo(
             ]
             client = PlannerClient(client_session, service.prefix, timeout=10.0)
             _wait_until_connected(client)
-            for i, goal in enumerate(goals):
-                reply = client.reach(goal, execute=True, request_id=f"goal-{i + 1}")
-                if reply.get("trajectory"):
-                    _wait_idle(client, timeout=reply["trajectory"]["duration"] + 5.0)
-                    time.sleep(settle)
-                measured = untangle(model, sim.position)
-                reached = tip_position(model, configs_from_section_lengths(model, measured))
-                rows.append(
-                    {
-                        "goal": i + 1,
-                        "position": [float(v) for v in goal],
-                        "status": str(reply["status"]),
-                        "solve_time": reply.get("solve_time"),
-                        "duration": reply["trajectory"]["duration"] if reply.get("trajectory") else None,
-                    }
-                )
-                followed.append(float(np.linalg.norm(reached - goal)) < 1e-3)
-                if physics == "mujoco":
-                    rows[-1]["sim_tip_error"] = float(np.linalg.norm(sim.tip_position - goal))
+            rows, followed = _run_goals(client, model, sim, goals, settle=settle, simulated=physics == "mujoco")
             for sub in subs:
                 sub.undeclare()
     finally:
@@ -187,6 +152,58 @@ def run_demo(
         if plot:
             print(f"plot saved to {plot}")
     return 0 if ok else 1
+
+
+def _recording():
+    """Where the operator records what it receives, and the two subscriber callbacks that record it: every
+    setpoint (its cable lengths and trajectory id) and every measured state, each with its time (s, from now)."""
+    recorded = {"setpoint_t": [], "setpoints": [], "trajectory": [], "state_t": [], "state": []}
+    t0 = time.perf_counter()
+    lock = threading.Lock()
+
+    def on_setpoint(sample):
+        msg = messages.decode(sample.payload.to_bytes())
+        with lock:
+            recorded["setpoint_t"].append(time.perf_counter() - t0)
+            recorded["setpoints"].append(msg["cable_lengths"])
+            recorded["trajectory"].append(msg["trajectory"])
+
+    def on_state(sample):
+        msg = messages.decode(sample.payload.to_bytes())
+        with lock:
+            recorded["state_t"].append(time.perf_counter() - t0)
+            recorded["state"].append(msg["cable_lengths"])
+
+    return recorded, on_setpoint, on_state
+
+
+def _run_goals(client: PlannerClient, model, sim, goals, *, settle: float, simulated: bool):
+    """Reach and execute each goal in turn, waiting for the motion to end and ``settle`` s more.
+
+    Returns the table's rows (with ``sim_tip_error`` when ``simulated``: the simulated trunk's tip) and, per
+    goal, whether the controller's measured state came to within 1 mm of it.
+    """
+    rows, followed = [], []
+    for i, goal in enumerate(goals):
+        reply = client.reach(goal, execute=True, request_id=f"goal-{i + 1}")
+        if reply.get("trajectory"):
+            _wait_idle(client, timeout=reply["trajectory"]["duration"] + 5.0)
+            time.sleep(settle)
+        measured = untangle(model, sim.position)
+        reached = tip_position(model, configs_from_section_lengths(model, measured))
+        rows.append(
+            {
+                "goal": i + 1,
+                "position": [float(v) for v in goal],
+                "status": str(reply["status"]),
+                "solve_time": reply.get("solve_time"),
+                "duration": reply["trajectory"]["duration"] if reply.get("trajectory") else None,
+            }
+        )
+        followed.append(float(np.linalg.norm(reached - goal)) < 1e-3)
+        if simulated:
+            rows[-1]["sim_tip_error"] = float(np.linalg.norm(sim.tip_position - goal))
+    return rows, followed
 
 
 def _wait_until_connected(client: PlannerClient, timeout: float = 10.0) -> None:
