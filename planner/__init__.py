@@ -1,8 +1,8 @@
 """Shape planning for multi-section continuum robots (pure maths, no transport).
 
 Build a :class:`Robot` once from a model (``Robot(load_model("air-octor"))``) and
-pass it to every function; see the README for the conventions (SI units, the
-common phi frame) and the Python API.
+pass it to every function; see docs/conventions.md for the conventions (SI
+units, the common phi frame) and docs/python-api.md for the Python API.
 """
 
 from planner.clearance import environment_clearance, environment_violations

@@ -1,6 +1,6 @@
 """Constant-curvature kinematics: lengths <-> (s, kappa, phi), frames and backbones (numpy).
 
-Conventions (see the README): SI units; a section's configuration is
+Conventions (see docs/conventions.md): SI units; a section's configuration is
 ``(s, kappa, phi)`` with trunk length s (m), curvature kappa >= 0 (1/m) and
 bending direction phi (rad) in the common no-twist frame. One arc is
 ``T = Rz(phi) Ry(-kappa s) Rz(-phi)`` with the translation of the paper's

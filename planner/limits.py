@@ -20,7 +20,8 @@ equally spaced cables ``f_min < 0 < f_max``. A configuration is feasible when ev
 most 90 deg between guides (``kappa s <= pi n``, the domain of
 :func:`planner.lengths_from_config`).
 
-Feasible set, intrinsic (paper eqs. 3-14; eq. 14 corrected, see the README)::
+Feasible set, intrinsic (paper eqs. 3-14; eq. 14 corrected, see docs/conventions.md,
+"Where the printed paper is wrong, and what we do")::
 
     length_min / (1 + kappa d f_min) <= s <= length_max / (1 + kappa d f_max)
 
@@ -381,7 +382,8 @@ def s_range(section: Section, kappa, phi):
     """Range of trunk lengths achieving curvature kappa in direction phi (eq. 14, corrected).
 
     Closed form for both actuations. Intrinsic (the printed inequality is
-    reversed, see the README)::
+    reversed, see docs/conventions.md, "Where the printed paper is wrong, and
+    what we do")::
 
         lo = l_min / (1 + kappa d f_min),   hi = l_max / (1 + kappa d f_max).
 

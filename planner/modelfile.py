@@ -1,6 +1,6 @@
 """Model files: TOML in SI units, the shipped models, and checks for unit slips.
 
-Every key is documented in the README ("Model files") and in the annotated
+Every key is documented in docs/models.md and in the annotated
 template ``models/TEMPLATE.toml``. Errors name the file and the field, and a
 value inherited from ``[defaults]`` is named as ``[defaults].<key>``.
 

@@ -1,6 +1,6 @@
 """The planner service: zenoh in, planner calls, zenoh out.
 
-Keys under the prefix (``continuum/<robot>`` by default; see the README):
+Keys under the prefix (``continuum/<robot>`` by default; see docs/protocol.md):
 
 ``<prefix>/plan``                 queryable: plan (and optionally execute) a goal, or stop
 ``<prefix>/setpoints``            publisher: one tangled cable setpoint per control tick
@@ -341,7 +341,7 @@ class PlannerService:
     # ------------------------------------------------------------------ status
 
     def status(self) -> dict:
-        """The service's current status message (see the README)."""
+        """The service's current status message (see docs/protocol.md)."""
         stream = self.streamer.snapshot()
         age = self.intake.age()
         return {

@@ -3,8 +3,8 @@
 This module only translates bytes <-> plain Python values. Every parser raises
 :class:`planner.InvalidInputError` with a message saying what was wrong and what
 is allowed; the server turns that into a ``"rejected"`` reply (for requests) or a
-counted, logged drop (for state messages). See the README, "Zenoh protocol",
-for every key and field.
+counted, logged drop (for state messages). See docs/protocol.md for every key
+and field.
 """
 
 from __future__ import annotations

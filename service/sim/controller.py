@@ -5,7 +5,7 @@ with a PD loop (a unit-mass double integrator per actuator,
 ``a = kp (target - x) - kd v``, integrated at the control rate) and publishes
 the measured tangled cable lengths on ``<prefix>/state``. It stands in for a
 robot's real controller in the demo and the tests, and does with the stream
-what a real controller must (see the README, "Connect your controller"):
+what a real controller must (see docs/controller.md):
 
 * it declares ``<prefix>/controller/alive/<id>`` while it runs (its id is its zenoh
   session id), names that id in every state message, and takes only setpoints
