@@ -30,7 +30,7 @@ pytestmark = pytest.mark.integration
 CLI = [sys.executable, "-m", "service.cli"]
 ROBOT = planner.load_robot("air-octor")
 GOALS = [planner.tip_position(ROBOT, c) for c in demo_configs(ROBOT)]
-#: A cylinder beside the straight trunk (the README's grasp): planning it keeps the planner busy for a while.
+#: A cylinder beside the straight trunk (the grasp of docs/grasp.md): planning it keeps the planner busy for a while.
 CYLINDER = {"center": [0.15, 0.0, 0.35], "axis": [0.0, 1.0, 0.0], "radius": 0.08}
 
 
