@@ -224,7 +224,7 @@ def test_a_route_search_is_abandoned_at_its_deadline():
 
 @pytest.fixture(scope="module")
 def grasp():
-    """The README's tendon-3s grasp (one IPOPT run of its NLP takes about 0.3 s); its NLP is built here."""
+    """The tendon-3s grasp of docs/grasp.md (one IPOPT run of its NLP takes about 0.3 s); its NLP is built here."""
     robot = planner.load_robot("tendon-3s")
     planner_ = planner.GraspPlanner(robot)
     goal = planner.GraspGoal(center=[0.0364, 0.0434, 0.21], axis=[-0.766, 0.643, 0.0], radius=0.0345)
