@@ -93,6 +93,7 @@ def shapes(robot, rng, count):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", planner.available_models())
 def test_the_mount_in_closed_form_matches_the_dense_tube(name):
     robot = planner.load_robot(name)
@@ -118,6 +119,7 @@ def test_the_mount_in_closed_form_matches_the_dense_tube(name):
             assert brute - bound <= mine <= brute + 1e-12, (name, plane, config, mine, brute, bound)
 
 
+@pytest.mark.slow
 def test_shapes_crossing_the_mount_are_negative_and_the_exemption_is_the_first_trunk_radius():
     robot = planner.load_robot("octarm")
     r = robot.sections[0].outer_radius
@@ -135,6 +137,7 @@ def test_shapes_crossing_the_mount_are_negative_and_the_exemption_is_the_first_t
     assert float(clearances(robot, lower, up)["mount"]) == pytest.approx(1e-3, abs=1e-15)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", planner.available_models())
 def test_spheres_in_closed_form_match_dense_backbone_distances(name):
     robot = planner.load_robot(name)
@@ -157,6 +160,7 @@ def test_spheres_in_closed_form_match_dense_backbone_distances(name):
             np.testing.assert_allclose(batch, mine, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_capsules_and_boxes_stay_below_the_dense_truth_and_the_batch_functions_agree():
     rng = np.random.default_rng(SEED + 99)
     for name in planner.available_models():
@@ -182,6 +186,7 @@ def test_capsules_and_boxes_stay_below_the_dense_truth_and_the_batch_functions_a
         np.testing.assert_array_equal(clear_shapes(robot, environment, configs, chunk=7), least >= 0)
 
 
+@pytest.mark.slow
 def test_the_mount_stays_exact_where_kappa_r_reaches_1():
     # beyond any shipped model's kappa_max (the check takes any kappa >= 0): minima at half turns exist then
     robot = planner.load_robot("air-octor")

@@ -377,6 +377,7 @@ def test_check_model_names_a_section_in_millimetres_not_the_travel_it_breaks(cap
     )
 
 
+@pytest.mark.slow
 def test_check_model_prints_the_reach_the_actuator_travel_allows(capsys, tmp_path):
     """The template with 0.355 m sections and a 0.03 m connector reaches 0.74 m at length_max, but the distal
     cables' travel (at most 0.70 m at the actuators) stops the straight tip at 0.70 m: that is printed."""

@@ -8,6 +8,7 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -207,16 +208,27 @@ def test_ctrl_c_during_offline_planning_says_nothing_was_written(tmp_path):
     goals.write_text("".join(f"[[goals]]\nposition = {[float(v) for v in tip]}\n" for tip in tips))
     csv, png = tmp_path / "out.csv", tmp_path / "out.png"
     proc = subprocess.Popen(
-        [*CLI, "trajectory", "--model", "air-octor", "--goals", str(goals), "-o", str(csv), "--plot", str(png)],
-        stdout=subprocess.PIPE,
+        [*CLI, "-v", "trajectory", "--model", "air-octor", "--goals", str(goals), "-o", str(csv), "--plot", str(png)],
+        stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(5.0)
+    lines, solving = [], threading.Event()
+
+    def read():
+        for line in proc.stderr:
+            lines.append(line)
+            if " solved: tip error" in line:  # (-v: a line per goal reach-planned) it is planning the goals now
+                solving.set()
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    assert solving.wait(timeout=120), "".join(lines[-20:])
     assert proc.poll() is None, "planning finished before the interrupt; give it more goals"
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130
+    assert proc.wait(timeout=60) == 130
+    reader.join(timeout=10)
+    err = "".join(lines)
     assert err.strip().splitlines()[-1] == (
         f"continuum trajectory: interrupted while reach-planning the goals; nothing was written; "
         f"not written: {csv}, {png}"

@@ -65,6 +65,7 @@ def _late(deadline: float) -> float:
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_a_compiled_ipopt_run_is_stopped_between_its_iterations():
     """The iteration callback works in the solver compiled to a shared library: deadlines within a run stop it
     part way (fewer iterations than the whole run, at the point it reached), a past one before it starts, and
@@ -159,6 +160,7 @@ def test_a_generous_deadline_changes_nothing(air_octor, hard):
         assert (timed.attempts, timed.iterations, timed.solver) == (free.attempts, free.iterations, free.solver)
 
 
+@pytest.mark.slow
 def test_the_time_budget_is_the_deadline_of_a_call_given_none():
     robot, model = planner.load_robot("tendon-3s"), planner.load_model("tendon-3s")
     reach = planner.ReachPlanner(robot, jit=False, time_budget=1e-9)  # spent before the first solve

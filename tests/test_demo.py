@@ -67,6 +67,7 @@ def _goal_marks(ax):
     ]
 
 
+@pytest.mark.slow
 def test_the_demo_plot_marks_each_goal_where_its_move_arrives(tmp_path, drawn):
     model = planner.load_robot("air-octor")
     configs = demo.demo_configs(model)[:2]
@@ -96,6 +97,7 @@ def test_the_demo_plot_marks_each_goal_where_its_move_arrives(tmp_path, drawn):
     assert plots.GOAL_MARK_LABEL == "goal reached (the move to it arrives; numbered as in the table)"
 
 
+@pytest.mark.slow
 def test_the_trajectory_plot_marks_each_goal_where_its_move_arrives(tmp_path, drawn):
     model = planner.load_robot("tendon-3s")
     motion = planner.MotionPlanner(model, rate_hz=100.0, jit=False)

@@ -32,6 +32,7 @@ ORACLE_SLACK = 1e-9
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_shape_distances_match_brute_force():
     rng = np.random.default_rng(SEED)
     points = rng.uniform(-0.5, 0.5, (400, 3))
@@ -116,6 +117,7 @@ def test_environment_files_messages_and_refusals(tmp_path):
         planner.ReachPlanner(robot, environment={"obstacles": []}, jit=False)
 
 
+@pytest.mark.slow
 def test_a_model_file_carries_its_environment(tmp_path):
     text = (planner.available_models() and open(planner.load_model("tendon-4c").source).read()) + (
         '\n[environment]\nmargin = 0.005\n[[environment.obstacles]]\ntype = "sphere"\n'
@@ -223,6 +225,7 @@ def test_a_goal_inside_an_obstacle_is_proved_unreachable_at_once(reach):
     assert result.position_error >= ball.radius + env.margin + model.sections[-1].outer_radius - 1e-9
 
 
+@pytest.mark.slow
 def test_a_goal_reachable_only_around_an_obstacle_is_reached(reach):
     """A goal reached by a known shape C; a sphere put where the planner's own answer S runs (and C does not):
     with the sphere, the goal is still reached, clear of it."""
@@ -377,6 +380,7 @@ def test_goals_just_beyond_the_proof_threshold_are_proved():
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["air-octor", "tendon-3s"])
 def test_goals_under_the_mount_or_inside_obstacles_are_answered_without_a_solve(reach, name):
     robot, model, reach_ = planner.load_robot(name), planner.load_model(name), reach[name]
@@ -470,6 +474,7 @@ def test_random_environments_never_get_a_colliding_trajectory(motion):
     assert planned >= 4
 
 
+@pytest.mark.slow
 def test_a_start_inside_an_obstacle_gets_no_trajectory(motion):
     env = Environment([Sphere((0.0, 0.0, 0.5), 0.1, name="ball")])
     plan = motion.plan(None, [TipGoal((0.3, 0.2, 0.6))], environment=env)  # the straight start runs through it
@@ -482,6 +487,7 @@ def test_a_start_inside_an_obstacle_gets_no_trajectory(motion):
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_a_grasp_keeps_its_wrap_and_approach_clear_of_the_environment():
     model = planner.load_model("tendon-4c")
     grasp = planner.GraspPlanner(model, jit=False)
@@ -500,6 +506,7 @@ def test_a_grasp_keeps_its_wrap_and_approach_clear_of_the_environment():
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_the_commands_take_an_environment_file(tmp_path, capsys):
     from service.cli.main import main
 

@@ -61,6 +61,7 @@ def test_goals_beyond_the_outer_sphere_end_at_the_fully_extended_trunk(reach_pla
         assert _inside(model, result.config)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", MULTI_SECTION_MODELS)
 def test_the_fast_path_and_ipopt_agree_on_random_targets(reach_planners, ipopt_planners, name):
     """Seeded random reachable targets, with and without a tip direction: both paths reach every one within
@@ -103,6 +104,7 @@ def test_the_fast_path_and_ipopt_find_the_same_closest_shape_out_of_reach(reach_
         assert _inside(model, a.config)
 
 
+@pytest.mark.slow
 def test_compiled_and_interpreted_iterations_agree(robots):
     """The C library and CasADi's virtual machine run the same iteration (to rounding)."""
     robot = robots["tendon-3s"]
@@ -160,6 +162,7 @@ def _smooth_length_path(model, rng, seconds, rate_hz, waypoints=5):
     return points[k] * (1 - blend) + points[k + 1] * blend, t
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["tendon-3s", "octarm"])
 def test_tracking_a_smooth_tip_path_at_200_hz_for_10_s(reach_planners, name):
     model, reach = planner.load_model(name), reach_planners[name]
@@ -187,6 +190,7 @@ def test_tracking_a_smooth_tip_path_at_200_hz_for_10_s(reach_planners, name):
     assert fallbacks <= 0.01 * len(errors)
 
 
+@pytest.mark.slow
 def test_tracking_a_path_that_leaves_the_workspace_keeps_the_limits_and_recovers(reach_planners):
     """Part of the path lies 20 % beyond the trunk's reach: there the answer is the closest shape inside the
     limits; once the path is back, the tip is on it again."""

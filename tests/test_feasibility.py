@@ -20,6 +20,7 @@ def _reference(model, config) -> bool:
         return False
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", planner.available_models())
 def test_mask_agrees_with_limit_violations(name):
     model = planner.load_model(name)
@@ -49,6 +50,7 @@ def test_mask_agrees_with_limit_violations(name):
         assert planner.config_violations(model, configs[i], tolerance=0.0) != [], i
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", planner.available_models())
 def test_sampler_returns_feasible_shapes(name):
     model = planner.load_model(name)

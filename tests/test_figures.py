@@ -70,6 +70,7 @@ def _lines(fig):
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_fig5_cube_funnel_and_corners(tmp_path, drawn):
     out = figures.fig5_length_cube(PAPER, tmp_path / "fig5.png")
     _png(out.path)
@@ -88,6 +89,7 @@ def test_fig5_cube_funnel_and_corners(tmp_path, drawn):
     assert ax.get_xlabel() == "l1 [m]" and "Fig. 5" in ax.get_title()
 
 
+@pytest.mark.slow
 def test_fig6_is_eq_11_and_eq_13_with_the_printed_numbers(tmp_path, drawn):
     out = figures.fig6_kappa_max(PAPER, tmp_path / "fig6.png")
     _png(out.path)
@@ -109,6 +111,7 @@ def test_fig6_is_eq_11_and_eq_13_with_the_printed_numbers(tmp_path, drawn):
     assert len(ax.get_legend().get_texts()) == 3
 
 
+@pytest.mark.slow
 def test_fig7_is_eq_13_over_s_and_phi(tmp_path, drawn):
     out = figures.fig7_kappa_surface(PAPER, tmp_path / "fig7.png", n_phi=37, n_s=21)
     _png(out.path)
@@ -119,6 +122,7 @@ def test_fig7_is_eq_13_over_s_and_phi(tmp_path, drawn):
     assert ax.get_zlabel() == "kappa [1/m]" and len(ax.collections) == 1
 
 
+@pytest.mark.slow
 def test_fig8_trunks_are_the_disc_construction_of_eqs_10_to_13(tmp_path, drawn):
     out = figures.fig8_trunks(PAPER, tmp_path / "fig8.png", n_phi=13, points=30)
     _png(out.path)
@@ -148,6 +152,7 @@ def test_fig8_trunks_are_the_disc_construction_of_eqs_10_to_13(tmp_path, drawn):
     np.testing.assert_allclose(np.array(trunks[0].get_data_3d()).T, p, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_fig9_is_the_corrected_eq_14(tmp_path, drawn):
     out = figures.fig9_s_range(PAPER, tmp_path / "fig9.png", n_phi=25, n_kappa=11)
     _png(out.path)
@@ -164,6 +169,7 @@ def test_fig9_is_the_corrected_eq_14(tmp_path, drawn):
     assert ax.get_zlabel() == "s [m]" and len(ax.collections) == 2
 
 
+@pytest.mark.slow
 def test_fig10_two_radii_with_the_printed_wrap_angles(tmp_path, drawn):
     out = figures.fig10_workspace(PAPER, tmp_path / "fig10.png", n_phi=7, n_s=9)
     _png(out.path)
@@ -198,6 +204,7 @@ def test_paper_figures_refuse_what_they_cannot_draw(tmp_path):
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_workspace_view_draws_the_sampled_tips_and_their_envelope(tmp_path, drawn):
     robot = planner.load_robot("air-octor")
     out = figures.workspace_view(
@@ -217,6 +224,7 @@ def test_workspace_view_draws_the_sampled_tips_and_their_envelope(tmp_path, draw
     np.testing.assert_allclose(images[0].get_extent(), s["extent_rz"])
 
 
+@pytest.mark.slow
 def test_workspace_view_is_the_workspace_of_the_mount_plane(tmp_path, drawn):
     """By default the environment every planner of the robot uses (air-octor: the base plane as mount): the tips
     whose trunk crosses it (down to z = -0.6 m) are drawn grey, said in the legend, and left out of the
@@ -257,6 +265,7 @@ def test_clear_shapes_decides_as_the_least_clearance_does():
         np.testing.assert_array_equal(mine, planner.clearance.least_clearances(robot, environment, configs) >= 0)
 
 
+@pytest.mark.slow
 def test_backbone_view_is_the_disc_construction(tmp_path, drawn):
     robot = planner.load_robot("tendon-3s")
     config = np.array([[0.2, 4.0, 0.3], [0.18, 2.0, -2.0], [0.2, 4.0, 1.5]])
@@ -291,6 +300,7 @@ def plot():
     return run
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("figure", [*figures.PAPER_FIGURES, "workspace"])
 def test_plot_command_writes_every_figure(figure, plot, tmp_path, capsys):
     out = tmp_path / f"{figure}.png"
@@ -303,6 +313,7 @@ def test_plot_command_writes_every_figure(figure, plot, tmp_path, capsys):
     assert payload["series"]
 
 
+@pytest.mark.slow
 def test_plot_command_backbone_and_refusals(plot, tmp_path, capsys):
     out = tmp_path / "bb.png"
     argv = ("backbone", "-o", str(out), "--model", "air-octor", "--config", ".3", "3", "30", "--config", ".4", "5")
@@ -329,6 +340,7 @@ def test_plot_command_backbone_and_refusals(plot, tmp_path, capsys):
         plot("fig11", "-o", str(out))
 
 
+@pytest.mark.slow
 def test_plot_command_workspace_in_the_mount_plane_or_in_none(plot, tmp_path, capsys):
     out = tmp_path / "ws.png"
     assert plot("workspace", "-o", str(out), "--samples", "2000", "--seed", "5") == 0

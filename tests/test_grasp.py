@@ -112,6 +112,7 @@ def _assert_sound(model, result, goal):
     assert result.wrap_angle == pytest.approx(wrap, abs=math.radians(1.5))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["octarm", *TENDON])
 def test_the_planner_wraps_at_least_as_far_as_a_known_wrapping_shape(planners, name):
     model, grasp = planner.load_robot(name), planners[name]
@@ -134,6 +135,7 @@ def test_the_planner_wraps_at_least_as_far_as_a_known_wrapping_shape(planners, n
         _assert_sound(model, result, goal)
 
 
+@pytest.mark.slow
 def test_the_reported_clearance_is_the_least_and_keeps_the_requested_one(planners):
     """The clearance a grasp asks for holds everywhere along the trunk (not only at the NLP's sample points,
     nor only on the wrapping sections), and the reported one is the least: within 0.1 mm of this test's
@@ -183,6 +185,7 @@ def test_the_dense_grasp_clearance_never_exceeds_the_true_least_gap(name):
     assert near >= 3
 
 
+@pytest.mark.slow
 def test_a_cylinder_that_admits_a_full_wrap_is_grasped(planners):
     model, grasp = planner.load_robot("tendon-3s"), planners["tendon-3s"]
     # two wrapping sections at the tightest bend in one direction (eq. 10, 11): about 190 deg each
@@ -202,6 +205,7 @@ def test_a_cylinder_that_admits_a_full_wrap_is_grasped(planners):
     np.testing.assert_allclose(traj.section_lengths[0], model.straight_lengths, atol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "change",
     [
@@ -262,6 +266,7 @@ def test_impossible_objects_are_infeasible_with_the_reason(planners):
         np.testing.assert_allclose(result.section_lengths, model.straight_lengths, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_an_object_reachable_only_in_part_is_partial_with_the_right_angle(planners):
     model, grasp = planner.load_robot("air-octor"), planners["air-octor"]
     rng = np.random.default_rng(81)
@@ -332,6 +337,7 @@ def test_a_smallest_wrap_beyond_the_largest_is_refused_with_both_values():
         messages.parse_plan_request(json.dumps(request).encode())
 
 
+@pytest.mark.slow
 def test_cli_grasp_writes_a_plot_and_json(tmp_path, capsys):
     from service.cli.main import main
 

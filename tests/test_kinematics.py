@@ -547,6 +547,7 @@ def test_round_trip_lengths_config_lengths(name):
         np.testing.assert_array_equal(config[:2, 1:], 0.0)  # equal lengths: kappa = 0 and phi = 0 exactly
 
 
+@pytest.mark.slow
 def test_round_trip_with_hypothesis():
     hypothesis = pytest.importorskip("hypothesis")
     st = hypothesis.strategies

@@ -58,6 +58,7 @@ def pairs() -> dict:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ALL_MODELS)
 def test_the_same_layout_with_other_numbers_generates_the_same_code(pairs, name):
     a, b = pairs[name]

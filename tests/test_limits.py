@@ -332,6 +332,7 @@ def test_kappa_max_at_s_matches_a_scan_of_the_forward_formula(name):
             assert gi == pytest.approx(ref, rel=1e-9, abs=1e-9), (si, pi)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", list(SECTIONS))
 def test_kappa_max_at_and_s_at_kappa_max_match_slsqp(name):
     sec = SECTIONS[name]
@@ -470,6 +471,7 @@ def test_s_range_unreachable_lower_bound_is_inf():
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_finite_at_zero_curvature(section):
     phi = np.linspace(-np.pi, np.pi, 37)
     for kappa in (0.0, 1e-300, 1e-12):
@@ -522,6 +524,7 @@ def test_cable_angles_past_half_a_turn_keep_every_internal_phi_within_the_angle_
         np.testing.assert_allclose(got["phi_kappa_max"], want["phi_kappa_max"], atol=1e-9)
 
 
+@pytest.mark.slow
 @HYP
 @given(
     name=st.sampled_from(list(SECTIONS)),
@@ -547,6 +550,7 @@ def test_symmetry_with_the_cable_layout(name, phi, turns, frac, t):
         )
 
 
+@pytest.mark.slow
 @HYP
 @given(
     name=st.sampled_from(list(SECTIONS)),

@@ -83,6 +83,7 @@ def test_the_splice_lead_is_three_plans_ahead_at_least_the_floor_and_doubles_per
         planner.splice_lead(0.1, -1)
 
 
+@pytest.mark.slow
 def test_plan_to_refuses_what_is_not_a_goal_and_a_start_that_is_not_a_state():
     motion = planner.MotionPlanner(ROBOT, jit=False)
     with pytest.raises(planner.InvalidInputError, match="Goal, TipGoal or GraspGoal"):
@@ -91,6 +92,7 @@ def test_plan_to_refuses_what_is_not_a_goal_and_a_start_that_is_not_a_state():
         motion.plan_to(ROBOT.straight_lengths, planner.TipGoal(position=[0.0, 0.0, 0.5]))
 
 
+@pytest.mark.slow
 def test_plan_to_a_tip_goal_is_the_plan_and_only_a_solved_plan_is_executable():
     motion = planner.MotionPlanner(ROBOT, jit=False)
     tip = planner.tip_position(ROBOT, planner.configs_from_section_lengths(ROBOT, ROBOT.straight_lengths * 0.9))

@@ -140,6 +140,7 @@ def test_status_constants_compare_as_strings():
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", MULTI)
 def test_cold_solves_reach_random_targets(planners, name):
     model, reach = planner.load_model(name), planners[name]
@@ -155,6 +156,7 @@ def test_cold_solves_reach_random_targets(planners, name):
         assert_feasible(model, result)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", MULTI)
 def test_warm_solves_reach_random_targets(planners, name):
     model, reach = planner.load_model(name), planners[name]
@@ -205,6 +207,7 @@ def test_start_lengths_is_the_same_start(planners):
     np.testing.assert_allclose(a.section_lengths, b.section_lengths, atol=1e-7)
 
 
+@pytest.mark.slow
 def test_plan_reach_convenience():
     model = planner.load_model("octarm")
     rng = np.random.default_rng(6)
@@ -260,6 +263,7 @@ def test_redundant_solutions_follow_the_start(planners, name):
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["paper-section", *MULTI])
 def test_unreachable_goal_gives_the_closest_feasible_point(planners, name):
     model, reach = planner.load_model(name), planners[name]
@@ -278,6 +282,7 @@ def test_unreachable_goal_gives_the_closest_feasible_point(planners, name):
         assert result.position_error == pytest.approx(np.linalg.norm(result.tip_position - target))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fast", [False, True])
 def test_failed_solve_still_returns_a_feasible_configuration(fast):
     model = planner.load_model("tendon-3s")
@@ -289,6 +294,7 @@ def test_failed_solve_still_returns_a_feasible_configuration(fast):
     assert_feasible(model, result)
 
 
+@pytest.mark.slow
 def test_loose_solver_output_is_repaired(caplog):
     """With IPOPT allowed to relax the bounds, its answer breaks limits: the planner repairs it."""
     caplog.set_level(logging.INFO, logger="planner.reach")
@@ -391,6 +397,7 @@ def test_bad_input_raises_and_the_planner_keeps_working(planners):
     assert_feasible(model, result)
 
 
+@pytest.mark.slow
 def test_two_threads_asking_for_a_new_layout_get_one_solver_built_once():
     """Two threads that ask the solver set for the same new obstacle layout at the same instant get the same
     solver object, and it is built once."""
@@ -428,6 +435,7 @@ def test_compiled_and_interpreted_solvers_agree(planners):
         np.testing.assert_allclose(a.section_lengths, b.section_lengths, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_missing_compiler_falls_back_to_the_virtual_machine(monkeypatch, tmp_path, caplog):
     monkeypatch.setenv("PATH", str(tmp_path))
     monkeypatch.delenv("CC", raising=False)
@@ -460,6 +468,7 @@ def _run_cli(argv):
     return code, out.getvalue(), err.getvalue()
 
 
+@pytest.mark.slow
 def test_cli_reach_solved_and_unreachable():
     model = planner.load_model("octarm")
     config = sample_configs(model, np.random.default_rng(12), 1)[0]
@@ -475,6 +484,7 @@ def test_cli_reach_solved_and_unreachable():
     assert "unreachable" in out
 
 
+@pytest.mark.slow
 def test_cli_reach_names_the_solver_that_answered():
     """The text says which solver produced the answer (the iterations are those of every solve), the JSON too."""
     for goal, solver, words in (

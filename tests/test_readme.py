@@ -58,6 +58,7 @@ def test_every_python_block_of_a_page_is_an_example_the_tests_run(page):
     assert executed == blocks, f"{page}: {blocks - executed} python block(s) without a text block of output after"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("page", "number", "code", "expected"),
     EXAMPLES,

@@ -44,6 +44,7 @@ def _trajectory(robot, rng, rate_hz=500.0):
     return planner.plan_trajectory(robot, planner.Waypoints.from_section_lengths(robot, [a, b]), rate_hz=rate_hz)
 
 
+@pytest.mark.slow
 def test_ticks_publish_every_sample_in_order_then_idle(robot):
     wire = Wire()
     streamer = SetpointStreamer(robot, wire, rate_hz=500.0, session="s1")
@@ -71,6 +72,7 @@ def test_ticks_publish_every_sample_in_order_then_idle(robot):
     np.testing.assert_array_equal(streamer.commanded().section_lengths, traj.section_lengths[-1])
 
 
+@pytest.mark.slow
 def test_a_splice_switches_at_its_sample_without_a_jump(robot):
     wire = Wire()
     streamer = SetpointStreamer(robot, wire, rate_hz=500.0)
@@ -98,6 +100,7 @@ def test_a_splice_switches_at_its_sample_without_a_jump(robot):
     assert not streamer.install("late", second, 2)
 
 
+@pytest.mark.slow
 def test_replacements_chain_through_waiting_ones_and_never_repeat_or_jump(robot):
     """Replacements arriving faster than they take effect: the splice point follows the waiting one, a
     replacement spliced at the first sample of another takes over at once, and one that does not start in
@@ -154,6 +157,7 @@ def test_the_gate_refuses_a_violating_sample_and_stops(robot):
     assert changes  # the service is told (status update)
 
 
+@pytest.mark.slow
 def test_a_stalled_publisher_blocks_neither_state_intake_nor_planning(robot):
     wire = Wire()
     streamer = SetpointStreamer(robot, wire, rate_hz=500.0)
@@ -219,6 +223,7 @@ def test_run_keeps_the_rate_on_an_injected_clock_and_does_not_burst_after_a_stal
     assert len(after) >= 25 and after == pytest.approx([0.01] * len(after))
 
 
+@pytest.mark.slow
 def test_a_stream_from_rest_starts_at_once_not_at_the_next_tick_of_the_idle_schedule(robot):
     """At 2 Hz the idle loop ticks every 0.5 s; a trajectory installed just after an idle tick is published from
     the moment it is installed (not 0.5 s later, at the idle schedule's next tick), then at the rate."""

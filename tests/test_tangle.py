@@ -61,6 +61,7 @@ def test_geometric_construction_reproduces_the_printed_formulas():
     np.testing.assert_allclose(own[0], s, rtol=1e-15)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("name", "count"), [("tendon-3s", 300), ("air-octor", 200), ("tendon-4c", 200)])
 def test_tangle_matches_geometric_cable_paths(name, count):
     """Hundreds of random feasible configurations: planner's section lengths equal the chord sums
@@ -98,6 +99,7 @@ def eq17(s, kappa, phi, d, n):
     )
 
 
+@pytest.mark.slow
 def test_tangle_matches_relative_rotation_rule_and_not_the_printed_pseudo_code():
     """The common-frame rule (the paper's Appendix B rotation is off for three sections), checked with
     the paper's own equations in each section's own cable frame.
@@ -260,6 +262,7 @@ def _random_section_lengths(rng, model, batch):
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ALL_MODELS)
 def test_tangle_untangle_round_trips(name):
     model = planner.load_model(name)

@@ -118,6 +118,7 @@ def test_crossing_the_centre_gives_no_length_step():
     assert np.max(np.abs(np.diff(papers))) > 0.02  # eq. (10)'s step across the centre, as the paper reports
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", planner.available_models())
 def test_every_commanded_shape_keeps_every_limit_of_the_robot(name):
     robot = planner.load_robot(name)
@@ -190,6 +191,7 @@ def test_a_deflection_a_hair_outside_is_clipped_onto_the_edge_and_farther_is_ref
     assert messages.parse_teleop(b'{"mode": "position", "section": 1, "x": 1.0000001, "y": 0}', 2).x == 1.0
 
 
+@pytest.mark.slow
 def test_tip_mode_moves_the_tip_by_the_commanded_velocity_times_dt(reach_planners):
     """Tip mode: the new shape's tip is the old tip plus TIP_SPEED (x, y, z) dt (closed form), within limits."""
     robot = planner.load_robot("tendon-3s")

@@ -45,6 +45,7 @@ def _inside(robot, cables):
     assert feasible_mask(robot.model, configs, tolerance=1e-9).all()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", MODELS)
 def test_random_targets_switched_at_random_ticks_keep_every_limit(name):
     """Adversarial target streams: a new shape every 1 to 400 ticks, some moving with random velocities; every
@@ -101,6 +102,7 @@ def test_a_fixed_target_is_reached_at_rest_in_ruckig_time(name):
     assert np.abs(v).max() < 1e-9 and np.abs(acc).max() < 1e-9
 
 
+@pytest.mark.slow
 def test_a_target_moving_at_constant_speed_is_caught_and_followed_at_its_speed():
     """A target sliding along a line between two shapes at a tenth of the velocity limit: after the catch-up
     the commanded state moves with it (same velocity, position within a micrometre of the closed form)."""
@@ -124,6 +126,7 @@ def test_a_target_moving_at_constant_speed_is_caught_and_followed_at_its_speed()
     np.testing.assert_allclose(step.cable_velocity * duration, cb - ca, atol=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["tendon-3s", "octarm", "tendon-4c"])
 def test_a_target_on_the_boundary_pushed_outwards_never_leaves_the_box_and_says_which_limit(name):
     """The most bent shape, with a velocity pointing further out at full speed: the trunk brakes at the boundary
@@ -255,6 +258,7 @@ def test_a_trunk_slides_along_a_boundary_it_rests_on_to_a_target_on_it():
         assert np.abs(on_face).max() < 1e-9
 
 
+@pytest.mark.slow
 def test_a_target_moving_along_a_boundary_is_followed_along_it():
     """The same face, a target sliding along it at a fifth of the speed limit: the trunk follows (it does not
     stall at the face) and never leaves the box."""
@@ -279,6 +283,7 @@ def test_a_target_moving_along_a_boundary_is_followed_along_it():
     assert max(lag[len(lag) // 2 :]) < 1e-6  # caught up and moving with it
 
 
+@pytest.mark.slow
 def test_the_cubic_brake_keeps_every_limit_and_comes_to_rest_where_its_closed_form_says():
     """Seeded random states: the brake's velocity, acceleration and jerk (finite differences of its positions)
     within the limits, at rest at its end, and its positions the integral of its velocity (trapezoid rule);

@@ -418,6 +418,7 @@ def test_preemption_continues_smoothly(name):
         assert np.all(np.abs(second.cable_lengths[1] - (c0 + v0 * h + 0.5 * a0 * h * h)) <= jmax * h**3 / 6 + 1e-15)
 
 
+@pytest.mark.slow
 def test_moving_starts_either_stay_in_limits_or_report(caplog):
     """Random moving starts: inside every limit, or a TrajectoryError('limits'); braking first is exercised."""
     model = planner.load_model("tendon-3s")
@@ -761,6 +762,7 @@ def test_a_shipped_name_in_a_goals_file_is_the_shipped_model_even_beside_a_file_
     assert goals.model_file is None and goals.model_ref == "tendon-3s"
 
 
+@pytest.mark.slow
 def test_cli_trajectory_plans_for_the_model_file_the_goals_file_names(tmp_path, capsys, monkeypatch):
     from service.cli.main import main
 
@@ -783,6 +785,7 @@ def test_cli_trajectory_plans_for_the_model_file_the_goals_file_names(tmp_path, 
     assert not (tmp_path / "other.csv").exists()
 
 
+@pytest.mark.slow
 def test_cli_trajectory_writes_csv_and_png(tmp_path, capsys):
     from service.cli.main import main
 
@@ -804,6 +807,7 @@ def test_cli_trajectory_writes_csv_and_png(tmp_path, capsys):
         np.testing.assert_array_equal(data["cable_lengths"], table.cable_lengths)
 
 
+@pytest.mark.slow
 def test_cli_unreachable_goal_writes_nothing(tmp_path, capsys):
     from service.cli.main import main
 
@@ -833,6 +837,7 @@ def test_cli_bad_goals_file_exits_2(tmp_path, capsys):
     assert "goals[0].position" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["air-octor", "tendon-3s"])
 def test_shipped_examples_are_reachable(name):
     from pathlib import Path
@@ -876,6 +881,7 @@ def test_cli_trajectory_checks_its_output_paths_before_planning(tmp_path, capsys
     assert sorted(p.name for p in tmp_path.iterdir()) == ["goals.toml"]  # nothing written
 
 
+@pytest.mark.slow
 def test_cli_trajectory_uses_the_goals_files_model_and_refuses_another(tmp_path, capsys):
     from service.cli.main import main
 
@@ -888,6 +894,7 @@ def test_cli_trajectory_uses_the_goals_files_model_and_refuses_another(tmp_path,
     assert rc == 2 and "the goals are for model 'tendon-3s', not 'air-octor'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_cli_pass_through_on_dwelling_goals_says_it_does_nothing(tmp_path, capsys):
     from service.cli.main import main
 

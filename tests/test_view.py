@@ -174,6 +174,7 @@ def recorded(robot, plan, tmp_path_factory):
 # ---------------------------------------------------------------------- tests
 
 
+@pytest.mark.slow
 def test_import_planner_does_not_import_rerun():
     code = "import sys, planner, planner.view; assert 'rerun' not in sys.modules, 'rerun imported'"
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
@@ -253,6 +254,7 @@ def test_trajectory_series_are_every_sample(robot, plan, recorded):
     assert rec["plots/cables/section1/cable1"]["static"]["SeriesLines:names"] == [f"{robot.sections[0].name} cable 1"]
 
 
+@pytest.mark.slow
 def test_trajectory_shapes_are_the_oracles(robot, plan, recorded):
     _, rec = recorded
     traj = plan.trajectory
@@ -273,6 +275,7 @@ def test_trajectory_shapes_are_the_oracles(robot, plan, recorded):
     np.testing.assert_allclose(vector / np.linalg.norm(vector), GOALS[1].target.direction, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_rerun_cli_verifies_the_recording(recorded):
     path, _ = recorded
     out = subprocess.run(
@@ -347,6 +350,7 @@ class FakeClock:
         return self.now
 
 
+@pytest.mark.slow
 def test_service_recorder_has_every_setpoint(robot, plan, tmp_path):
     """A real SetpointStreamer, driven tick by tick on a fake clock; each published payload is fed to
     the recorder as the service would (one on_setpoint per setpoint, on_plan at each install, states)."""
@@ -421,6 +425,7 @@ def test_service_recorder_has_every_setpoint(robot, plan, tmp_path):
     assert len(rec["world/measured/backbone/section1"]["time"]) > 0
 
 
+@pytest.mark.slow
 def test_on_setpoint_costs_microseconds(robot, tmp_path):
     recorder = view.ServiceRecorder(tmp_path / "cost.rrd", robot)
     cables = np.array(robot.straight_cables)
@@ -516,6 +521,7 @@ def test_service_stream_over_zenoh_is_all_recorded(robot, tmp_path):
     assert recorder.counts()["states"] > 0 and recorder.counts()["errors"] == 0
 
 
+@pytest.mark.slow
 def test_the_commands_write_recordings_and_refuse_bad_paths_first(tmp_path, capsys):
     from service.cli.main import main
 
@@ -535,6 +541,7 @@ def test_the_commands_write_recordings_and_refuse_bad_paths_first(tmp_path, caps
     assert ".rrd file" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_recordings_draw_the_obstacles_and_the_mount(robot, plan, tmp_path):
     q = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])  # 90 deg about z
     env = planner.Environment(

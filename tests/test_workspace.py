@@ -94,6 +94,7 @@ def test_boundary_configurations_are_feasible_and_tight_by_the_printed_eq_5():
     assert np.all(np.any((more < 25.0) | (more > 35.0), axis=-1)[inner])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["paper-section", "air-octor", "tendon-4c"])
 def test_dense_sampling_of_the_length_box_never_exceeds_the_boundary_and_reaches_it(name):
     section = planner.load_model(name).sections[0]
@@ -253,6 +254,7 @@ def _extreme_configs(model, rng, count):
     return configs[feasible_mask(model, configs)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", MODELS)
 def test_no_reachable_point_is_ever_called_outside(name, maps):
     model = planner.load_model(name)
@@ -277,6 +279,7 @@ def _unit(rng, count):
     return v / np.linalg.norm(v, axis=1, keepdims=True)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", MULTI)
 def test_the_lower_bound_is_below_brute_force_distances_and_above_the_reach_sphere(name, maps):
     robot = planner.load_robot(name)
@@ -293,6 +296,7 @@ def test_the_lower_bound_is_below_brute_force_distances_and_above_the_reach_sphe
         assert abs(np.linalg.norm(answer.nearest_tip - p) - answer.upper_bound) < 1e-12
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["air-octor", "tendon-3s"])
 def test_reachability_agrees_with_the_reach_planner_at_the_stated_rates(name, maps):
     robot = planner.load_robot(name)
@@ -319,6 +323,7 @@ def test_reachability_agrees_with_the_reach_planner_at_the_stated_rates(name, ma
     assert maybe_wrong / max(maybe, 1) <= STATED_RATES["probably_inside_error"] + 3 * math.sqrt(0.25 / max(maybe, 1))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["octarm", "tendon-4c"])
 def test_the_reach_planner_answers_proved_goals_after_one_solve_and_reaches_every_reachable_one(name):
     robot = planner.load_robot(name)
