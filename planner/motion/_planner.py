@@ -131,8 +131,8 @@ class MotionPlanner:
         deadline = check_deadline(deadline)
         env = self.reach.environment if environment is None else check_environment(environment)
         reaches, failure = self._reach_goals(start, goals, env, deadline, on_goal)
-        reached = sum(r.status == ReachStatus.SOLVED for r in reaches)
-        status, message, ended = _verdict(reaches, goals, failure, allow_partial, start)
+        reached = len(reaches) if failure is None else failure  # the goals before the first failure
+        status, message, ended = _verdict(reaches, goals, failure, reached, allow_partial, start)
         if ended is not None:
             return ended
         if reach_only:
@@ -299,9 +299,9 @@ def _where(traj, hit) -> str:
     return f"at t = {traj.t[k]:.3f} s the trunk comes {depth * 1e3:.1f} mm inside {label}"
 
 
-def _verdict(reaches, goals, failure, allow_partial, start) -> tuple[ReachStatus, str, MotionPlan | None]:
-    """(status, message, the plan when it ends here) after the goals were reach-planned."""
-    reached = sum(r.status == ReachStatus.SOLVED for r in reaches)
+def _verdict(reaches, goals, failure, reached, allow_partial, start) -> tuple[ReachStatus, str, MotionPlan | None]:
+    """(status, message, the plan when it ends here) after the goals were reach-planned, ``reached`` of them
+    solved."""
     if failure is None:
         message = f"all {len(goals)} goals reached" if len(goals) > 1 else reaches[0].message
         return ReachStatus.SOLVED, message, None

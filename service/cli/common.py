@@ -1,14 +1,7 @@
 """What the ``continuum`` commands share: the model, JSON, angle and output options, and the printing helpers.
 
-The ``continuum`` command line is a thin layer over the public functions.
-
-Commands that use a robot take ``--model`` (a shipped model name or a TOML path;
-``--force`` loads a file with implausible SI values); commands that print a
-result take ``--json``; commands that take angles take ``--deg`` (radians
-otherwise). Bad input prints one line saying what was wrong and exits with
-status 2, before anything is written. A closed pipe (``| head``) ends the
-command quietly, as for any Unix tool; Ctrl-C prints one line saying what was
-stopped and what was or was not written.
+The conventions these options keep (``--model``, ``--json``, ``--deg``, exit status 2 for bad input) are
+described once, in :mod:`service.cli.main`.
 """
 
 from __future__ import annotations
