@@ -7,7 +7,6 @@ sample passes; :func:`clearances` and :func:`least_clearances` give each obstacl
 checks that sample a trunk themselves (the grasp object's clearance).
 """
 
-from planner.clearance._arcs import dip_from_samples
 from planner.clearance._check import (
     CHECK_SPACING,
     COARSE_SPACING,
@@ -20,6 +19,7 @@ from planner.clearance._check import (
     least_clearances,
     near_environment,
 )
+from planner.clearance.arcs import dip_from_samples
 
 __all__ = [
     "CHECK_SPACING",

@@ -1,7 +1,7 @@
 """The numpy check of shapes against an environment: what every answer and trajectory sample must pass.
 
 The trunk is a tube of radius ``r`` (each section's ``outer_radius``) around a backbone of pieces: each
-section's circular arc ``(s, kappa, phi)`` and its straight connector (:mod:`planner.clearance._arcs`).
+section's circular arc ``(s, kappa, phi)`` and its straight connector (:mod:`planner.clearance.arcs`).
 
 The mount plane (normal ``n`` through ``p0``) is exact. The lowest point of the trunk's cross-section (the
 disc of radius ``r`` across the tangent ``t``) at backbone point ``p`` is ``f = n.(p - p0) - r sqrt(1 -
@@ -23,7 +23,7 @@ interval starts at arc ``r``).
 
 Spheres are exact too: the squared distance from a point to the circle of an arc is ``K - 2 rho R cos(theta -
 theta*)`` in the angle, unimodal, so the least distance over the arc is at ``theta*`` (the nearest point of
-the full circle) if the arc reaches it, else at an end (:func:`planner.clearance._arcs.sphere_distance_from_pieces`).
+the full circle) if the arc reaches it, else at an end (:func:`planner.clearance.arcs.sphere_distance_from_pieces`).
 
 Capsules and boxes are bounded first: every point of a piece is within half its chord of its midpoint, and
 a signed distance is 1-Lipschitz, so ``distance(midpoint) - half chord - r - margin`` bounds the piece's
@@ -36,7 +36,7 @@ Between two samples ``h`` apart the signed distance ``g`` is at least the smalle
 (1-Lipschitz), so at least ``depth = r + margin + least - h / 2`` on the piece (``least`` its least sampled
 clearance); outside a convex obstacle its Hessian is at most ``1 / distance``, so along an arc of curvature
 ``kappa`` ``g'' <= kappa + 1 / depth`` and ``g`` dips at most ``(kappa + 1 / depth) h^2 / 8`` below the chord
-of two samples (:func:`planner.clearance._arcs.dip_from_samples`: 0.01-0.07 mm at the zero level for the
+of two samples (:func:`planner.clearance.arcs.dip_from_samples`: 0.01-0.07 mm at the zero level for the
 shipped models). A sampled piece's clearance is its least sampled one less that, or its bound where that is
 larger. (A lower bound on ``g''``, such as ``-kappa``, bounds the dip from the other side only: a dip bound
 cannot rest on it.)
@@ -51,8 +51,7 @@ import math
 
 import numpy as np
 
-from planner.clearance import _arcs as arcs
-from planner.clearance import _single as single
+from planner.clearance import arcs, single
 from planner.environment import Environment, Sphere
 from planner.errors import InvalidInputError, check_int
 from planner.kinematics import check_config

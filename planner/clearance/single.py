@@ -1,6 +1,6 @@
 """The closed-form clearances of one shape in plain ``math`` (numpy's per-call overhead dominates at this size).
 
-The same pieces and formulas as :mod:`planner.clearance._arcs`, on Python floats: a shape of three sections
+The same pieces and formulas as :mod:`planner.clearance.arcs`, on Python floats: a shape of three sections
 is six pieces, and the mount plane over them costs a few microseconds this way against tens with arrays.
 """
 
@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from planner.clearance._arcs import STRAIGHT_BELOW, TWO_PI, Pieces
+from planner.clearance.arcs import STRAIGHT_BELOW, TWO_PI, Pieces
 from planner.errors import ANGLE_MAX
 from planner.kinematics import check_config
 
@@ -55,7 +55,7 @@ def rows_from_configs(robot, config) -> list:
 
 def pieces_from_rows(robot, rows) -> list[tuple]:
     """The pieces of one shape: ``(point, tangent, bend, kappa, length, start, radius)`` each, vectors as
-    3-tuples (see :class:`planner.clearance._arcs.Pieces`)."""
+    3-tuples (see :class:`planner.clearance.arcs.Pieces`)."""
     x0, x1, x2, y0, y1, y2, z0, z1, z2 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
     p0 = p1 = p2 = 0.0
     arc = 0.0
@@ -104,7 +104,7 @@ def _lowest(a: float, b: float, c: float, kappa: float, r: float, u: float) -> f
 
 
 def mount_clearance_from_pieces(pieces, point, normal, exempt: float = 0.0) -> float:
-    """:func:`planner.clearance._arcs.mount_clearance_from_pieces` for one shape's pieces (floats)."""
+    """:func:`planner.clearance.arcs.mount_clearance_from_pieces` for one shape's pieces (floats)."""
     best = math.inf
     n0, n1, n2 = normal
     for p, t, e, kappa, length, start, r in pieces:
@@ -126,7 +126,7 @@ def mount_clearance_from_pieces(pieces, point, normal, exempt: float = 0.0) -> f
 
 
 def sphere_distances_from_pieces(pieces, center) -> list[float]:
-    """:func:`planner.clearance._arcs.sphere_distance_from_pieces` for one shape's pieces (floats)."""
+    """:func:`planner.clearance.arcs.sphere_distance_from_pieces` for one shape's pieces (floats)."""
     out = []
     for p, t, e, kappa, length, _, _ in pieces:
         d = (center[0] - p[0], center[1] - p[1], center[2] - p[2])
@@ -149,6 +149,6 @@ def sphere_distances_from_pieces(pieces, center) -> list[float]:
 
 
 def arrays_from_pieces(pieces) -> Pieces:
-    """One shape's pieces (floats) as :class:`planner.clearance._arcs.Pieces` of arrays."""
+    """One shape's pieces (floats) as :class:`planner.clearance.arcs.Pieces` of arrays."""
     columns = list(zip(*pieces))
     return Pieces(*(np.array(column, dtype=float) for column in columns))
