@@ -8,10 +8,50 @@ taken over each run of consecutive ``seq`` only.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
+import zenoh
 
 #: Largest share of the setpoints a subscriber may miss.
 MAX_LOST = 0.01
+
+
+#: Samples zenoh queues for a :func:`subscribe` subscriber (about two minutes of a 500 Hz stream).
+QUEUED = 1 << 16
+
+
+class _Drained:
+    """A subscriber whose samples zenoh queues and one thread hands on (see :func:`subscribe`)."""
+
+    def __init__(self, session, key, on_sample):
+        self._subscriber = session.declare_subscriber(key, zenoh.handlers.FifoChannel(QUEUED))
+        self._queue = self._subscriber.handler
+        self._thread = threading.Thread(target=self._drain, args=(on_sample,), daemon=True, name=f"drain {key}")
+        self._thread.start()
+
+    def _drain(self, on_sample):
+        while True:
+            try:
+                sample = self._queue.recv()
+            except zenoh.ZError:  # closed: undeclared, or the session closed
+                return
+            on_sample(sample)
+
+    def undeclare(self):
+        self._subscriber.undeclare()
+        self._thread.join(timeout=5.0)
+
+
+def subscribe(session, key, on_sample):
+    """Subscribe ``on_sample`` to ``key`` through a queue zenoh fills without Python's lock.
+
+    A plain callback subscriber runs in zenoh's receive task and needs the interpreter's lock for every
+    sample: in a test process that also runs a 500 Hz service, a starved lock backs up the connection and
+    the stream's congestion control "drop" then drops setpoints before they reach the test. Queued, the
+    receive task never waits for Python, and a thread of this process hands the samples on in order.
+    """
+    return _Drained(session, key, on_sample)
 
 
 def assert_in_order(seqs, samples: int | None = None) -> None:

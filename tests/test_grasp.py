@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 import pytest
-from streams import assert_in_order
+from streams import assert_in_order, subscribe
 
 import planner
 from oracles import backbone_oracle, feasible_mask, sample_configs
@@ -413,7 +413,7 @@ def test_a_grasp_requested_over_zenoh_is_planned_and_streamed_inside_every_limit
         with lock:
             got.append(messages.decode(sample.payload.to_bytes()))
 
-    sub = sessions[2].declare_subscriber(f"{service.prefix}/setpoints", record)
+    sub = subscribe(sessions[2], f"{service.prefix}/setpoints", record)
     client = PlannerClient(sessions[2], service.prefix, timeout=60.0)
     try:
         deadline = time.monotonic() + 10

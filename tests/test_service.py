@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 import pytest
-from streams import assert_in_order, consecutive_runs
+from streams import assert_in_order, consecutive_runs, subscribe
 
 import planner
 from oracles import random_inside
@@ -62,7 +62,7 @@ def rig():
     service = PlannerService(model, server_session, rate_hz=500.0, status_period=0.2).start()
     sim = ControllerSim(model, sim_session).start()
     setpoints = Recorder()
-    sub = client_session.declare_subscriber(f"{service.prefix}/setpoints", setpoints)
+    sub = subscribe(client_session, f"{service.prefix}/setpoints", setpoints)
     client = PlannerClient(client_session, service.prefix, timeout=10.0)
     client.wait_for_controller()
     yield {

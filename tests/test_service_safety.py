@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 import pytest
+from streams import subscribe
 
 import planner
 from service.cli.demo import demo_configs, free_port
@@ -82,8 +83,9 @@ def rig(motion):
     service = PlannerService(ROBOT, server, motion=motion, status_period=0.2).start()
     stream = Setpoints()
     watcher = connect()
-    watcher.declare_subscriber(f"{service.prefix}/setpoints", stream)
+    subscription = subscribe(watcher, f"{service.prefix}/setpoints", stream)
     yield {"service": service, "endpoint": endpoint, "connect": connect, "stream": stream}
+    subscription.undeclare()
     service.close()
     for session in (*opened, server):
         session.close()

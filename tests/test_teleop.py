@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 import pytest
-from streams import assert_in_order, consecutive_runs
+from streams import assert_in_order, consecutive_runs, subscribe
 
 import planner
 from oracles import feasible_mask
@@ -311,7 +311,7 @@ def rig():
     service = PlannerService(model, sessions[0], rate_hz=RATE, status_period=0.2, deadman=0.3).start()
     sim = ControllerSim(model, sessions[1], prefix=service.prefix).start()
     setpoints = Setpoints()
-    sub = sessions[2].declare_subscriber(f"{service.prefix}/setpoints", setpoints)
+    sub = subscribe(sessions[2], f"{service.prefix}/setpoints", setpoints)
     pub = sessions[2].declare_publisher(f"{service.prefix}/teleop")
     client = PlannerClient(sessions[2], service.prefix, timeout=20.0)
     client.wait_for_controller()

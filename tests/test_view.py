@@ -21,7 +21,7 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 from scipy.spatial.transform import Rotation
-from streams import assert_in_order
+from streams import assert_in_order, subscribe
 
 import oracles
 import planner
@@ -483,7 +483,7 @@ def test_service_stream_over_zenoh_is_all_recorded(robot, tmp_path):
             PlannerService(robot, sessions[0], rate_hz=500.0, recorder=recorder) as service,
             ControllerSim(robot, sessions[1]),
         ):
-            subs = [sessions[2].declare_subscriber(f"{service.prefix}/setpoints", on_setpoint)]
+            subs = [subscribe(sessions[2], f"{service.prefix}/setpoints", on_setpoint)]
             client = PlannerClient(sessions[2], service.prefix, timeout=10.0)
             client.wait_for_controller()
             reply = client.reach([0.25, -0.20, 0.62], execute=True, request_id="zenoh-1")

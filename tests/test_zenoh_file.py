@@ -39,16 +39,20 @@ def test_a_file_that_sets_nothing_listens_on_the_roles_default_and_does_not_scou
     conf = make_config(config_file=path, listen=[DEFAULT_ENDPOINT])  # continuum serve's default
     assert _get(conf, "listen/endpoints") == [DEFAULT_ENDPOINT]
     assert _get(conf, "scouting/multicast/enabled") is False
+    assert _get(conf, "transport/link/tx/queue/size/real_time") == 16
+    assert _get(make_config(), "transport/link/tx/queue/size/real_time") == 16  # and without a file
     assert _added(caplog) == [
         f"zenoh configuration {path} does not set listen/endpoints: added {json.dumps([DEFAULT_ENDPOINT])} "
         "(zenoh's default listens on every interface)",
         f"zenoh configuration {path} does not set scouting/multicast/enabled: added false "
         "(zenoh's default scouts by multicast on the local network)",
+        f"zenoh configuration {path} does not set transport/link/tx/queue/size/real_time: added 16 "
+        "(zenoh's default of 2 drops setpoints on a loaded machine)",
     ]
     caplog.clear()
     conf = make_config(config_file=path)  # a client role: nowhere
     assert _get(conf, "listen/endpoints") == []
-    assert len(_added(caplog)) == 2 and "listen/endpoints: added []" in _added(caplog)[0]
+    assert len(_added(caplog)) == 3 and "listen/endpoints: added []" in _added(caplog)[0]
 
 
 def test_what_the_file_sets_is_kept(tmp_path, caplog):
@@ -56,14 +60,18 @@ def test_what_the_file_sets_is_kept(tmp_path, caplog):
     path = _file(
         tmp_path,
         """// a comment, unquoted keys and a trailing comma: JSON5
-        {listen: {endpoints: ["tcp/127.0.0.1:0"]}, scouting: {multicast: {enabled: true}},}""",
+        {listen: {endpoints: ["tcp/127.0.0.1:0"]}, scouting: {multicast: {enabled: true}},
+         transport: {link: {tx: {queue: {size: {real_time: 3}}}}},}""",
     )
     conf = make_config(config_file=path, listen=[DEFAULT_ENDPOINT])
     assert _get(conf, "listen/endpoints") == ["tcp/127.0.0.1:0"]
     assert _get(conf, "scouting/multicast/enabled") is True
+    assert _get(conf, "transport/link/tx/queue/size/real_time") == 3
     # Per-mode endpoints are the file's too, even without the peer's (a peer then listens nowhere).
     path = _file(
-        tmp_path, '{listen: {endpoints: {router: ["tcp/127.0.0.1:0"]}}, scouting: {multicast: {enabled: false}}}'
+        tmp_path,
+        '{listen: {endpoints: {router: ["tcp/127.0.0.1:0"]}}, scouting: {multicast: {enabled: false}}, '
+        "transport: {link: {tx: {queue: {size: {real_time: 16}}}}}}",
     )
     conf = make_config(config_file=path, listen=[DEFAULT_ENDPOINT])
     assert _get(conf, "listen/endpoints") == {"router": ["tcp/127.0.0.1:0"]}
@@ -78,12 +86,13 @@ def test_the_mode_is_the_files_or_the_roles(tmp_path, caplog):
     assert [m.split(": added ")[1] for m in _added(caplog)] == [
         '"router" (zenoh\'s default is peer)',
         f"{json.dumps([DEFAULT_ENDPOINT])} (zenoh's default listens on every interface)",
+        "16 (zenoh's default of 2 drops setpoints on a loaded machine)",
     ]
     caplog.clear()
     # A client listens nowhere by zenoh's own default: nothing to add.
     path = _file(tmp_path, '{mode: "client", scouting: {multicast: {enabled: false}}}')
     conf = make_config(config_file=path, listen=[DEFAULT_ENDPOINT], mode="router")
-    assert _get(conf, "mode") == "client" and _added(caplog) == []
+    assert _get(conf, "mode") == "client" and len(_added(caplog)) == 1 and "real_time: added 16" in _added(caplog)[0]
 
 
 def test_the_shipped_secure_files_leave_nothing_to_the_defaults(caplog):

@@ -8,7 +8,7 @@ import logging
 import zenoh
 
 from planner.errors import InvalidInputError
-from service.protocol.zenoh_file import load_config_file
+from service.protocol.zenoh_file import REAL_TIME_QUEUE, load_config_file
 
 log = logging.getLogger(__name__)
 
@@ -79,7 +79,8 @@ def make_config(
     Returns
     -------
     zenoh.Config
-        Without ``config_file``: ``mode``, multicast scouting off, and exactly the given endpoints.
+        Without ``config_file``: ``mode``, multicast scouting off, exactly the given endpoints, and the
+        real-time transmit queue :data:`~service.protocol.zenoh_file.REAL_TIME_QUEUE` deep.
 
     Raises
     ------
@@ -98,6 +99,7 @@ def make_config(
         conf.insert_json5("scouting/multicast/enabled", "false")
         conf.insert_json5("listen/endpoints", json.dumps(list(listen or [])))
         conf.insert_json5("connect/endpoints", json.dumps(list(connect or [])))
+        conf.insert_json5(REAL_TIME_QUEUE[0], json.dumps(REAL_TIME_QUEUE[1]))
     except zenoh.ZError as exc:
         raise InvalidInputError(f"zenoh endpoints: {exc}") from None
     return conf

@@ -4,7 +4,8 @@ Zenoh fills whatever a file leaves out with its own defaults, and two of them op
 without ``listen/endpoints`` listens on every interface (``tcp/[::]:0`` for a peer, ``tcp/[::]:7447`` for
 a router), and one without ``scouting/multicast/enabled`` scouts (and answers scouts) by UDP multicast on
 the local network. :func:`load_config_file` keeps everything the file sets and fills those two gaps with
-the project's defaults instead, saying so in one INFO line each. To tell a key the file sets from one it
+the project's defaults instead, saying so in one INFO line each. It also deepens the real-time transmit
+queue (:data:`REAL_TIME_QUEUE`) unless the file sets it. To tell a key the file sets from one it
 leaves to zenoh, the file is read a second time as JSON5 (the format zenoh reads; the ``json5`` package).
 """
 
@@ -20,6 +21,12 @@ import zenoh
 from planner.errors import InvalidInputError
 
 log = logging.getLogger(__name__)
+
+#: The transmit queue of zenoh's real-time priority (the setpoint stream's), in batches. Zenoh's default of 2
+#: drops a setpoint under congestion control "drop" whenever its transmit task has been kept off a core for
+#: about 4 ms, which a loaded machine does; 16 rides out 32 ms of a 500 Hz stream, and a link that takes
+#: nothing for longer still loses setpoints rather than slowing the stream.
+REAL_TIME_QUEUE = ("transport/link/tx/queue/size/real_time", 16)
 
 #: The file types read. Zenoh also reads YAML, but its keys are not read here, so it is refused.
 SUFFIXES = (".json5", ".json")
@@ -103,6 +110,8 @@ def load_config_file(
         added.append(("connect/endpoints", list(connect), "the caller's default"))
     if not is_set(tree, "scouting/multicast/enabled"):
         added.append(("scouting/multicast/enabled", False, "zenoh's default scouts by multicast on the local network"))
+    if not is_set(tree, REAL_TIME_QUEUE[0]):
+        added.append((*REAL_TIME_QUEUE, "zenoh's default of 2 drops setpoints on a loaded machine"))
     for key, value, why in added:
         try:
             conf.insert_json5(key, json.dumps(value))
