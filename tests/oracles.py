@@ -93,6 +93,20 @@ def section_lengths(model, config):
     return np.stack([planner.lengths_from_config(sec, config[..., j, :]) for j, sec in enumerate(model.sections)], -2)
 
 
+_ROBOTS: dict = {}
+
+
+def robot_of(model) -> planner.Robot:
+    """One :class:`planner.Robot` per model object for the run (the planner builds one anew whenever it is
+    handed a model, about 10 ms for a tendon model: too slow for an oracle called thousands of times)."""
+    if isinstance(model, planner.Robot):
+        return model
+    kept = _ROBOTS.get(id(model))
+    if kept is None or kept[0] is not model:
+        kept = _ROBOTS[id(model)] = (model, planner.Robot(model))
+    return kept[1]
+
+
 def feasible_mask(model, configs, tolerance=0.0):
     """Mask (M,) of configurations (M, n, 3) inside every limit (lengths within ``tolerance`` m of it), with the
     comparisons written here."""
@@ -104,7 +118,7 @@ def feasible_mask(model, configs, tolerance=0.0):
     straight = np.array([[sec.length_mid, 0.0, 0.0] for sec in model.sections])
     safe = np.where(ok[:, None, None], configs, straight)
     lengths = section_lengths(model, safe)
-    cables = planner.tangle(model, lengths)
+    cables = planner.tangle(robot_of(model), lengths)
     for j, sec in enumerate(model.sections):
         low, high = sec.length_min - tolerance, sec.length_max + tolerance
         ok &= np.all((lengths[:, j] >= low) & (lengths[:, j] <= high), axis=1)
@@ -164,13 +178,16 @@ def backbone_oracle(model, config, points_per_section: int = 100):
 
 
 def _segment_distance(points, a, b, samples: int = 2001):
-    """Distance of points (P, 3) to the segment a-b by brute force over ``samples`` points along it."""
+    """Distance of points (P, 3) to the segment a-b by brute force over ``samples`` points along it (the nearest
+    sample found with one matrix product per chunk, its distance then taken directly)."""
     t = np.linspace(0.0, 1.0, samples)[:, None]
     seg = np.asarray(a) + t * (np.asarray(b) - np.asarray(a))
+    points = np.asarray(points, dtype=float)
     out = np.empty(len(points))
-    for start in range(0, len(points), 256):
-        chunk = points[start : start + 256]
-        out[start : start + 256] = np.sqrt(((chunk[:, None, :] - seg[None]) ** 2).sum(-1)).min(1)
+    for start in range(0, len(points), 1024):
+        chunk = points[start : start + 1024]
+        nearest = np.argmin((seg**2).sum(1)[None] - 2.0 * chunk @ seg.T, axis=1)  # (|p|^2 is the same per row)
+        out[start : start + 1024] = np.linalg.norm(chunk - seg[nearest], axis=1)
     return out
 
 

@@ -25,38 +25,42 @@ ALONG = 3000  # backbone points per piece
 AROUND = 48  # surface points around each
 
 
+def _rot_y_many(angles):
+    """:func:`oracles.rot_y` of every angle, (n, 3, 3)."""
+    c, s = np.cos(angles), np.sin(angles)
+    out = np.zeros((len(angles), 3, 3))
+    out[:, 0, 0], out[:, 0, 2], out[:, 1, 1], out[:, 2, 0], out[:, 2, 2] = c, s, 1.0, -s, c
+    return out
+
+
 def arc_backbone(robot, config, along=ALONG):
     """Dense backbone (points, tangents, radius, arc from the base) by chained transforms: arc ``u`` of a section
     is ``Rz(phi) Ry(-kappa u) Rz(-phi)`` with the position of a circle of radius 1/kappa (a line at kappa 0)."""
     rot, pos, arc = np.eye(3), np.zeros(3), 0.0
     points, tangents, radii, arcs = [], [], [], []
     for (s, kappa, phi), section in zip(config, robot.sections):
-        for u in np.linspace(0.0, s, along):
-            if kappa == 0.0:
-                local = np.array([0.0, 0.0, u])
-            else:
-                local = np.array(
-                    [
-                        -(1 - math.cos(kappa * u)) / kappa * math.cos(phi),
-                        -(1 - math.cos(kappa * u)) / kappa * math.sin(phi),
-                        math.sin(kappa * u) / kappa,
-                    ]
-                )
-            turn = rot_z(phi) @ rot_y(-kappa * u) @ rot_z(-phi)
-            points.append(pos + rot @ local)
-            tangents.append(rot @ turn[:, 2])
-            radii.append(section.outer_radius)
-            arcs.append(arc + u)
+        u = np.linspace(0.0, s, along)
+        if kappa == 0.0:
+            local = np.stack([np.zeros(along), np.zeros(along), u], axis=1)
+        else:
+            bend = -(1 - np.cos(kappa * u)) / kappa
+            local = np.stack([bend * math.cos(phi), bend * math.sin(phi), np.sin(kappa * u) / kappa], axis=1)
+        turn = rot_z(phi) @ _rot_y_many(-kappa * u) @ rot_z(-phi)  # (along, 3, 3)
+        points.append(pos + local @ rot.T)
+        tangents.append(turn[:, :, 2] @ rot.T)
+        radii.append(np.full(along, section.outer_radius))
+        arcs.append(arc + u)
         end = rot_z(phi) @ rot_y(-kappa * s) @ rot_z(-phi)
-        pos, rot = points[-1], rot @ end
+        pos, rot = points[-1][-1], rot @ end
         arc += s
-        for u in np.linspace(0.0, section.connector, max(2, along // 10) if section.connector else 0):
-            points.append(pos + u * rot[:, 2])
-            tangents.append(rot[:, 2])
-            radii.append(section.outer_radius)
+        if section.connector:
+            u = np.linspace(0.0, section.connector, max(2, along // 10))
+            points.append(pos + u[:, None] * rot[:, 2])
+            tangents.append(np.broadcast_to(rot[:, 2], (len(u), 3)))
+            radii.append(np.full(len(u), section.outer_radius))
             arcs.append(arc + u)
         pos, arc = pos + section.connector * rot[:, 2], arc + section.connector
-    return np.array(points), np.array(tangents), np.array(radii), np.array(arcs)
+    return np.concatenate(points), np.concatenate(tangents), np.concatenate(radii), np.concatenate(arcs)
 
 
 def brute_mount(robot, config, plane, exempt):

@@ -8,6 +8,7 @@ Environments are seeded random.
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 
@@ -386,11 +387,12 @@ def test_goals_under_the_mount_or_inside_obstacles_are_answered_without_a_solve(
     robot, model, reach_ = planner.load_robot(name), planner.load_model(name), reach[name]
     rng = np.random.default_rng(SEED + 13 + len(name))
     env = random_environment(rng, robot, 5)
-    starts = [  # clear by the oracle and by the planner's own check (it allows for the dip between its samples)
+    clear = (  # clear by the planner's own check (it allows for the dip between its samples) and by the oracle
         c
         for c in [robot.straight_config, *sample_configs(model, rng, 60)]
-        if environment_clearance_oracle(model, env, c) >= 0.0 and environment_clearance(robot, env, c) >= 0.0
-    ][:4]
+        if environment_clearance(robot, env, c) >= 0.0 and environment_clearance_oracle(model, env, c) >= 0.0
+    )
+    starts = list(itertools.islice(clear, 4))
     assert len(starts) == 4
     inside = [o.center if o.kind != "capsule" else 0.5 * (np.array(o.a) + np.array(o.b)) for o in env.obstacles]
     for k, start in enumerate(starts):

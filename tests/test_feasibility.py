@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import planner
-from oracles import feasible_mask, section_lengths
+from oracles import feasible_mask, robot_of, section_lengths
 from planner import ARC_TOLERANCE, limit_violations
 from planner.errors import InvalidInputError
 from planner.feasibility import configs_feasible, limit_report
@@ -15,7 +15,8 @@ from planner.sampling import random_feasible_configs
 def _reference(model, config) -> bool:
     try:
         lengths = np.stack([planner.lengths_from_config(s, c) for s, c in zip(model.sections, config)])
-        return not limit_violations(model, planner.tangle(model, lengths), tolerance=0.0)
+        robot = robot_of(model)
+        return not limit_violations(robot, planner.tangle(robot, lengths), tolerance=0.0)
     except InvalidInputError:
         return False
 

@@ -301,8 +301,8 @@ def test_the_cubic_brake_keeps_every_limit_and_comes_to_rest_where_its_closed_fo
             continue
         found += 1
         t = np.arange(0.0, T + 3 * dt, dt)
-        p = np.array([brake_state(v0, a0, T, x)[0] for x in t])
-        v = np.array([brake_state(v0, a0, T, x)[1] for x in t])
+        states = [brake_state(v0, a0, T, x) for x in t]
+        p, v = np.array([x[0] for x in states]), np.array([x[1] for x in states])
         np.testing.assert_allclose(v[0], v0, atol=1e-15)
         np.testing.assert_allclose(brake_state(v0, a0, T, 0.0)[2], a0, atol=1e-12)
         assert np.all(v[-3:] == 0.0)
