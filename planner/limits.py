@@ -434,17 +434,26 @@ def s_range(section: Section, kappa, phi):
 # ---------------------------------------------------------------------------
 
 
-def _zoom(func, a: float, b: float) -> tuple[float, float]:
-    """Maximise a scalar function of x on [a, b] by repeated grid zooming (robust to kinks)."""
-    best_x, best_v = a, -np.inf
+def _zoom(func, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Maximise a scalar function of x on each interval [a_k, b_k] by repeated grid zooming (robust to kinks).
+
+    Every interval's grid is evaluated in one call of ``func`` per level (the grids of ``np.linspace``).
+    Returns the best values and their x, each (K,).
+    """
+    a, b = np.array(a, dtype=float), np.array(b, dtype=float)
+    best_x, best_v = a.copy(), np.full(a.shape, -np.inf)
+    steps = np.arange(_ZOOM_POINTS)
     for _ in range(_ZOOM_LEVELS):
-        x = np.linspace(a, b, _ZOOM_POINTS)
-        v = func(x)
-        j = int(np.argmax(v))
-        if v[j] > best_v:
-            best_x, best_v = float(x[j]), float(v[j])
         step = (b - a) / (_ZOOM_POINTS - 1)
-        a, b = max(a, best_x - step), min(b, best_x + step)
+        x = a[:, None] + steps[None, :] * step[:, None]
+        x[:, -1] = b
+        v = func(x.ravel()).reshape(x.shape)
+        j = np.argmax(v, axis=1)
+        top = v[np.arange(len(a)), j]
+        better = top > best_v
+        best_x = np.where(better, x[np.arange(len(a)), j], best_x)
+        best_v = np.where(better, top, best_v)
+        a, b = np.maximum(a, best_x - step), np.minimum(b, best_x + step)
     return best_v, best_x
 
 
@@ -460,17 +469,16 @@ def _halfcell_maxima(func, half: float) -> list[tuple[float, float]]:
     idx = np.nonzero((ext[1:-1] >= ext[:-2]) & (ext[1:-1] > ext[2:]))[0]
     if idx.size == 0:  # constant function
         idx = np.array([0])
+    last = len(x) - 1
+    # the true maximum next to an end may sit between the end and its neighbour
+    lows = np.array([x[0] if j == 0 else x[-2] if j == last else x[j - 1] for j in idx])
+    highs = np.array([x[1] if j == 0 else x[-1] if j == last else x[j + 1] for j in idx])
+    zoomed_v, zoomed_x = _zoom(func, lows, highs)
     found: list[tuple[float, float]] = []
-    for j in idx:
-        if j == 0 or j == len(x) - 1:
+    for j, zv, zx in zip(idx, zoomed_v.tolist(), zoomed_x.tolist()):
+        value, xj = zv, zx
+        if (j == 0 or j == last) and not zv > float(v[j]):
             value, xj = float(v[j]), float(x[j])
-            # The true maximum may sit between the end and its neighbour.
-            a, b = (x[0], x[1]) if j == 0 else (x[-2], x[-1])
-            zv, zx = _zoom(func, float(a), float(b))
-            if zv > value:
-                value, xj = zv, zx
-        else:
-            value, xj = _zoom(func, float(x[j - 1]), float(x[j + 1]))
         if all(abs(xj - other) > 1e-9 for _, other in found):
             found.append((value, xj))
     found.sort(key=lambda item: -item[0])
