@@ -49,7 +49,7 @@ SAG = {"air-octor": 0.60, "tendon-3s": 0.05, "tendon-4c": 0.01}
 
 @pytest.fixture(scope="module")
 def motions(robots):
-    return {name: planner.MotionPlanner(robot, jit=False) for name, robot in robots.items()}
+    return {name: planner.MotionPlanner(robot) for name, robot in robots.items()}
 
 
 def _plan(robot, motion, seed):
@@ -149,6 +149,20 @@ def test_the_physics_controller_takes_the_pd_controllers_arguments():
         cli_physics.controller_factory("bullet")
 
 
+def _wait_at_rest_near(sim, goal, within, timeout=10.0):
+    """Wait until the simulated tip is ``within`` m of ``goal`` and has moved less than a tenth of that in
+    the last 0.1 s (at rest there, not passing through)."""
+    deadline = time.monotonic() + timeout
+    before = sim.tip_position
+    while True:
+        time.sleep(0.1)
+        now = sim.tip_position
+        if np.linalg.norm(now - goal) < within and np.linalg.norm(now - before) < 0.1 * within:
+            return
+        assert time.monotonic() < deadline, f"the tip never came to rest within {within} m of {goal}: {now}"
+        before = now
+
+
 @pytest.mark.integration
 @pytest.mark.slow
 def test_over_zenoh_every_state_the_physics_controller_publishes_is_finite_and_within_limits(robots):
@@ -164,7 +178,7 @@ def test_over_zenoh_every_state_the_physics_controller_publishes_is_finite_and_w
             states.append(messages.decode(sample.payload.to_bytes()))
 
     goals = [planner.tip_position(robot, c) for c in demo_configs(robot)[:2]]
-    motion = planner.MotionPlanner(robot, jit=False)
+    motion = planner.MotionPlanner(robot)
     make = cli_physics.controller_factory("mujoco")
     try:
         with PlannerService(robot, server, motion=motion) as service, make(robot, sim_session) as sim:
@@ -174,14 +188,12 @@ def test_over_zenoh_every_state_the_physics_controller_publishes_is_finite_and_w
             for i, goal in enumerate(goals):
                 reply = client.reach(goal, execute=True, request_id=f"goal-{i + 1}")
                 assert reply["status"] == "solved", reply["message"]
-                time.sleep(reply["trajectory"]["duration"])
-                deadline = time.monotonic() + 10.0
+                deadline = time.monotonic() + reply["trajectory"]["duration"] + 10.0
                 while client.status()["state"] != "idle":
                     assert time.monotonic() < deadline
                     time.sleep(0.02)
-                time.sleep(1.5)  # let it come to rest
                 trunk = _trunk(robot, np.array(reply["config"]))
-                assert np.linalg.norm(sim.tip_position - goal) < 0.01 * trunk
+                _wait_at_rest_near(sim, goal, 0.01 * trunk)
             (answer,) = list(operator.get(f"{service.prefix}/controller/status", timeout=5.0))
             status = json.loads(answer.ok.payload.to_string())
             sub.undeclare()

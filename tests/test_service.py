@@ -118,16 +118,21 @@ def test_execute_streams_in_order_and_controller_reaches_goal(rig):
     traj = reply["trajectory"]
     assert traj["id"] == "exec-1" and traj["samples"] > 10
     _wait_idle(client, timeout=traj["duration"] + 10)
-    time.sleep(0.5)  # let the PD loop settle
+
+    def reached():
+        measured = untangle(model, sim.position)
+        return tip_position(model, planner.configs_from_section_lengths(model, measured))
+
+    deadline = time.monotonic() + 10.0  # the PD loop settles onto the final setpoint
+    while np.linalg.norm(reached() - goal) >= 1e-3:
+        assert time.monotonic() < deadline, f"the controller never settled within 1 mm: {reached()} vs {goal}"
+        time.sleep(0.02)
     got = [m for _, m in setpoints.snapshot() if m["trajectory"] == "exec-1"]
     assert_in_order([m["seq"] for m in got], traj["samples"])
     assert got[-1]["final"] and not any(m["final"] for m in got[:-1])
     cables = np.array([m["cable_lengths"] for m in got])
     assert limit_violations(model, cables) == []
     np.testing.assert_allclose(cables[-1], reply["cable_lengths"], atol=1e-9)
-    measured = untangle(model, sim.position)
-    reached = tip_position(model, planner.configs_from_section_lengths(model, measured))
-    assert np.linalg.norm(reached - goal) < 1e-3
 
 
 @pytest.mark.slow

@@ -372,7 +372,7 @@ def _assert_smooth_and_inside(model, items):
     assert_in_order(seq)
     cables = np.array([m["cable_lengths"] for m in items])
     assert np.all(np.isfinite(cables))
-    assert not any(planner.limit_violations(robot, c) for c in cables[:: max(1, len(cables) // 400)])
+    assert not planner.limit_violations(robot, cables)  # every setpoint, in one batch
     dt = 1.0 / RATE
     sec = model.sections[0]
     for run in consecutive_runs(seq):
@@ -579,8 +579,9 @@ def _last_shape(rig):
     return planner.configs_from_section_lengths(model, planner.untangle(model, np.array(items[-1]["cable_lengths"])))
 
 
-def _tip(model, message):
-    cables = np.array(message["cable_lengths"])
+def _tips(model, messages):
+    """The tip positions (M, 3) of setpoint messages."""
+    cables = np.array([m["cable_lengths"] for m in messages])
     return planner.tip_position(model, planner.configs_from_section_lengths(model, planner.untangle(model, cables)))
 
 
@@ -635,7 +636,7 @@ def test_a_tip_circle_at_half_deflection_covers_the_commanded_path_without_drift
     items = setpoints.since(start)
     _assert_smooth_and_inside(model, items)
     assert len({m["trajectory"] for m in items}) == 1 and items[-1]["final"]  # one live stream, braked at the end
-    tips = np.array([_tip(model, m) for m in items])
+    tips = _tips(model, items)
     path = float(np.linalg.norm(np.diff(tips, axis=0), axis=1).sum())
     commanded = 0.5 * TIP_SPEED * (released - first)
     assert abs(path / commanded - 1.0) <= 0.05, (path, commanded)
@@ -660,7 +661,7 @@ def test_a_second_of_full_deflection_moves_the_tip_tip_speed_times_the_time_held
     first, released = _tip_commands(pub, lambda t: (0.0, 1.0, 0.0), 1.0)
     _idle(client)
     items = setpoints.since(start)
-    moved = _tip(model, items[-1]) - before
+    moved = _tips(model, items[-1:])[0] - before
     distance = float(np.linalg.norm(moved))
     assert abs(distance / (TIP_SPEED * (released - first)) - 1.0) <= 0.02, (distance, released - first)
     assert abs(distance / TIP_SPEED - 1.0) <= 0.15

@@ -301,7 +301,7 @@ def test_the_lower_bound_is_below_brute_force_distances_and_above_the_reach_sphe
 def test_reachability_agrees_with_the_reach_planner_at_the_stated_rates(name, maps):
     robot = planner.load_robot(name)
     # every seed, no mount plane (the workspace is the kinematic one): the truth
-    reach = planner.ReachPlanner(robot, jit=False, reachability=False, environment=planner.Environment.none())
+    reach = planner.ReachPlanner(robot, reachability=False, environment=planner.Environment.none())
     rng = np.random.default_rng(SEED)
     points = _unit(rng, 100) * 1.2 * robot.reach * rng.random(100)[:, None] ** (1 / 3)
     outside = maybe = covered = unreachable = maybe_wrong = 0
@@ -328,8 +328,8 @@ def test_reachability_agrees_with_the_reach_planner_at_the_stated_rates(name, ma
 def test_the_reach_planner_answers_proved_goals_after_one_solve_and_reaches_every_reachable_one(name):
     robot = planner.load_robot(name)
     none = planner.Environment.none()  # the workspace is the kinematic one
-    fast = planner.ReachPlanner(robot, jit=False, environment=none)
-    full = planner.ReachPlanner(robot, jit=False, reachability=False, environment=none)
+    fast = planner.ReachPlanner(robot, environment=none)
+    full = planner.ReachPlanner(robot, reachability=False, environment=none)
     rng = np.random.default_rng(SEED + 1)
     # reachable: tips of seeded random and extreme feasible shapes (independent sampler)
     model = planner.load_model(name)
