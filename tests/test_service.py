@@ -331,7 +331,7 @@ def test_publisher_refuses_a_violating_setpoint_and_stops(rig):
     got = [m for _, m in setpoints.snapshot() if m["trajectory"] == "broken"]
     assert len(got) >= 0.99 * bad_index
     assert max(m["t"] for m in got) < traj.t[bad_index]
-    assert all(limit_violations(model, np.array(m["cable_lengths"])) == [] for m in got)
+    assert limit_violations(model, np.array([m["cable_lengths"] for m in got])) == []  # every one, in a batch
     status = client.status()
     assert status["state"] == "idle"
     assert "refused" in status["last_error"] and "actuator" in status["last_error"]

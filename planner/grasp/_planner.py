@@ -33,9 +33,10 @@ from planner.trajectory import MotionLimits, MotionState, TrajectoryError, Waypo
 
 log = logging.getLogger("planner.grasp")
 
-#: Re-solves with a raised pad when an answer comes nearer the object than the goal's clearance (the NLP keeps
-#: its sample points only out of the object: keeping them the clearance away from the first solve on, IPOPT
-#: finds far smaller wraps), and the extra pad (m) beyond the measured shortfall.
+#: Re-solves with a raised pad when an answer comes nearer the object than the goal's clearance, and the pad (m)
+#: beyond the clearance the first solve keeps the sample points at (and beyond a measured shortfall, a re-solve).
+#: Padded from the first solve on, a grasp takes about half the solves it took when the first kept the samples
+#: only out of the object: the wraps found from a single seed are smaller, those of the whole seed set are not.
 PAD_ROUNDS = 3
 PAD_STEP = 1e-4
 #: Fractions of its curvature each wrapping section passes through (at rest) as the approach curls it.
@@ -256,7 +257,8 @@ class GraspPlanner:
         )
 
     def _solve_from(self, wrapping, seed, goal: GraspGoal, start: MotionState, env, budget: Deadline):
-        """Solve from ``seed``; while the answer comes nearer the object than the goal's clearance anywhere
+        """Solve from ``seed`` with the sample points the clearance plus :data:`PAD_STEP` from the object; while the
+        answer comes nearer the object than the goal's clearance anywhere
         (:func:`least_clearance_of`: between the NLP's sample points), raise the pad by the shortfall and solve
         again from it; if it passes through itself, solve again from it with the self-clearance rows. (wrap
         angle, clearance, config) of an answer that keeps the clearance everywhere, or None (also once the
@@ -266,7 +268,7 @@ class GraspPlanner:
         z = solver.problem.variables.to_z(seed)
         # the environment's rows join only once an answer collides: they change IPOPT's path, and most wraps
         # found without them keep clear anyway
-        pad, env_pad, self_clear, with_env = 0.0, 0.0, False, False
+        pad, env_pad, self_clear, with_env = goal.clearance + PAD_STEP, 0.0, False, False
         for _ in range(PAD_ROUNDS + 3):  # the clearance rounds, the environment rows, the self rows
             if budget.expired():
                 return None
