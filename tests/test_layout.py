@@ -90,6 +90,26 @@ def test_the_environment_and_grasp_nlps_of_one_layout_are_the_same_code_too(pair
     assert nlp.nlp_source(ga) == nlp.nlp_source(gb)
 
 
+@pytest.mark.slow
+def test_the_cache_keys_the_code_by_what_it_is_generated_from_equal_exactly_when_the_code_is(pairs):
+    """The compiled-code cache keys a library by the serialized functions its code is generated from (so that
+    a planner that finds its library does not generate the code): over NLPs and fast paths of one layout and
+    of other layouts, two of them have the same identity exactly when they generate the same C code."""
+    (a, b), (c, _) = pairs["tendon-3s"], pairs["octarm"]
+    options = ReachOptions()
+    problems = [reach_problem(a, options), reach_problem(b, options), reach_problem(a, options, (1, 0))]
+    problems += [reach_problem(c, options), grasp_problem(a, (2,), 2 * np.pi, self_clear=False)]
+    identities = [nlp.nlp_identity(p) for p in problems]
+    sources = [nlp.nlp_source(p) for p in problems]
+    fast = [reach_least_squares(r, options) for r in (a, b, c)]
+    identities += [nlp.fast_identity(p) for p in fast]
+    sources += [nlp.fast_sources(p) for p in fast]
+    for i in range(len(sources)):
+        for j in range(len(sources)):
+            assert (identities[i] == identities[j]) == (sources[i] == sources[j]), (i, j)
+    assert identities[0] == identities[1] and identities[0] != identities[2] != identities[3]
+
+
 def test_what_changes_the_structure_changes_the_layout():
     model = planner.load_model("tendon-3s")
     layout = nlp.layout_of(planner.Robot(model))

@@ -49,7 +49,7 @@ SAG = {"air-octor": 0.60, "tendon-3s": 0.05, "tendon-4c": 0.01}
 
 @pytest.fixture(scope="module")
 def motions(robots):
-    return {name: planner.MotionPlanner(robot) for name, robot in robots.items()}
+    return {name: planner.MotionPlanner(robot, jit=False) for name, robot in robots.items()}
 
 
 def _plan(robot, motion, seed):

@@ -29,6 +29,7 @@ from planner.nlp._cache import (
     cache_directory,
     cache_entries,
     clear_cache,
+    code_identity,
     library_key,
 )
 from planner.nlp._environment import (
@@ -37,7 +38,7 @@ from planner.nlp._environment import (
     environment_slots,
 )
 from planner.nlp._environment import parameter_count as environment_parameter_count
-from planner.nlp._fast import FastSolver, fast_sources
+from planner.nlp._fast import FastSolver, fast_identity, fast_sources
 from planner.nlp._model import (
     Layout,
     ModelParameters,
@@ -64,6 +65,7 @@ from planner.nlp._solver import (
     SolveOutcome,
     find_compiler,
     ipopt_options,
+    nlp_identity,
     nlp_source,
 )
 from planner.nlp._terms import (
@@ -107,11 +109,13 @@ __all__ = [
     "cache_entries",
     "canonical_config",
     "clear_cache",
+    "code_identity",
     "environment_counts",
     "environment_parameter_count",
     "environment_parameters",
     "environment_rows",
     "environment_slots",
+    "fast_identity",
     "fast_sources",
     "find_compiler",
     "ipopt_options",
@@ -121,6 +125,7 @@ __all__ = [
     "library_key",
     "limits",
     "model_parameters",
+    "nlp_identity",
     "nlp_source",
     "section_bases",
     "self_clearance_rows",

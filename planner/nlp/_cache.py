@@ -2,9 +2,11 @@
 
 Every library the planner compiles (the IPOPT NLP functions, the fast path) is stored as ``<key>.so`` with a
 ``<key>.json`` manifest in :func:`cache_directory` (``$CONTINUUM_CACHE``, else the user cache directory).
-The key is a SHA-256 over everything that changes the library: the exact source text of every translation
-unit, the compiler (its resolved path and ``--version``), the compile and link commands, the CasADi and
-package versions, the machine and :data:`CACHE_FORMAT`; an entry is reused only for byte-identical code.
+The key is a SHA-256 over everything that changes the library: what its C code is generated from (the
+serialized CasADi functions and the text around them, :func:`code_identity`: the code itself is generated only
+when the library is compiled, so a planner that finds its library starts without generating it), the compiler
+(its resolved path and ``--version``), the compile and link commands, the CasADi and package versions, the
+machine and :data:`CACHE_FORMAT`; an entry is reused only for code generated from identical functions.
 
 Entries are written by compiling in a temporary directory inside the cache directory and moving the
 library, then the manifest, onto their names (:func:`os.replace`), so processes building the same entry at
@@ -41,7 +43,7 @@ log = logging.getLogger(__name__)
 #: Environment variable naming the cache directory (default: the user cache directory of ``continuum``).
 CACHE_ENV = "CONTINUUM_CACHE"
 #: Version of the entry layout and key recipe; a change makes every older entry unused.
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2
 #: Prefix of the temporary directories compilers run in (removed by :func:`clear_cache` when left over).
 STAGING_PREFIX = "tmp-"
 #: A build directory untouched for this long (s) is left over (a compile that runs gives up after 300 s).
@@ -125,13 +127,35 @@ def package_version() -> str:
         return "dev"
 
 
+def code_identity(functions: Sequence[ca.Function], *texts: str) -> list[str]:
+    """What determines the C code generated from ``functions`` exactly, for :func:`library_key`.
+
+    Parameters
+    ----------
+    functions : sequence of casadi.Function
+        The functions the code is generated from (or derived from: an NLP's oracle determines the derivative
+        functions CasADi builds from it), each serialized.
+    *texts : str
+        Everything else the generator's output depends on: the names of the functions generated, how they
+        are split into translation units, the code written around them.
+
+    Returns
+    -------
+    list of str
+        Cheap to compute (milliseconds where generating the code takes seconds) and equal exactly when the
+        generated code is (for one CasADi version, which the key holds too).
+    """
+    return [function.serialize() for function in functions] + list(texts)
+
+
 def library_key(sources: Sequence[str], compiler: str, commands: Sequence[Sequence[str]]) -> str:
-    """The cache key of a library: SHA-256 (hex) over its sources, compiler, commands and versions.
+    """The cache key of a library: SHA-256 (hex) over what its code is, compiler, commands and versions.
 
     Parameters
     ----------
     sources : sequence of str
-        The exact text of every translation unit, in order.
+        What determines the text of every translation unit exactly, in order (:func:`code_identity`), or
+        that text itself.
     compiler : str
         The compiler's path (:func:`compiler_identity` is hashed).
     commands : sequence of sequence of str

@@ -54,7 +54,7 @@ from planner.nlp._barrier import (
     bound_values,
     iteration_functions,
 )
-from planner.nlp._cache import LibraryBuild, library_key
+from planner.nlp._cache import LibraryBuild, code_identity, library_key
 from planner.nlp._solver import SolveOutcome, find_compiler
 
 log = logging.getLogger(__name__)
@@ -209,6 +209,19 @@ _UNITS = ("fast_main", "fast_newton")
 def _sources(functions: list[ca.Function]) -> tuple[str, str]:
     """The C sources of the units of :data:`_UNITS` for ``(Gauss-Newton iteration, Newton iteration, start
     test)``, the driver in the first."""
+    gauss_newton, newton, start_test = functions
+    out = []
+    for unit, members in zip(_UNITS, ([gauss_newton, start_test], [newton])):
+        gen = ca.CodeGenerator(f"{unit}.c", {"with_header": False})
+        for function in members:
+            gen.add(function)
+        out.append(gen.dump())
+    out[0] += _NEWTON_DECLARATION + _driver(functions)
+    return out[0], out[1]
+
+
+def _driver(functions: list[ca.Function]) -> str:
+    """The C driver of the library, sized for ``functions``."""
     sizes = {
         "arg": max(f.sz_arg() for f in functions),
         "res": max(f.sz_res() for f in functions),
@@ -217,21 +230,24 @@ def _sources(functions: list[ca.Function]) -> tuple[str, str]:
         "ns": functions[0].size1_out(0),
         "slack_ref": SLACK_REFERENCE,
     }
-    gauss_newton, newton, start_test = functions
-    out = []
-    for unit, members in zip(_UNITS, ([gauss_newton, start_test], [newton])):
-        gen = ca.CodeGenerator(f"{unit}.c", {"with_header": False})
-        for function in members:
-            gen.add(function)
-        out.append(gen.dump())
-    out[0] += _NEWTON_DECLARATION + _DRIVER % sizes
-    return out[0], out[1]
+    return _DRIVER % sizes
 
 
 def fast_sources(problem: LeastSquaresProblem) -> tuple[str, str]:
     """The C sources a compiled :class:`FastSolver` of ``problem`` is built from (identical for every model of
     one layout; see :mod:`planner.nlp._model`)."""
     return _sources(list(iteration_functions(problem)))
+
+
+def fast_identity(problem: LeastSquaresProblem) -> list[str]:
+    """What the compiled-code cache keys the C code of ``problem``'s fast path by: equal exactly when
+    :func:`fast_sources` are (:func:`planner.nlp.code_identity`)."""
+    return _identity(list(iteration_functions(problem)))
+
+
+def _identity(functions: list[ca.Function]) -> list[str]:
+    around = f"{_UNITS}: (gauss_newton, start_test), (newton); with_header False\n{_NEWTON_DECLARATION}"
+    return code_identity(functions, around + _driver(functions))
 
 
 class _Build:
@@ -247,13 +263,14 @@ class _Build:
         compiler = find_compiler()
         if compiler is None:
             raise OSError("no C compiler found (set CC)")
-        sources = dict(zip((f"{unit}.c" for unit in _UNITS), _sources(functions)))
+        units = [f"{unit}.c" for unit in _UNITS]
         # (file names relative to the build directory: the library does not depend on where it was built)
-        compiles = [[compiler, _FAST_FLAGS, "-fPIC", "-c", unit, "-o", unit[:-2] + ".o"] for unit in sources]
-        link = [compiler, "-shared", *(unit[:-2] + ".o" for unit in sources), "-o", f"{name}.so", "-lm"]
-        key = library_key(list(sources.values()), compiler, [*compiles, link])
+        compiles = [[compiler, _FAST_FLAGS, "-fPIC", "-c", unit, "-o", unit[:-2] + ".o"] for unit in units]
+        link = [compiler, "-shared", *(unit[:-2] + ".o" for unit in units), "-o", f"{name}.so", "-lm"]
+        key = library_key(_identity(functions), compiler, [*compiles, link])
 
         def start(directory: Path):
+            sources = dict(zip(units, _sources(functions)))  # (generated only when compiled)
             for unit, text in sources.items():
                 (directory / unit).write_text(text, encoding="utf-8")
             jobs = [

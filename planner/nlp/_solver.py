@@ -15,7 +15,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from planner.nlp._cache import LibraryBuild, library_key
+from planner.nlp._cache import LibraryBuild, code_identity, library_key
 from planner.nlp._terms import Constraints
 from planner.nlp._variables import ShapeVariables
 
@@ -46,6 +46,7 @@ POLISH_OPTIONS = {
 
 _NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l")
 _JIT_FLAGS = "-O1"
+_GENERATOR_OPTIONS = {"with_header": False}
 
 
 def ipopt_options(tol: float = 1e-6, max_iter: int = 100, extra: dict | None = None) -> dict:
@@ -344,7 +345,7 @@ def find_compiler() -> str | None:
 
 def nlp_generator(plain) -> ca.CodeGenerator:
     """The C code of the NLP functions IPOPT calls, for a solver ``plain`` built over SX (``expand``)."""
-    gen = ca.CodeGenerator("shape_nlp.c", {"with_header": False})
+    gen = ca.CodeGenerator("shape_nlp.c", _GENERATOR_OPTIONS)
     gen.add(plain.oracle())
     for fname in _NLP_FUNCTIONS:
         gen.add(plain.get_function(fname))
@@ -358,17 +359,28 @@ def nlp_source(problem: ShapeProblem) -> str:
     return nlp_generator(plain).dump()
 
 
+def nlp_identity(problem: ShapeProblem) -> list[str]:
+    """What the compiled-code cache keys the C code of ``problem``'s NLP by (:func:`planner.nlp.code_identity`):
+    equal exactly when :func:`nlp_source` is, and milliseconds to compute where the source takes seconds."""
+    return _identity(ca.nlpsol("shape", "ipopt", problem.nlp(), {"expand": True}))
+
+
+def _identity(plain) -> list[str]:
+    generated = f"nlpsol ipopt expand, {_GENERATOR_OPTIONS}: {', '.join(_NLP_FUNCTIONS)}"
+    return code_identity([plain.oracle()], generated)
+
+
 def _compiled(plain, all_opts: list[dict], name: str) -> list:
     """The NLP functions of ``plain`` compiled to C (or loaded from the compiled-code cache, :mod:`._cache`);
     one solver per options dict."""
     compiler = find_compiler()
     if compiler is None:
         raise OSError("no C compiler found (set CC)")
-    source = nlp_generator(plain).dump()
     # (file names relative to the build directory: the library does not depend on where it was built)
     command = [compiler, _JIT_FLAGS, "-shared", "-fPIC", "shape_nlp.c", "-o", "shape_nlp.so", "-lm"]
 
     def start(directory: Path):
+        source = nlp_generator(plain).dump()  # (only when it is compiled: seconds for the larger NLPs)
         (directory / "shape_nlp.c").write_text(source, encoding="utf-8")
         subprocess.run(command, check=True, capture_output=True, timeout=300, cwd=directory)
         return lambda: directory / "shape_nlp.so"
@@ -376,5 +388,5 @@ def _compiled(plain, all_opts: list[dict], name: str) -> list:
     def load(lib: Path) -> list:
         return [ca.nlpsol(f"{name}_{i}", "ipopt", str(lib), opts) for i, opts in enumerate(all_opts)]
 
-    key = library_key([source], compiler, [command])
+    key = library_key(_identity(plain), compiler, [command])
     return LibraryBuild(key, name, compiler, start, load).finish()
