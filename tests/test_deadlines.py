@@ -65,6 +65,7 @@ def _late(deadline: float) -> float:
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.timing
 @pytest.mark.slow
 def test_a_compiled_ipopt_run_is_stopped_between_its_iterations():
     """The iteration callback works in the solver compiled to a shared library: deadlines within a run stop it
@@ -103,6 +104,7 @@ def test_a_compiled_ipopt_run_is_stopped_between_its_iterations():
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.timing
 @pytest.mark.slow
 def test_a_deadline_shorter_than_one_solve_is_answered_timeout_within_the_slack(air_octor, hard):
     robot, model, reach = air_octor
@@ -177,6 +179,7 @@ def test_the_time_budget_is_the_deadline_of_a_call_given_none():
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.timing
 @pytest.mark.slow
 def test_motion_plans_pass_the_deadline_to_every_solve(air_octor, hard):
     robot, model, reach = air_octor
@@ -201,6 +204,7 @@ def test_motion_plans_pass_the_deadline_to_every_solve(air_octor, hard):
         motion.plan(None, [easy], deadline="tomorrow")
 
 
+@pytest.mark.timing
 @pytest.mark.slow
 def test_a_route_search_is_abandoned_at_its_deadline():
     robot = planner.load_robot("air-octor")
@@ -235,6 +239,7 @@ def grasp():
     return robot, planner_, goal, free
 
 
+@pytest.mark.timing
 @pytest.mark.slow
 def test_a_grasp_is_abandoned_at_its_deadline(grasp):
     robot, planner_, goal, free = grasp

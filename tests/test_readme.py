@@ -162,6 +162,9 @@ def test_the_readme_links_every_page_of_the_docs():
 
 
 def test_ci_runs_the_test_command_the_readme_gives():
-    command = "python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' && .venv/bin/python -m pytest -q -n 2"
+    command = (
+        "python3 -m venv .venv && .venv/bin/pip install -q -e '.[test]' && "
+        ".venv/bin/python -m pytest -q -n 2 -m 'not timing' && .venv/bin/python -m pytest -q -m timing"
+    )
     assert command in README
     assert command in (ROOT / ".ci" / "run").read_text()

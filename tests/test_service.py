@@ -107,6 +107,7 @@ def test_request_reply_without_execution(rig):
     assert limit_violations(model, np.array(reply["cable_lengths"])) == []
 
 
+@pytest.mark.timing
 @pytest.mark.slow
 def test_execute_streams_in_order_and_controller_reaches_goal(rig):
     model, client, sim, setpoints = rig["model"], rig["client"], rig["sim"], rig["setpoints"]

@@ -303,6 +303,7 @@ def test_connect_without_listen_does_not_take_the_default_port():
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.timing
 @pytest.mark.slow
 def test_a_fleet_meets_at_a_router_in_client_mode_and_stays_isolated(motion):
     router_ep = f"tcp/127.0.0.1:{free_port()}"
@@ -458,6 +459,7 @@ def test_the_controller_ignores_another_session_while_its_own_is_alive(peers):
         impostor_session.close()
 
 
+@pytest.mark.timing
 @pytest.mark.slow
 def test_a_stalled_subscriber_does_not_slow_the_stream_for_the_others(peers):
     service, endpoint, connect = peers

@@ -96,6 +96,7 @@ def rig(motion):
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.timing
 def test_a_stop_brakes_within_ticks_while_grasps_are_being_planned(rig):
     service, connect, stream = rig["service"], rig["connect"], rig["stream"]
     with ControllerSim(ROBOT, connect(), prefix=service.prefix):
@@ -164,6 +165,7 @@ def test_a_stop_voids_an_execute_request_received_before_it(rig):
 # ---------------------------------------------------------------------------
 
 
+@pytest.mark.timing
 def test_the_stream_brakes_when_its_controller_dies_and_a_new_one_is_served_from_its_own_state(rig):
     service, connect, stream, endpoint = rig["service"], rig["connect"], rig["stream"], rig["endpoint"]
     client = PlannerClient(connect(), service.prefix, timeout=30.0)
@@ -355,6 +357,7 @@ def test_a_map_without_a_live_publisher_is_refused_and_planning_goes_on(rig):
     assert client.reach(GOALS[0])["status"] == "unavailable"
 
 
+@pytest.mark.timing
 def test_goals_proved_unreachable_are_answered_at_once(rig):
     service, connect = rig["service"], rig["connect"]
     client = PlannerClient(connect(), service.prefix)
@@ -370,6 +373,7 @@ def test_goals_proved_unreachable_are_answered_at_once(rig):
     assert service.status()["counters"]["timeout"] == 0
 
 
+@pytest.mark.timing
 def test_no_request_holds_the_planner_longer_than_its_budget(motion):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     server = open_session(make_config(listen=[endpoint]))

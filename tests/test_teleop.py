@@ -394,6 +394,7 @@ def _assert_smooth_and_inside(model, items):
             assert np.abs(j).max() <= sec.jerk_max * 1.01, context
 
 
+@pytest.mark.timing
 @pytest.mark.integration
 def test_adversarial_command_streams_give_smooth_setpoints_inside_the_limits(rig):
     pub, setpoints = rig["pub"], rig["setpoints"]
@@ -434,6 +435,7 @@ def test_adversarial_command_streams_give_smooth_setpoints_inside_the_limits(rig
     assert shape[0, 1] == pytest.approx(0.0, abs=1e-6) and shape[1, 2] == pytest.approx(-math.pi / 2, abs=0.02)
 
 
+@pytest.mark.timing
 @pytest.mark.integration
 def test_the_dead_man_brakes_a_moving_trunk_and_it_holds(rig):
     pub, setpoints, client = rig["pub"], rig["setpoints"], rig["client"]
@@ -456,6 +458,7 @@ def test_the_dead_man_brakes_a_moving_trunk_and_it_holds(rig):
     assert len(setpoints) == start + len(items)  # holding: nothing more is streamed
 
 
+@pytest.mark.timing
 @pytest.mark.integration
 def test_goals_and_teleop_preempt_each_other_smoothly(rig):
     pub, setpoints, client, model = rig["pub"], rig["setpoints"], rig["client"], rig["model"]
@@ -478,6 +481,7 @@ def test_goals_and_teleop_preempt_each_other_smoothly(rig):
     _assert_smooth_and_inside(model, items)
 
 
+@pytest.mark.timing
 @pytest.mark.integration
 def test_bad_teleop_messages_are_counted_and_the_stream_survives(rig):
     pub, client = rig["pub"], rig["client"]
@@ -496,6 +500,7 @@ def test_bad_teleop_messages_are_counted_and_the_stream_survives(rig):
     assert client.status()["state"] in ("idle", "executing")
 
 
+@pytest.mark.timing
 @pytest.mark.integration
 def test_tip_mode_over_zenoh_moves_the_tip_and_streams_inside_the_limits(rig):
     """Tip commands at 50 Hz for 1.5 s: the tip rises by about what was commanded, and every setpoint is
@@ -525,6 +530,7 @@ def test_tip_mode_over_zenoh_moves_the_tip_and_streams_inside_the_limits(rig):
     assert client.status()["teleop"]["mode"] == "tip"
 
 
+@pytest.mark.timing
 @pytest.mark.integration
 def test_the_teleop_command_sends_a_script(rig, tmp_path):
     from service.cli.main import main
@@ -617,6 +623,7 @@ def load(request):
         hog.wait()
 
 
+@pytest.mark.timing
 @pytest.mark.integration
 @pytest.mark.slow
 def test_a_tip_circle_at_half_deflection_covers_the_commanded_path_without_drift(rig, load):
@@ -649,6 +656,7 @@ def test_a_tip_circle_at_half_deflection_covers_the_commanded_path_without_drift
     assert moved.min() > 0.25 * 0.5 * TIP_SPEED * 25 / RATE, moved.min()
 
 
+@pytest.mark.timing
 @pytest.mark.integration
 @pytest.mark.slow
 def test_a_second_of_full_deflection_moves_the_tip_tip_speed_times_the_time_held(rig, load):
@@ -670,6 +678,7 @@ def test_a_second_of_full_deflection_moves_the_tip_tip_speed_times_the_time_held
     _assert_smooth_and_inside(model, items)
 
 
+@pytest.mark.timing
 @pytest.mark.integration
 def test_full_stick_in_position_mode_bends_as_far_as_eq_11_allows_and_phi_follows_the_stick(rig):
     """Position mode, full deflection at 60 deg on the distal section: at arrival its curvature is eq. (11)'s at
@@ -689,6 +698,7 @@ def test_full_stick_in_position_mode_bends_as_far_as_eq_11_allows_and_phi_follow
         assert "limit" in status["tracking"]["limited_by"] and shape[1, 1] < promised
 
 
+@pytest.mark.timing
 @pytest.mark.integration
 def test_a_command_from_rest_reaches_the_wire_within_a_few_ticks(rig):
     """From rest, the first setpoint that answers a command arrives a few control ticks after it was sent (median
