@@ -231,7 +231,7 @@ def main(argv=None) -> int:
     parser.add_argument("--goals", type=int, default=20, help="reach goals per model and check (default 20)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     args = parser.parse_args(argv)
-    run = start_run(argv)
+    started = start_run(argv)
     lines = [
         "| model | case | calls | old median [ms] | old p99 [ms] | new median [ms] | new p99 [ms] | speed-up |",
         "|---|---|---:|---:|---:|---:|---:|---:|",
@@ -247,7 +247,7 @@ def main(argv=None) -> int:
         print()
         print("\n".join(reach_lines))
     print()
-    print(machine_footer(run))
+    print(machine_footer(started))
     return 0
 
 

@@ -113,7 +113,7 @@ def main(argv=None) -> int:
     parser.add_argument("--models", nargs="+", default=["air-octor", "tendon-3s"], help="models")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     args = parser.parse_args(argv)
-    run = start_run(argv)
+    started = start_run(argv)
     lines = [
         "| model | environment | goals | solved | solve median [ms] | p99 [ms] | colliding answers "
         "| plans | with a trajectory | plan median [ms] | p99 [ms] |",
@@ -124,7 +124,7 @@ def main(argv=None) -> int:
     print(f"environment benchmark: {args.goals} goals per model and size, seed {args.seed}\n")
     print("\n".join(lines))
     print()
-    print(machine_footer(run))
+    print(machine_footer(started))
     return 0
 
 

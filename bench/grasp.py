@@ -90,7 +90,7 @@ def main(argv=None) -> int:
     parser.add_argument("--models", nargs="+", default=list(MODELS))
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
-    run = start_run(argv)
+    started = start_run(argv)
     print(f"command: python bench/grasp.py --cylinders {args.cylinders} --seed {args.seed}\n")
     print(
         "| model | planner | grasped / partial / infeasible / failed | wrap >= known | median wrap (deg) "
@@ -127,7 +127,7 @@ def main(argv=None) -> int:
                 f"| {np.median(times):.2f} | {percentile(times, 99):.2f} |"
             )
     print()
-    print(machine_footer(run))
+    print(machine_footer(started))
     return 0
 
 

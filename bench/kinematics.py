@@ -167,7 +167,7 @@ def main(argv=None) -> int:
     parser.add_argument("--save", help="write the medians to this JSON file")
     parser.add_argument("--compare", help="also print a table against medians saved with --save")
     args = parser.parse_args(argv)
-    run = start_run(argv)
+    started = start_run(argv)
 
     rows = [row for name in args.models for row in run_model(name, args.repeats)]
 
@@ -212,7 +212,7 @@ def main(argv=None) -> int:
                 cells += ["", "", ""]
             print(f"| {key} | " + " | ".join(cells) + " |")
     print()
-    print(machine_footer(run))
+    print(machine_footer(started))
     return 0
 
 

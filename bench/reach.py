@@ -332,7 +332,7 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--track-seconds", type=float, default=10.0, help="tracking path length at 200 Hz (default 10)")
     args = parser.parse_args(argv)
-    run = start_run(argv)
+    started = start_run(argv)
     if args.targets < 1 or args.baseline_targets < 0 or not 0 < args.track_seconds <= 600:
         parser.error("--targets >= 1, --baseline-targets >= 0 and 0 < --track-seconds <= 600")
     n_base = min(args.baseline_targets, args.targets)
@@ -407,7 +407,7 @@ def main(argv=None) -> int:
             f"| {r['t_med']:.3f} ms | {r['t_p99']:.3f} ms |"
         )
     print()
-    print(machine_footer(run))
+    print(machine_footer(started))
     return 0
 
 

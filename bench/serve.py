@@ -275,7 +275,7 @@ def main(argv=None) -> int:
     parser.add_argument("--load-below", type=float, default=0.4, help="share of load goals under the mount")
     parser.add_argument("--stops", type=int, default=20, help="stops sent while grasps are planned")
     args = parser.parse_args(argv)
-    run = start_run(argv)
+    started = start_run(argv)
 
     model = planner.load_robot(args.model)
     rng = np.random.default_rng(args.seed)
@@ -432,7 +432,7 @@ def main(argv=None) -> int:
         for proc in procs:
             proc.wait(timeout=20)
     print()
-    print(machine_footer(run))
+    print(machine_footer(started))
     return 0
 
 

@@ -130,7 +130,7 @@ def main(argv=None) -> int:
     parser.add_argument("--repeat", type=int, default=3, help="fresh processes per figure (the median is shown)")
     parser.add_argument("--tree", type=Path, default=ROOT, help="planner source tree the children run on")
     args = parser.parse_args(argv)
-    run = start_run(argv)
+    started = start_run(argv)
     args.tree = args.tree.resolve()
     models = [m for m in args.models.split(",") if m]
     scratch = Path(tempfile.mkdtemp(prefix="continuum-startup-"))
@@ -174,7 +174,7 @@ def main(argv=None) -> int:
             f"| {r['serve']:.2f} s |"
         )
     print()
-    print(machine_footer(run))
+    print(machine_footer(started))
     return 0
 
 

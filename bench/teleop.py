@@ -193,7 +193,7 @@ def main(argv=None) -> int:
     parser.add_argument("--commands", type=int, default=20, help="commands from rest per mode and model (default 20)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     args = parser.parse_args(argv)
-    run = start_run(argv)
+    started = start_run(argv)
     if args.commands < 1:
         parser.error(f"--commands: at least 1, got {args.commands}")
     rng = np.random.default_rng(args.seed)
@@ -219,7 +219,7 @@ def main(argv=None) -> int:
         circle, drift = r["circle"]
         print(f"| {r['model']} | {ratios} | {worst:.2f} | {circle:.3f} | {drift * 1e3:.3f} |")
     print()
-    print(machine_footer(run))
+    print(machine_footer(started))
     return 0
 
 

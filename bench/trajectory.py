@@ -84,7 +84,7 @@ def main(argv=None) -> int:
     parser.add_argument("--rate", type=float, default=1000.0, help="sample rate (Hz)")
     parser.add_argument("--repeats", type=int, default=300)
     args = parser.parse_args(argv)
-    run = start_run(argv)
+    started = start_run(argv)
 
     model = planner.load_robot(args.model)
     start, goal = one_second_goal(model, args.rate)
@@ -164,7 +164,7 @@ def main(argv=None) -> int:
         f"full plan_trajectory {base / np.median(rows[3][1]):.1f}x"
     )
     print()
-    print(machine_footer(run))
+    print(machine_footer(started))
     return 0
 
 

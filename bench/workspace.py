@@ -218,7 +218,7 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     parser.add_argument("--no-reach", action="store_true", help="only benchmark the sampling")
     args = parser.parse_args(argv)
-    run = start_run(argv)
+    started = start_run(argv)
     lines = sampling_table(args.models, args.shapes, args.runs, args.seed)
     if not args.no_reach:
         lines += ["", *reach_table(args.models, args.points, args.seed)]
@@ -228,7 +228,7 @@ def main(argv=None) -> int:
     )
     print("\n".join(lines))
     print()
-    print(machine_footer(run))
+    print(machine_footer(started))
     return 0
 
 
