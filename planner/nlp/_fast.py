@@ -202,19 +202,21 @@ class FastSolver:
         return state, max_iter
 
 
-#: The translation units of the fast path's library.
+#: The translation units of the fast path's library, and which of ``(Gauss-Newton iteration, Newton iteration,
+#: start test)`` each holds.
 _UNITS = ("fast_main", "fast_newton")
+_MEMBERS = ((0, 2), (1,))
+_GENERATOR_OPTIONS = {"with_header": False}
 
 
 def _sources(functions: list[ca.Function]) -> tuple[str, str]:
     """The C sources of the units of :data:`_UNITS` for ``(Gauss-Newton iteration, Newton iteration, start
     test)``, the driver in the first."""
-    gauss_newton, newton, start_test = functions
     out = []
-    for unit, members in zip(_UNITS, ([gauss_newton, start_test], [newton])):
-        gen = ca.CodeGenerator(f"{unit}.c", {"with_header": False})
-        for function in members:
-            gen.add(function)
+    for unit, members in zip(_UNITS, _MEMBERS):
+        gen = ca.CodeGenerator(f"{unit}.c", _GENERATOR_OPTIONS)
+        for k in members:
+            gen.add(functions[k])
         out.append(gen.dump())
     out[0] += _NEWTON_DECLARATION + _driver(functions)
     return out[0], out[1]
@@ -246,7 +248,8 @@ def fast_identity(problem: LeastSquaresProblem) -> list[str]:
 
 
 def _identity(functions: list[ca.Function]) -> list[str]:
-    around = f"{_UNITS}: (gauss_newton, start_test), (newton); with_header False\n{_NEWTON_DECLARATION}"
+    """The cache identity of the code :func:`_sources` writes for ``functions``."""
+    around = f"{_UNITS} {_MEMBERS} {_GENERATOR_OPTIONS}\n{_NEWTON_DECLARATION}"
     return code_identity(functions, around + _driver(functions))
 
 

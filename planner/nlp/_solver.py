@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import shutil
@@ -47,6 +48,9 @@ POLISH_OPTIONS = {
 _NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l")
 _JIT_FLAGS = "-O1"
 _GENERATOR_OPTIONS = {"with_header": False}
+#: The CasADi options of every shape NLP solver besides IPOPT's own and the deadline callback. The code
+#: generated from a solver's functions depends on them, so they are part of its cache identity too.
+_NLPSOL_OPTIONS = {"print_time": False, "calc_lam_p": False, "calc_lam_x": False}
 
 
 def ipopt_options(tol: float = 1e-6, max_iter: int = 100, extra: dict | None = None) -> dict:
@@ -233,9 +237,7 @@ class ShapeSolver:
         # (kept here: CasADi holds only a reference to the callback)
         self._stop = _StopAtDeadline(f"{name}_deadline", sparsity, self._deadline)
         base = {
-            "print_time": False,
-            "calc_lam_p": False,
-            "calc_lam_x": False,
+            **_NLPSOL_OPTIONS,
             "iteration_callback": self._stop,
             "ipopt": dict(options),
         }
@@ -355,19 +357,25 @@ def nlp_generator(plain) -> ca.CodeGenerator:
 def nlp_source(problem: ShapeProblem) -> str:
     """The C source a compiled :class:`ShapeSolver` of ``problem`` is built from (identical for every model
     of one layout; see :mod:`planner.nlp._model`)."""
-    plain = ca.nlpsol("shape", "ipopt", problem.nlp(), {"expand": True})
-    return nlp_generator(plain).dump()
+    return nlp_generator(_plain(problem)).dump()
 
 
 def nlp_identity(problem: ShapeProblem) -> list[str]:
     """What the compiled-code cache keys the C code of ``problem``'s NLP by (:func:`planner.nlp.code_identity`):
     equal exactly when :func:`nlp_source` is, and milliseconds to compute where the source takes seconds."""
-    return _identity(ca.nlpsol("shape", "ipopt", problem.nlp(), {"expand": True}))
+    return _identity(_plain(problem))
+
+
+def _plain(problem: ShapeProblem):
+    """``problem``'s NLP as the uncompiled solver a :class:`ShapeSolver` compiles (its options but IPOPT's)."""
+    return ca.nlpsol("shape", "ipopt", problem.nlp(), {**_NLPSOL_OPTIONS, "expand": True})
 
 
 def _identity(plain) -> list[str]:
-    generated = f"nlpsol ipopt expand, {_GENERATOR_OPTIONS}: {', '.join(_NLP_FUNCTIONS)}"
-    return code_identity([plain.oracle()], generated)
+    """The cache identity of the code :func:`nlp_generator` writes for ``plain`` (built with
+    :data:`_NLPSOL_OPTIONS`, expanded)."""
+    built = json.dumps({**_NLPSOL_OPTIONS, "expand": True}, sort_keys=True)
+    return code_identity([plain.oracle()], f"nlpsol ipopt {built}, {_GENERATOR_OPTIONS}: {', '.join(_NLP_FUNCTIONS)}")
 
 
 def _compiled(plain, all_opts: list[dict], name: str) -> list:
