@@ -20,16 +20,16 @@ def _zoom(func, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
     a, b = np.array(a, dtype=float), np.array(b, dtype=float)
     best_x, best_v = a.copy(), np.full(a.shape, -np.inf)
-    steps = np.arange(_ZOOM_POINTS)
+    steps, rows = np.arange(_ZOOM_POINTS), np.arange(len(a))
     for _ in range(_ZOOM_LEVELS):
         step = (b - a) / (_ZOOM_POINTS - 1)
         x = a[:, None] + steps[None, :] * step[:, None]
         x[:, -1] = b
         v = func(x.ravel()).reshape(x.shape)
         j = np.argmax(v, axis=1)
-        top = v[np.arange(len(a)), j]
+        top = v[rows, j]
         better = top > best_v
-        best_x = np.where(better, x[np.arange(len(a)), j], best_x)
+        best_x = np.where(better, x[rows, j], best_x)
         best_v = np.where(better, top, best_v)
         a, b = np.maximum(a, best_x - step), np.minimum(b, best_x + step)
     return best_v, best_x
