@@ -333,3 +333,41 @@ def test_a_coordinate_braking_on_its_own_stays_within_the_reach_bound():
         assert np.all(np.abs(moved).max(axis=0) <= bound + 1e-12)
         ratios.append(np.max(np.abs(moved).max(axis=0) / bound))
     assert np.median(ratios) > 0.25
+
+
+@pytest.mark.parametrize("name", ["air-octor", "tendon-3s", "octarm"])
+def test_the_states_of_planned_trajectories_are_taken_over_and_braked_inside_every_limit(name):
+    """A stop takes a running trajectory over with a tracker (planner.Tracker.reset from a sample's state): with
+    three cables every state of a random move can be, or nearly, and from every one taken the brake to rest stays
+    inside every box at every tick, within every rate limit (finite differences across the takeover), and lasts
+    what time_to_rest said. States near a boundary, where the cheap bound of the brakes' reach is too coarse,
+    are decided by the brake's exact extremes; a move that peaks at its velocity limit is no faster than it."""
+    robot = _robot(name)
+    coords = planner.TrackingCoordinates.of(robot)
+    tracker = planner.Tracker(coords, planner.MotionState.at_rest(robot.straight_lengths), rate_hz=RATE)
+    rng = np.random.default_rng(sum(map(ord, name)))
+    shapes = _lengths(robot, sample_configs(robot.model, rng, 200))
+    taken = 0
+    for a, b in zip(shapes[0::2], shapes[1::2], strict=True):
+        traj = planner.plan_trajectory(robot, planner.Waypoints.from_section_lengths(robot, [a, b]), rate_hz=RATE)
+        i = int(rng.integers(2, traj.n_samples - 2))
+        try:
+            tracker.reset(traj.state_at_sample(i))
+        except planner.InvalidInputError:
+            continue
+        taken += 1
+        expected = tracker.time_to_rest()
+        stream = [traj.cable_lengths[i - 2], traj.cable_lengths[i - 1], traj.cable_lengths[i]]
+        for _ in range(20000):
+            step = tracker.step(None)
+            stream.append(step.cable_lengths)
+            if step.status == planner.TrackStatus.AT_REST:
+                break
+        assert step.status == planner.TrackStatus.AT_REST
+        assert abs((len(stream) - 3) - expected * RATE) <= 1.0
+        stream = np.array(stream)
+        _inside(robot, stream)
+        _rates_within(robot, stream[:-1])  # (the last tick ends off the jerk grid)
+    # (100 of 100 on each model; with the cheap bound alone and no rounding allowance at the velocity limit it
+    # was 99, 95 and 92)
+    assert taken >= 99, f"only {taken} of 100 states could be taken over"

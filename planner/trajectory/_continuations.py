@@ -115,6 +115,12 @@ class RuckigBrake:
     def end(self) -> np.ndarray:
         return self.state_at(self.duration)[0]
 
+    def excursion(self) -> tuple[np.ndarray, np.ndarray]:
+        """The least and the greatest displacement (Q,) of every coordinate from its start while it brakes
+        (Ruckig's exact position extrema of the brake)."""
+        extrema = self._solved().position_extrema
+        return np.array([e.min for e in extrema]), np.array([e.max for e in extrema])
+
 
 def reach_of_brakes(velocity, acceleration, amax, jmax) -> np.ndarray:
     """How far (Q,) each coordinate can move, either way, while it brakes on its own (Ruckig's time-optimal,

@@ -47,6 +47,9 @@ from planner.trajectory._types import MotionState, check_shapes_inside
 
 #: |v| (m/s) and |a| (m/s^2) below this count as rest.
 REST = 1e-9
+#: Relative excess of the peak speed over the velocity limit taken as rounding (a trajectory that accelerates
+#: to its cruise speed peaks at the limit exactly, give or take a few ulps).
+PEAK_TOLERANCE = 1e-12
 #: How far (m) a state may be off the straight line to its target and still follow that line.
 LINE_TOLERANCE = 1e-12
 
@@ -191,6 +194,14 @@ class Tracker:
         amap = self.robot.actuators
         p, v, a = self.cable_state()
         return MotionState(amap.sections(p), amap.section_rates(v), amap.section_rates(a))
+
+    def time_to_rest(self) -> float:
+        """How long (s) braking from the commanded state takes (:meth:`step` with ``None`` from now on); 0 at
+        rest."""
+        if not self.moving:
+            return 0.0
+        plan, elapsed = self._braking_plan()
+        return max(0.0, float(plan.duration) - elapsed)
 
     def rest_position(self) -> np.ndarray:
         """Where braking now would come to rest: tangled lengths (n_sections, N) (m)."""
@@ -338,15 +349,22 @@ class Tracker:
     def _brake_violation(self, p, v, a) -> tuple[str | None, CubicBrake | RuckigBrake | None]:
         """Which box braking from (p, v, a) can leave (None when a brake is proved to stay inside every one), and
         that brake: every coordinate on its own when even the box of all the places that can reach is inside
-        (cheap: states far from every boundary), else the cubic brake, whose check is exact
-        (:func:`planner.trajectory.brake_excess`)."""
+        (cheap: states far from every boundary) or, nearer one, when its exact extremes are (one Ruckig solve),
+        else the cubic brake, whose check is exact (:func:`planner.trajectory.brake_excess`)."""
         if np.max(np.abs(v)) <= REST and np.max(np.abs(a)) <= REST:
             duration = 0.0
         else:
-            reach = reach_of_brakes(v, a, self._amax, self._jmax)
             peak = np.abs(v) + a * a / (2.0 * self._jmax)  # (the speed an acceleration pushes it to)
-            if np.all(peak <= self._vmax) and np.all(self._rows @ p + self._abs_rows @ reach <= self._bounds):
-                return None, RuckigBrake(p, v, a, self._amax, self._jmax)
+            if np.all(peak <= self._vmax * (1.0 + PEAK_TOLERANCE)):
+                reach = reach_of_brakes(v, a, self._amax, self._jmax)
+                brake = RuckigBrake(p, v, a, self._amax, self._jmax)
+                if np.all(self._rows @ p + self._abs_rows @ reach <= self._bounds):
+                    return None, brake
+                # near a boundary: the brake's own extremes, coordinate by coordinate (exact for a row of one
+                # coordinate, a bound for a row of several)
+                low, high = brake.excursion()
+                if np.all(self._rows @ p + np.maximum(self._rows * low, self._rows * high).sum(axis=1) <= self._bounds):
+                    return None, brake
             duration = brake_duration(v, a, self._vmax, self._amax, self._jmax)
             if not np.isfinite(duration):
                 return "no brake within the velocity, acceleration and jerk limits from here", None
