@@ -127,12 +127,12 @@ def test_a_stop_brakes_within_ticks_while_grasps_are_being_planned(rig):
     braking = stream.messages("halt")
     assert braking and braking[-1]["final"]
     ticks = braking[0]["seq"] - seq_at_stop
-    # The brake starts twice its planning time (at least 2 ticks) after the stop is handled. Here the
-    # controller, the recorders and the clients share the service's process (and its GIL), which makes
-    # planning the stop several times slower than in a service of its own (bench/serve.py measures that):
-    # the bound is 0.2 s of ticks, where the move would have gone on for over a second.
-    assert ticks <= 0.2 * 500, f"the brake started {ticks} ticks after the stop (answered after {answered:.3f} s)"
-    assert answered < 0.25, f"the stop was answered after {answered:.3f} s"
+    # The streaming thread takes the brake at its next tick (no planning between the stop and the brake): what
+    # is left is the stop's way over zenoh and one tick. Here the controller, the recorders and the clients
+    # share the service's process (and its GIL) with the two grasps being planned; 1-4 ticks were measured,
+    # against 40-120 when the brake was planned first and spliced in.
+    assert ticks <= 15, f"the brake started {ticks} ticks after the stop (answered after {answered:.3f} s)"
+    assert answered < 0.1, f"the stop was answered after {answered:.3f} s"
     assert not any(m["final"] for m in stream.messages("move")), "the move ran to its end"
     assert sorted(r["id"] for r in replies) == ["wrap-0", "wrap-1"]  # the grasps were answered too
 

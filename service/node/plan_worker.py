@@ -17,6 +17,7 @@ answers to replies. A plan made from a point a stop has voided is never executed
 from __future__ import annotations
 
 import logging
+import math
 import queue
 import threading
 import time
@@ -351,6 +352,9 @@ class PlanWorker:
         elif outcome.trajectory is not None:
             traj = outcome.trajectory
             reply["trajectory"] = {"id": request.id, "duration": traj.duration, "samples": traj.n_samples}
+        elif outcome.duration is not None:  # braked tick by tick: one setpoint per tick until at rest
+            samples = max(1, math.ceil(outcome.duration * self.motion.rate_hz - 1e-9))
+            reply["trajectory"] = {"id": request.id, "duration": outcome.duration, "samples": samples}
         return self._tally(reply) if reply["status"] == ReplyStatus.FAILED else reply
 
 

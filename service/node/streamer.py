@@ -6,6 +6,10 @@ The sample is copied under the lock and published outside it, so a slow or
 stalled transport never blocks the plan worker or the state intake. The clock
 and the sleep are injectable: tests drive :meth:`SetpointStreamer.tick` directly.
 
+A brake (:meth:`SetpointStreamer.brake_next_tick`) is taken by the streaming thread itself at its next
+tick: from the state of the last published setpoint, a :class:`planner.Tracker` brakes the stream to rest
+inside every box, so a stop needs no planning and starts one tick after it is asked for.
+
 A new trajectory is installed at a :class:`StreamPoint` read before it was planned. Every stop
 (:meth:`SetpointStreamer.cancel`) ends an epoch: a point read before it is void, so a motion planned
 before a stop never executes after it. Every stream is addressed to one controller (its id is in
@@ -18,7 +22,6 @@ import logging
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -34,6 +37,16 @@ from planner import (
     TrajectoryState,
     limit_violations,
 )
+from service.node.stream_state import (
+    ActiveStream,
+    BrakeRequest,
+    BrakeTaken,
+    LiveStream,
+    StreamPoint,
+    Taken,
+    starts_at,
+    state_of_step,
+)
 from service.protocol import messages
 
 log = logging.getLogger(__name__)
@@ -41,82 +54,6 @@ log = logging.getLogger(__name__)
 #: A live target moves on with its velocity for at most this long (s) after it was set; then it holds
 #: (a source that stalls does not drag the trunk along).
 MAX_EXTRAPOLATION = 0.1
-
-
-@dataclass
-class _Live:
-    """A stream computed tick by tick: a tracker following a target that its source changes at will."""
-
-    tracker: Tracker
-    target: TrackTarget | None  # None: brake to rest
-    set_at: int = 0  # the sample index the target was set for (it moves on with its velocity from there)
-    braking: str | None = None  # why it brakes to rest (and then ends)
-    last: TrackStep | None = None
-    held: TrackTarget | None = None  # the target stopped where it got to, once its source stalls
-    settle_until: int | None = None  # settling onto a target at rest: ends on arrival, brakes at this index
-    settle_reason: str = ""
-
-
-@dataclass
-class _Active:
-    """A trajectory being streamed (mutable, guarded by the streamer's lock)."""
-
-    trajectory_id: str
-    trajectory: Trajectory | None  # None for a live stream
-    controller: str | None
-    index: int = 0  # next sample to publish
-    pending: tuple[int, _Active] | None = None  # (splice index, replacement)
-    live: _Live | None = None
-
-
-@dataclass(frozen=True)
-class StreamPoint:
-    """Where a new trajectory may start, read from the stream before planning it.
-
-    Attributes
-    ----------
-    index : int or None
-        The sample (of the trajectory the stream will be in then) at which to switch; ``None`` when
-        the stream is idle (the new trajectory starts from rest, from the robot's measured state).
-    state : TrajectoryState or None
-        That sample's commanded state (position, velocity, acceleration); ``None`` when idle.
-    epoch : int
-        The number of stops so far: a stop after this point was read makes it void.
-    controller : str or None
-        The controller the running stream is addressed to (``None`` when idle).
-    live : str or None
-        The id of a live stream (:meth:`SetpointStreamer.follow`) running now: its future is not known, so
-        ``index`` and ``state`` are None and nothing can be spliced into it (brake it, and start from rest).
-    """
-
-    index: int | None
-    state: TrajectoryState | None
-    epoch: int
-    controller: str | None = None
-    live: str | None = None
-
-
-def _starts_at(new: Trajectory, old: Trajectory, index: int) -> bool:
-    """Whether ``new`` starts in the state of sample ``index`` of ``old`` (lengths, rates, accelerations)."""
-    return bool(
-        np.allclose(new.cable_lengths[0], old.cable_lengths[index], rtol=0.0, atol=1e-12)
-        and np.allclose(new.cable_velocity[0], old.cable_velocity[index], rtol=0.0, atol=1e-9)
-        and np.allclose(new.cable_acceleration[0], old.cable_acceleration[index], rtol=0.0, atol=1e-6)
-    )
-
-
-def _state_of_step(robot: Robot, step: TrackStep) -> TrajectoryState:
-    """The commanded state of a live tick."""
-    amap = robot.actuators
-    return TrajectoryState(
-        section_lengths=amap.sections(step.cable_lengths),
-        section_velocity=amap.section_rates(step.cable_velocity),
-        section_acceleration=amap.section_rates(step.cable_acceleration),
-        t=0.0,
-        cable_lengths=step.cable_lengths,
-        cable_velocity=step.cable_velocity,
-        cable_acceleration=step.cable_acceleration,
-    )
 
 
 class SetpointStreamer:
@@ -171,7 +108,7 @@ class SetpointStreamer:
         self._idle_wait = self._started.wait if sleep is time.sleep else lambda delay: bool(sleep(delay))
         self._on_change = on_change
         self._lock = threading.Lock()
-        self._active: _Active | None = None
+        self._active: ActiveStream | None = None
         self._seq = 0
         self._published = 0
         self._last_error: str | None = None
@@ -182,6 +119,7 @@ class SetpointStreamer:
         self._halted: str | None = None  # why the stream was closed for good
         self._publish_lock = threading.Lock()
         self._in_flight = False  # a tick has taken a sample and not yet made it the commanded state
+        self._brake_request: BrakeRequest | None = None  # taken by the next tick
 
     # ------------------------------------------------------------------ state read by the others
 
@@ -209,7 +147,7 @@ class SetpointStreamer:
         with self._lock:
             commanded = self._commanded
         if isinstance(commanded, TrackStep):  # (a live tick keeps its step: the state is built when asked for)
-            commanded = _state_of_step(self.robot, commanded)
+            commanded = state_of_step(self.robot, commanded)
         return commanded
 
     def point(self, lead: float) -> StreamPoint:
@@ -296,7 +234,7 @@ class SetpointStreamer:
             if splice is None:
                 if active is not None:
                     return False
-                self._active = _Active(trajectory_id, trajectory, controller)
+                self._active = ActiveStream(trajectory_id, trajectory, controller)
                 started = True
             else:
                 # The index is of the trajectory the stream will be in then: the one streaming now or a
@@ -306,8 +244,8 @@ class SetpointStreamer:
                 while at is not None:
                     first = at.index if at is active else 0
                     traj = at.trajectory
-                    if first <= splice < traj.n_samples and _starts_at(trajectory, traj, splice):
-                        at.pending = (splice, _Active(trajectory_id, trajectory, at.controller))  # replaces any
+                    if first <= splice < traj.n_samples and starts_at(trajectory, traj, splice):
+                        at.pending = (splice, ActiveStream(trajectory_id, trajectory, at.controller))  # replaces any
                         break
                     at = None if at.pending is None else at.pending[1]
                 if at is None:
@@ -367,14 +305,14 @@ class SetpointStreamer:
                 return False, "the stream moved on meanwhile"  # (the caller tries again)
             origin = start if active is None else self._commanded
             if isinstance(origin, TrackStep):
-                origin = _state_of_step(self.robot, origin)
+                origin = state_of_step(self.robot, origin)
             try:  # (a reset is a few tens of microseconds: it does not hold up a tick)
                 tracker.reset(origin)
             except InvalidInputError as exc:
                 return False, f"the motion cannot be followed from here: {exc}"
             if active is not None:
                 controller = active.controller
-            self._active = _Active(trajectory_id, None, controller, live=_Live(tracker, target))
+            self._active = ActiveStream(trajectory_id, None, controller, live=LiveStream(tracker, target))
             started = active is None
         if started:
             self._started.set()
@@ -442,6 +380,59 @@ class SetpointStreamer:
                 return False
             time.sleep(1.0 / self.rate_hz)
 
+    def brake_next_tick(self, label: str, tracker: Tracker, reason: str, timeout: float) -> BrakeTaken | None:
+        """Brake the stream to rest from its next tick on, as the live stream ``label``, with ``tracker``.
+
+        The streaming thread takes the request at the start of its next tick: it resets ``tracker`` to the
+        state of the last published setpoint and, when a brake from there is proved to stay inside every box,
+        publishes that brake's first sample in the same tick. The stream keeps its controller; anything spliced
+        into it is dropped. ``tracker`` belongs to the stream until it ends.
+
+        Returns
+        -------
+        BrakeTaken or None
+            What the tick did; None when no tick took the request within ``timeout`` s (the streaming thread is
+            stalled: the request is withdrawn).
+        """
+        if not isinstance(tracker, Tracker) or tracker.rate_hz != self.rate_hz:
+            raise InvalidInputError(f"tracker: expected a planner.Tracker at {self.rate_hz:g} Hz")
+        request = BrakeRequest(label, tracker, reason)
+        with self._lock:
+            if self._active is None:
+                return BrakeTaken(Taken.AT_REST)
+            self._brake_request = request
+        if not request.taken.wait(timeout):
+            with self._lock:
+                if self._brake_request is request:
+                    self._brake_request = None
+        return request.outcome
+
+    def _take_brake(self, request: BrakeRequest) -> None:
+        """Take a brake request (the streaming thread, under the lock, before the tick's sample is chosen)."""
+        active = self._active
+        if active is None:
+            request.outcome = BrakeTaken(Taken.AT_REST)
+        elif active.live is not None:
+            if active.live.braking is None:
+                active.live.braking = request.reason
+            request.outcome = BrakeTaken(Taken.LIVE, active.trajectory_id)
+        elif active.index == 0:  # from rest, nothing of it published: it does not start
+            self._active = None
+            request.outcome = BrakeTaken(Taken.AT_REST, active.trajectory_id)
+        else:
+            origin = self._commanded  # (the state of the last published sample: of this trajectory)
+            if isinstance(origin, TrackStep):
+                origin = state_of_step(self.robot, origin)
+            try:  # (a reset is a few tens of microseconds: it does not hold up the tick)
+                request.tracker.reset(origin)
+            except InvalidInputError as exc:
+                request.outcome = BrakeTaken(Taken.REFUSED, why=str(exc))
+            else:
+                live = LiveStream(request.tracker, None, braking=request.reason)
+                self._active = ActiveStream(request.label, None, active.controller, live=live)
+                request.outcome = BrakeTaken(Taken.BRAKING, request.label, request.tracker.time_to_rest())
+        request.taken.set()
+
     def stop(self, reason: str) -> None:
         """Stop streaming at once (the controller holds its last setpoint); also ends the epoch."""
         with self._lock:
@@ -463,6 +454,9 @@ class SetpointStreamer:
     def tick(self) -> bool:
         """Publish the next sample, if executing; returns whether one was published."""
         with self._lock:
+            if self._brake_request is not None:
+                request, self._brake_request = self._brake_request, None
+                self._take_brake(request)
             active = self._active
             if active is None:
                 return False
@@ -513,7 +507,7 @@ class SetpointStreamer:
             self._on_change()
         return True
 
-    def _step_live(self, active: _Active):
+    def _step_live(self, active: ActiveStream):
         """One tick of a live stream (under the lock): ``(index, time, cables, final, state)``."""
         live, i = active.live, active.index
         target = None
