@@ -9,11 +9,17 @@ The compiled-code cache is shared by the whole run: ``CONTINUUM_CACHE`` is set t
 cache (``.pytest_cache/d/continuum-compiled``) unless it is set already (or pytest runs without its cache
 plugin: then the user's cache directory is used), so the planners built in the tests
 and the ``continuum`` subprocesses they start compile each library once.
+
+Ctrl-C reaches the subprocesses the tests interrupt however the run was started: a shell without job
+control starts a background job with SIGINT ignored, and a process inherits that (Python then installs no
+KeyboardInterrupt handler); with Python's own handler installed here, every subprocess starts with the
+default instead.
 """
 
 from __future__ import annotations
 
 import os
+import signal
 
 import pytest
 
@@ -26,7 +32,10 @@ MULTI_SECTION_MODELS = [n for n in ALL_MODELS if planner.load_model(n).n_section
 
 
 def pytest_configure(config):
-    """One compiled-code cache for the run (and the subprocesses it starts), unless the user chose one."""
+    """One compiled-code cache for the run (and the subprocesses it starts), unless the user chose one; Ctrl-C
+    as Python's default in this process, so that the subprocesses do not inherit SIGINT ignored."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     cache = getattr(config, "cache", None)  # (absent with -p no:cacheprovider: then the user's cache is used)
     if not os.environ.get(CACHE_ENV) and cache is not None:
         os.environ[CACHE_ENV] = str(cache.mkdir("continuum-compiled"))
