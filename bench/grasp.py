@@ -11,11 +11,13 @@ plane through the centre of curvature of the first wrapping section or up to hal
 (a tapered trunk's thicker junction would otherwise keep its thinner sections off the surface), with the
 largest radius the shape clears by 2 mm; of these the one with the largest known wrap
 (:func:`planner.grasp.wrap_angle_of`) is kept, if it wraps at least 20 deg and the trunk can lie on it.
-Two planners solve each
+Three planners solve each
 cylinder from the straight mid-length pose:
 
 * ``ours`` -- :class:`planner.GraspPlanner` with its defaults (every run of wrapping sections, several
   seeds, the trunk kept clear of itself, the approach planned);
+* ``ours, 300 iterations (before)`` -- the same with IPOPT allowed 300 iterations per solve (``max_iter=300``),
+  as it was before the default became 100;
 * ``one-start`` -- the same NLP from the start pose alone (``max_seeds=1``), what a first formulation
   would do.
 
@@ -109,7 +111,12 @@ def main(argv=None) -> int:
             case = known_wrap(robot, rng)
             if case is not None:
                 cases.append(case)
-        for label, grasp in (("ours", GraspPlanner(robot)), ("one-start", GraspPlanner(robot, max_seeds=1))):
+        planners = (
+            ("ours", GraspPlanner(robot)),
+            ("ours, 300 iterations (before)", GraspPlanner(robot, max_iter=300)),
+            ("one-start", GraspPlanner(robot, max_seeds=1)),
+        )
+        for label, grasp in planners:
             times, wraps, better, approaches = [], [], 0, 0
             counts = dict.fromkeys(("grasped", "partial", "infeasible", "failed"), 0)
             for goal, known in tqdm(cases, desc=f"{name} {label}", file=sys.stderr, disable=None):

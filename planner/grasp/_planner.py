@@ -45,6 +45,10 @@ CURL = (0.5, 1.0)
 APPROACH_POINTS = 60
 #: A seed's wrap must beat the best so far by this much (rad) to replace it (ties keep the earlier seed).
 AGREE = 1e-3
+#: IPOPT iterations per solve (the default of :class:`GraspPlanner`'s ``max_iter``). A grasp NLP iteration costs
+#: 4-5 ms (its exact Hessian alone about 2 ms in CasADi's virtual machine); runs that go on past 100 iterations
+#: seldom end in a better wrap (see docs/benchmarks.md).
+MAX_ITER = 100
 
 
 class GraspPlanner:
@@ -64,6 +68,9 @@ class GraspPlanner:
     jit : bool or None
         Compile the NLPs to C (see :class:`planner.nlp.ShapeSolver`). Default False: with hundreds of
         constraint rows the compile takes over a minute per NLP and makes a solve about 1.5x faster.
+    max_iter : int
+        IPOPT iterations per solve (default :data:`MAX_ITER`); a run stopped there still counts when its
+        point is a checked wrap.
 
     Notes
     -----
@@ -81,6 +88,7 @@ class GraspPlanner:
         table_size: int = 3000,
         jit: bool | None = False,
         environment: Environment | None = None,
+        max_iter: int = MAX_ITER,
     ):
         self.robot = as_robot(robot)
         self.environment = default_environment(self.robot) if environment is None else check_environment(environment)
@@ -91,6 +99,7 @@ class GraspPlanner:
         self.limits = limits
         self.max_seeds = check_int(max_seeds, "max_seeds", low=1)
         self.jit = jit
+        self.max_iter = check_int(max_iter, "max_iter", low=1)
         self._seeds = GraspSeeds(self.robot, check_int(table_size, "table_size", low=1))
         self._solvers: dict = {}
 
@@ -98,9 +107,8 @@ class GraspPlanner:
         key = (wrapping, max_wrap, self_clear, slots)
         if key not in self._solvers:
             problem = grasp_problem(self.robot, wrapping, max_wrap, self_clear=self_clear, slots=slots)
-            self._solvers[key] = ShapeSolver(
-                problem, ipopt_options(tol=1e-7, max_iter=300), jit=self.jit, name=f"grasp_{len(self._solvers)}"
-            )
+            options = ipopt_options(tol=1e-7, max_iter=self.max_iter)
+            self._solvers[key] = ShapeSolver(problem, options, jit=self.jit, name=f"grasp_{len(self._solvers)}")
         return self._solvers[key]
 
     def solve(
