@@ -82,7 +82,7 @@ def _moving(robot, rng):
     return streamer, wire, traj
 
 
-@pytest.mark.parametrize("name", ["air-octor", "tendon-3s", "octarm"])
+@pytest.mark.parametrize("name", ["air-octor", "tendon-3s", "octarm", "tendon-4c"])
 def test_the_brake_starts_at_the_next_tick_without_a_jump_and_comes_to_rest_inside_every_limit(robots, name):
     robot = robots[name]
     rng = np.random.default_rng(sum(map(ord, name)))
@@ -103,26 +103,21 @@ def test_the_brake_starts_at_the_next_tick_without_a_jump_and_comes_to_rest_insi
         assert optimal - 1e-6 <= taken.duration <= 1.6 * optimal + 1.0 / RATE, (taken.duration, optimal)
 
 
-def test_with_more_cables_than_three_a_full_speed_stream_is_braked_by_a_planned_stop(robots, reach_planners):
-    """With four cables the tracker moves arc coordinates under scaled-down limits, so a stream at full cable
-    speed is faster than it may brake: the streamer refuses, and the brake is planned and spliced in."""
+def test_a_brake_no_tick_takes_in_time_is_planned_and_spliced_in_without_a_jump(robots, reach_planners):
+    """When the streaming thread takes no brake within TAKE_WAIT (here nothing ticks until the brake returns),
+    the brake is planned (planner.plan_stop) and spliced in ahead of the stream; the stream brakes there,
+    continuous and inside, and ends where the planned brake ends. (The same fallback serves a state the
+    tracker refuses.)"""
     robot = robots["tendon-4c"]
     motion = planner.MotionPlanner(robot, rate_hz=RATE, reach=reach_planners["tendon-4c"])
-    rng = np.random.default_rng(11)
-    streamer, wire, _ = _moving(robot, rng)
-    assert _brake_while_ticking(streamer, _tracker(robot))[0].status == Taken.REFUSED
-    brake = Brake(motion, streamer)
-    outcome = {}
-    asker = threading.Thread(target=lambda: outcome.update(o=brake("halt", "a stop request")))
-    asker.start()
-    while asker.is_alive():
-        streamer.tick()
-        asker.join(0.001)
-    assert outcome["o"].status == BrakeStatus.BRAKING and outcome["o"].trajectory is not None, outcome
+    streamer, wire, _ = _moving(robot, np.random.default_rng(11))
+    outcome = Brake(motion, streamer)("halt", "a stop request")
+    assert outcome.status == BrakeStatus.BRAKING and outcome.trajectory is not None, outcome
+    assert outcome.ticks >= 2
     while streamer.tick():
         pass
     _check_stream(robot, wire.sent, [m["trajectory"] for m in wire.sent].index("halt"))
-    np.testing.assert_allclose(wire.sent[-1]["cable_lengths"], outcome["o"].trajectory.cable_lengths[-1])
+    np.testing.assert_allclose(wire.sent[-1]["cable_lengths"], outcome.trajectory.cable_lengths[-1])
 
 
 def test_a_brake_before_the_first_sample_drops_the_motion_and_publishes_nothing(robots):

@@ -479,7 +479,9 @@ def test_a_stalled_subscriber_does_not_slow_the_stream_for_the_others(peers):
                 if k == 0:  # the rate is counted from the stream's first setpoint (not from the first plan)
                     _wait(lambda b=before: sim.setpoints_received > b, what="the first setpoint")
                     t0, before = time.perf_counter(), sim.setpoints_received
-                time.sleep(0.8 * reply["trajectory"]["duration"])
+                # (the next goal preempts well before the end: planning it on a loaded machine must not leave the
+                # stream idle, which would count as a slower stream)
+                time.sleep(0.5 * reply["trajectory"]["duration"])
             rate = (sim.setpoints_received - before) / (time.perf_counter() - t0)
             assert rate > 0.97 * service.rate_hz, rate
             # (a starved machine may drop a few at this in-process subscriber too: congestion control "drop")

@@ -335,7 +335,7 @@ def test_a_coordinate_braking_on_its_own_stays_within_the_reach_bound():
     assert np.median(ratios) > 0.25
 
 
-@pytest.mark.parametrize("name", ["air-octor", "tendon-3s", "octarm"])
+@pytest.mark.parametrize("name", ["air-octor", "tendon-3s", "octarm", "tendon-4c"])
 def test_the_states_of_planned_trajectories_are_taken_over_and_braked_inside_every_limit(name):
     """A stop takes a running trajectory over with a tracker (planner.Tracker.reset from a sample's state): with
     three cables every state of a random move can be, or nearly, and from every one taken the brake to rest stays
@@ -368,6 +368,9 @@ def test_the_states_of_planned_trajectories_are_taken_over_and_braked_inside_eve
         stream = np.array(stream)
         _inside(robot, stream)
         _rates_within(robot, stream[:-1])  # (the last tick ends off the jerk grid)
-    # (100 of 100 on each model; with the cheap bound alone and no rounding allowance at the velocity limit it
-    # was 99, 95 and 92)
-    assert taken >= 99, f"only {taken} of 100 states could be taken over"
+    # (three cables: 100 of 100 on each model; with the cheap bound alone and no rounding allowance at the velocity
+    # limit it was 99, 95 and 92. Four cables: 90, and 0 before the cubic brake was also judged in the actuators'
+    # own limits; the rest are states at the end of an acceleration to full speed, which only a brake that
+    # first takes the acceleration down keeps within the velocity limit: per-coordinate Ruckig brakes do, but
+    # they would leave the arcs)
+    assert taken >= (99 if robot.n_cables == 3 else 85), f"only {taken} of 100 states could be taken over"

@@ -27,6 +27,9 @@ linear conditions per section). There the tracker moves three arc coordinates pe
 limits Ruckig sees are scaled down so that any motion within them keeps every actuator's limits
 (``|M| lim_q <= lim`` row by row, ``M`` the map to the tangled lengths), and the same bound holds. With
 three cables the coordinates are the tangled lengths themselves and the limits are the actuators' own.
+With arcs a cubic brake that the scaled-down limits refuse is also judged in the actuators' own limits
+(the brake is linear, so mapped to the cables it is the cubic brake of their rates), and a start that moves
+within those is taken over: a running trajectory at full cable speed can be braked from the next tick.
 The coordinates and the targets are built in :mod:`planner.trajectory._coordinates`.
 """
 
@@ -133,6 +136,11 @@ class Tracker:
         self._vtrack = coords.tracking_velocity
         self._amax = coords.acceleration
         self._jmax = coords.jerk
+        # with arcs the limits above are a conservative share of the actuators' own: a cubic brake is judged in
+        # those too (it is linear, so the same brake mapped to the cables), and a state moving within them is
+        # taken over (a running trajectory's, at full cable speed)
+        self._arcs = coords.matrix.shape[0] != coords.matrix.shape[1]
+        self._cable_limits = coords.limits.flat(robot) if self._arcs else None
         self._abs_rows = np.abs(self._rows)
         self._last_target: TrackTarget | None = None
         self._continues = False
@@ -165,7 +173,7 @@ class Tracker:
         v = amap.cable_rates(np.asarray(start.section_velocity, dtype=float)).ravel()
         a = amap.cable_rates(np.asarray(start.section_acceleration, dtype=float)).ravel()
         q, qv, qa = coords.inverse @ (cables - coords.offset), coords.inverse @ v, coords.inverse @ a
-        if np.any(np.abs(qv) > self._vmax * (1 + 1e-9)):
+        if np.any(np.abs(qv) > self._vmax * (1 + 1e-9)) and not self._within_cable_speeds(qv):
             raise InvalidInputError("start: it moves faster than the tracker's velocity limits")
         why, plan = self._brake_violation(q, qv, qa)
         if why is not None:
@@ -350,7 +358,8 @@ class Tracker:
         """Which box braking from (p, v, a) can leave (None when a brake is proved to stay inside every one), and
         that brake: every coordinate on its own when even the box of all the places that can reach is inside
         (cheap: states far from every boundary) or, nearer one, when its exact extremes are (one Ruckig solve),
-        else the cubic brake, whose check is exact (:func:`planner.trajectory.brake_excess`)."""
+        else the cubic brake, whose check is exact (:func:`planner.trajectory.brake_excess`); with arcs, that
+        brake judged in the actuators' own limits when the scaled-down ones refuse it."""
         if np.max(np.abs(v)) <= REST and np.max(np.abs(a)) <= REST:
             duration = 0.0
         else:
@@ -366,9 +375,26 @@ class Tracker:
                 if np.all(self._rows @ p + np.maximum(self._rows * low, self._rows * high).sum(axis=1) <= self._bounds):
                     return None, brake
             duration = brake_duration(v, a, self._vmax, self._amax, self._jmax)
-            if not np.isfinite(duration):
-                return "no brake within the velocity, acceleration and jerk limits from here", None
-        excess = brake_excess(self._rows, p, v, a, duration) - self._bounds
+        excess = (
+            brake_excess(self._rows, p, v, a, duration) - self._bounds
+            if np.isfinite(duration)
+            else np.full(len(self._bounds), np.inf)
+        )
         if excess.max() <= 0.0:
             return None, CubicBrake(p, v, a, duration)
+        if self._arcs and duration > 0.0:  # (the same brake judged in the actuators' own limits)
+            matrix = self.coordinates.matrix
+            cable_duration = brake_duration(matrix @ v, matrix @ a, *self._cable_limits)
+            if np.isfinite(cable_duration):
+                cable_excess = brake_excess(self._rows, p, v, a, cable_duration) - self._bounds
+                if cable_excess.max() <= 0.0:
+                    return None, CubicBrake(p, v, a, cable_duration)
+                if not np.isfinite(duration):  # (the box this brake would leave)
+                    return self._what[int(np.argmax(cable_excess))], None
+        if not np.isfinite(duration):
+            return "no brake within the velocity, acceleration and jerk limits from here", None
         return self._what[int(np.argmax(excess))], None
+
+    def _within_cable_speeds(self, qv: np.ndarray) -> bool:
+        """With arcs: whether coordinate rates ``qv`` move every actuator within its own velocity limit."""
+        return self._arcs and bool(np.all(np.abs(self.coordinates.matrix @ qv) <= self._cable_limits[0] * (1 + 1e-9)))
