@@ -34,7 +34,7 @@ def _tracker(robot, limits=None):
 
 
 def _brake_while_ticking(streamer, tracker, label="halt", timeout=5.0):
-    """Ask for a brake on a thread and tick until a tick has taken it; the outcome and the ticks it took."""
+    """Ask for a brake on a thread and tick until a tick has taken it; the outcome."""
     result = {}
 
     def ask():
@@ -42,12 +42,10 @@ def _brake_while_ticking(streamer, tracker, label="halt", timeout=5.0):
 
     asker = threading.Thread(target=ask)
     asker.start()
-    ticks = 0
     while asker.is_alive():
         streamer.tick()
-        ticks += 1
         asker.join(0.001)
-    return result["taken"], ticks
+    return result["taken"]
 
 
 def _check_stream(robot, sent, first, label="halt"):
@@ -70,13 +68,20 @@ def _check_stream(robot, sent, first, label="halt"):
     assert np.abs(vel[-3:]).max() < 1e-3  # at rest at the end (jerk-limited: the last steps are tiny)
 
 
-def _moving(robot, rng):
-    """A streamer part-way through a random move between two feasible shapes, and the move."""
+def _installed(robot, rng):
+    """A streamer with a random move between two feasible shapes installed from rest (nothing published yet),
+    its wire and the move."""
     a, b = random_inside(robot, rng, 2)
     traj = planner.plan_trajectory(robot, planner.Waypoints.from_section_lengths(robot, [a, b]), rate_hz=RATE)
     wire = Wire()
     streamer = SetpointStreamer(robot, wire, rate_hz=RATE)
     assert streamer.install("move", traj, None, controller="ctl")
+    return streamer, wire, traj
+
+
+def _moving(robot, rng):
+    """A streamer part-way through a random move between two feasible shapes, its wire and the move."""
+    streamer, wire, traj = _installed(robot, rng)
     for _ in range(int(rng.integers(5, traj.n_samples - 5))):
         streamer.tick()
     return streamer, wire, traj
@@ -89,7 +94,7 @@ def test_the_brake_starts_at_the_next_tick_without_a_jump_and_comes_to_rest_insi
     for _ in range(4):
         streamer, wire, traj = _moving(robot, rng)
         before = len(wire.sent)
-        taken, _ = _brake_while_ticking(streamer, _tracker(robot))
+        taken = _brake_while_ticking(streamer, _tracker(robot))
         assert taken.status == Taken.BRAKING and taken.stream == "halt", taken
         while streamer.tick():
             pass
@@ -122,28 +127,21 @@ def test_a_brake_no_tick_takes_in_time_is_planned_and_spliced_in_without_a_jump(
 
 def test_a_brake_before_the_first_sample_drops_the_motion_and_publishes_nothing(robots):
     robot = robots["air-octor"]
-    a, b = random_inside(robot, np.random.default_rng(3), 2)
-    traj = planner.plan_trajectory(robot, planner.Waypoints.from_section_lengths(robot, [a, b]), rate_hz=RATE)
-    wire = Wire()
-    streamer = SetpointStreamer(robot, wire, rate_hz=RATE)
-    assert streamer.brake_next_tick("halt", _tracker(robot), "a stop", 5.0).status == Taken.AT_REST  # idle
-    assert streamer.install("move", traj, None, controller="ctl")
-    taken, _ = _brake_while_ticking(streamer, _tracker(robot))
+    idle = SetpointStreamer(robot, Wire(), rate_hz=RATE)
+    assert idle.brake_next_tick("halt", _tracker(robot), "a stop", 5.0).status == Taken.AT_REST
+    streamer, wire, _ = _installed(robot, np.random.default_rng(3))
+    taken = _brake_while_ticking(streamer, _tracker(robot))
     assert (taken.status, taken.stream) == (Taken.AT_REST, "move")
     assert wire.sent == [] and not streamer.snapshot()["executing"]
 
 
 def test_a_brake_the_tracker_cannot_keep_inside_is_refused_and_the_stream_runs_on(robots):
     robot = robots["air-octor"]
-    a, b = random_inside(robot, np.random.default_rng(4), 2)
-    traj = planner.plan_trajectory(robot, planner.Waypoints.from_section_lengths(robot, [a, b]), rate_hz=RATE)
-    wire = Wire()
-    streamer = SetpointStreamer(robot, wire, rate_hz=RATE)
-    assert streamer.install("move", traj, None, controller="ctl")
+    streamer, wire, traj = _installed(robot, np.random.default_rng(4))
     for _ in range(traj.n_samples // 2):
         streamer.tick()
     slow = planner.MotionLimits(velocity=1e-4, acceleration=robot.acceleration_max, jerk=robot.jerk_max)
-    taken, _ = _brake_while_ticking(streamer, _tracker(robot, slow))
+    taken = _brake_while_ticking(streamer, _tracker(robot, slow))
     assert taken.status == Taken.REFUSED and "faster" in taken.why, taken
     while streamer.tick():
         pass
@@ -153,11 +151,7 @@ def test_a_brake_the_tracker_cannot_keep_inside_is_refused_and_the_stream_runs_o
 
 def test_a_brake_no_tick_takes_is_withdrawn_and_the_next_tick_does_not_take_it(robots):
     robot = robots["air-octor"]
-    a, b = random_inside(robot, np.random.default_rng(5), 2)
-    traj = planner.plan_trajectory(robot, planner.Waypoints.from_section_lengths(robot, [a, b]), rate_hz=RATE)
-    wire = Wire()
-    streamer = SetpointStreamer(robot, wire, rate_hz=RATE)
-    assert streamer.install("move", traj, None, controller="ctl")
+    streamer, wire, _ = _installed(robot, np.random.default_rng(5))
     streamer.tick()
     assert streamer.brake_next_tick("halt", _tracker(robot), "a stop", 0.01) is None  # nobody ticked
     streamer.tick()

@@ -26,6 +26,11 @@ class LiveStream:
     settle_until: int | None = None  # settling onto a target at rest: ends on arrival, brakes at this index
     settle_reason: str = ""
 
+    def brake(self, reason: str) -> None:
+        """Brake to rest from the next tick on (and end there); a stream braking already keeps its first reason."""
+        if self.braking is None:
+            self.braking = reason
+
 
 @dataclass
 class BrakeRequest:

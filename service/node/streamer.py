@@ -340,8 +340,7 @@ class SetpointStreamer:
             active = self._active
             if active is None or active.live is None:
                 return None
-            if active.live.braking is None:
-                active.live.braking = reason
+            active.live.brake(reason)
             return active.trajectory_id
 
     def settle_live(self, reason: str, within: float) -> str | None:
@@ -413,18 +412,14 @@ class SetpointStreamer:
         if active is None:
             request.outcome = BrakeTaken(Taken.AT_REST)
         elif active.live is not None:
-            if active.live.braking is None:
-                active.live.braking = request.reason
+            active.live.brake(request.reason)
             request.outcome = BrakeTaken(Taken.LIVE, active.trajectory_id)
         elif active.index == 0:  # from rest, nothing of it published: it does not start
             self._active = None
             request.outcome = BrakeTaken(Taken.AT_REST, active.trajectory_id)
         else:
-            origin = self._commanded  # (the state of the last published sample: of this trajectory)
-            if isinstance(origin, TrackStep):
-                origin = state_of_step(self.robot, origin)
-            try:  # (a reset is a few tens of microseconds: it does not hold up the tick)
-                request.tracker.reset(origin)
+            try:  # (from the last published sample, of this trajectory; a reset takes tens of microseconds)
+                request.tracker.reset(self._commanded)
             except InvalidInputError as exc:
                 request.outcome = BrakeTaken(Taken.REFUSED, why=str(exc))
             else:
