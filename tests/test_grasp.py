@@ -126,8 +126,10 @@ def test_the_planner_wraps_at_least_as_far_as_a_known_wrapping_shape(planners, n
             continue
         checked += 1
         _, reference = _geometry(model, config, goal)
+        # a wrap the known shape proves possible (less the shortfall) is asked for: the planner must grasp it
+        goal = dataclasses.replace(goal, min_wrap=reference - WRAP_SHORTFALL)
         result = grasp.solve(goal)
-        assert result.status in (GraspStatus.GRASPED, GraspStatus.PARTIAL), result.reason
+        assert result.status == GraspStatus.GRASPED, result.reason
         assert result.wrap_angle >= reference - WRAP_SHORTFALL, (
             math.degrees(result.wrap_angle),
             math.degrees(reference),

@@ -104,7 +104,7 @@ def test_a_fixed_target_is_reached_at_rest_in_ruckig_time(name):
 
 @pytest.mark.slow
 def test_a_target_moving_at_constant_speed_is_caught_and_followed_at_its_speed():
-    """A target sliding along a line between two shapes at a tenth of the velocity limit: after the catch-up
+    """A target sliding along a line between two shapes at 30 % of the velocity limit: after the catch-up
     the commanded state moves with it (same velocity, position within a micrometre of the closed form)."""
     robot = _robot("tendon-3s")
     coords = planner.TrackingCoordinates.of(robot)
@@ -112,7 +112,7 @@ def test_a_target_moving_at_constant_speed_is_caught_and_followed_at_its_speed()
     a, b = _lengths(robot, sample_configs(robot.model, rng, 2))
     ca, cb = planner.tangle(robot, a), planner.tangle(robot, b)
     vmax = float(planner.limits_from_robot(robot).velocity.min())
-    duration = float(np.abs(cb - ca).max()) / (0.1 * vmax)
+    duration = float(np.abs(cb - ca).max()) / (0.3 * vmax)
     sections = (b - a) / duration  # per-section rates of the straight line (the tangle is affine)
     tracker = planner.Tracker(coords, planner.MotionState.at_rest(a), rate_hz=RATE)
     errors = []

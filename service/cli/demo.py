@@ -21,6 +21,7 @@ import numpy as np
 
 import planner
 from planner import configs_from_section_lengths, limit_violations, plots, tangle, tip_position, untangle
+from planner.errors import InvalidInputError
 from planner.robot import as_robot
 from service.cli.common import check_output_paths
 from service.node.server import PlannerService
@@ -48,6 +49,9 @@ def free_port() -> int:
             return port
     raise OSError("no free TCP port on 127.0.0.1 in 20000-32000")
 
+
+#: How many goal shapes the demo has (:func:`demo_configs`).
+DEMO_GOALS = 4
 
 #: Clearance (m) of the demo's goal shapes from the environment (the mount's is small near the base by nature).
 DEMO_CLEARANCE = 0.0
@@ -88,6 +92,7 @@ def run_demo(
     gravity: float = 0.0,
     rerun: str | None = None,
     rerun_spawn: bool = False,
+    goal_count: int = DEMO_GOALS,
 ) -> int:
     """Run the demo; returns the process exit status (0 when every goal was solved and the controller's
     measured state came to within 1 mm of it: its tip computed from the untangled measured lengths).
@@ -97,6 +102,7 @@ def run_demo(
     of the trunk instead of the PD simulator (with ``gravity`` in m/s^2); the table then shows the
     simulated tip's distance from the goal (``sim_tip_error``, m, in the JSON).
     ``rerun`` (a .rrd path) and ``rerun_spawn`` record the service in 3-D (:class:`planner.view.ServiceRecorder`).
+    ``goal_count`` (1 to :data:`DEMO_GOALS`): how many of the demo's goals are visited, in order.
     """
     from service.cli.physics import controller_factory
 
@@ -111,7 +117,9 @@ def run_demo(
     # Zenoh peers do not forward for each other: the operator connects to the
     # controller too, to see its state.
     sim_endpoint = f"tcp/127.0.0.1:{free_port()}"
-    goals = [tip_position(model, c) for c in demo_configs(model)]
+    if not 1 <= goal_count <= DEMO_GOALS:
+        raise InvalidInputError(f"goal_count: expected 1 to {DEMO_GOALS} goals, got {goal_count!r}")
+    goals = [tip_position(model, c) for c in demo_configs(model)[:goal_count]]
     recorded, on_setpoint, on_state = _recording()
     if not as_json:
         print(f"continuum demo: robot {model.name} ({model.n_sections} sections), zenoh peers on {endpoint}")

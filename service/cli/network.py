@@ -25,6 +25,7 @@ from service.cli.common import (
     environment_arg,
     load_robot_arg,
 )
+from service.cli.demo import DEMO_GOALS
 from service.node.plan_worker import GRASP_BUDGET, REACH_BUDGET
 from service.protocol.transport import (
     DEFAULT_ENDPOINT,
@@ -408,6 +409,7 @@ def cmd_demo(args) -> int:
         gravity=args.gravity,
         rerun=args.rerun,
         rerun_spawn=args.rerun_spawn,
+        goal_count=args.goals,
     )
 
 
@@ -531,6 +533,14 @@ def _register_demo(sub) -> None:
     p.add_argument("--rate", type=float, default=500.0, help="setpoint rate in Hz (default: 500)")
     p.add_argument("--port", type=int, default=0, help="loopback TCP port (default: a free one)")
     p.add_argument("--plot", default="demo.png", help="where to save the plot (default: demo.png; '' for none)")
+    p.add_argument(
+        "--goals",
+        type=int,
+        choices=range(1, DEMO_GOALS + 1),
+        default=DEMO_GOALS,
+        metavar=f"1..{DEMO_GOALS}",
+        help=f"how many of the demo's {DEMO_GOALS} goals to visit, in order (default: {DEMO_GOALS})",
+    )
     cli_physics.add_physics_options(p)
     add_rerun_options(p)
     add_json_option(p)
