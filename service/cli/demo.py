@@ -132,9 +132,9 @@ def run_demo(
     sim_session = open_session(make_config(listen=[sim_endpoint], connect=[endpoint]))
     client_session = open_session(make_config(connect=[endpoint, sim_endpoint]))
     try:
-        with (
-            PlannerService(model, server_session, rate_hz=rate_hz, recorder=recorder) as service,
+        with (  # (the controller outlives the service: it is not reported gone while the service shuts down)
             controller(model, sim_session) as sim,
+            PlannerService(model, server_session, rate_hz=rate_hz, recorder=recorder) as service,
         ):
             subs = [
                 client_session.declare_subscriber(f"{service.prefix}/setpoints", on_setpoint),
