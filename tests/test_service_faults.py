@@ -148,6 +148,48 @@ def test_execute_needs_a_controller_plan_only_does_not(peers):
         _idle(client)
 
 
+def test_the_simulated_controller_never_moves_an_actuator_faster_than_it_can():
+    """A setpoint far from where the simulated actuators are (what a controller that was starved of the CPU
+    finds when it runs again: the stream went on without it) is approached at the actuators' velocity limit,
+    never faster. Between every two of its state messages each cable moves at most velocity_max times the time
+    between their stamps (no allowance), so the service never judges it a fault, and it arrives."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    sim_session = open_session(make_config(listen=[endpoint]))
+    operator = open_session(make_config(connect=[endpoint]))
+    prefix, states, lock = "continuum/sim-speed", [], threading.Lock()
+
+    def on_state(sample):
+        msg = messages.decode(sample.payload.to_bytes())
+        with lock:
+            states.append((msg["t"], np.array(msg["cable_lengths"], dtype=float)))
+
+    far = planner.tangle(ROBOT, planner.section_lengths_from_configs(ROBOT, demo_configs(ROBOT)[1]))
+    distance = float(np.max(np.abs(far - ROBOT.straight_cables) / ROBOT.velocity_max))  # (s at full speed)
+    try:
+        sub = operator.declare_subscriber(f"{prefix}/state", on_state)
+        pub = operator.declare_publisher(f"{prefix}/setpoints")
+        with ControllerSim(ROBOT, sim_session, prefix=prefix) as sim:
+            _wait(lambda: len(states) >= 3, what="the controller's state")
+            pub.put(messages.setpoint_message("jump", 1, 0.0, far, True, session="s", controller=sim.controller_id))
+            _wait(lambda: np.abs(sim.position - far).max() < 1e-6, timeout=10 * distance + 10, what="the arrival")
+            time.sleep(0.05)  # (a few more states, at rest)
+        sub.undeclare()
+    finally:
+        operator.close()
+        sim_session.close()
+    with lock:
+        stamps = np.array([t for t, _ in states])
+        cables = np.array([c for _, c in states])
+    step = np.abs(np.diff(cables, axis=0))
+    allowed = np.diff(stamps)[:, None, None] * np.asarray(ROBOT.velocity_max) + 1e-9
+    assert np.all(step <= allowed), float(np.max(step / allowed))
+    assert np.abs(cables[-1] - far).max() < 1e-6
+    moving = np.nonzero(np.abs(cables - cables[0]).max(axis=(1, 2)) > 0)[0]
+    assert stamps[-1] - stamps[moving[0] - 1] >= distance * (1 - 1e-6)  # no faster than full speed all the way
+    for before, after, dt in zip(cables[:-1], cables[1:], np.diff(stamps)):
+        assert planner.safety.step_violation(ROBOT, before, after, float(dt)) is None
+
+
 # ---------------------------------------------------------------------------
 # every bad input is "rejected", never "failed"
 # ---------------------------------------------------------------------------

@@ -284,7 +284,7 @@ class PlannerService:
         """A controller's token came or went: the one followed going brakes the stream at once."""
         controller = last_chunk(str(sample.key_expr))
         lost = self.intake.on_token(controller, sample.kind != zenoh.SampleKind.DELETE)
-        if lost is not None:
+        if lost is not None and not self._stop.is_set():  # (closing: the stream has ended with its thread)
             self.brake(f"controller-{lost}-gone", f"the loss of controller {lost}")
         self._status_changed()
 

@@ -2,7 +2,8 @@
 
 Subscribes to ``<prefix>/setpoints``, drives one simulated actuator per cable
 with a PD loop (a unit-mass double integrator per actuator,
-``a = kp (target - x) - kd v``, integrated at the control rate) and publishes
+``a = kp (target - x) - kd v``, integrated at the control rate over the time that passed, its speed saturated
+at the actuator's velocity limit as a real actuator's is) and publishes
 the measured tangled cable lengths on ``<prefix>/state``. It stands in for a
 robot's real controller in the demo and the tests, and does with the stream
 what a real controller must (see docs/controller.md):
@@ -20,6 +21,7 @@ what a real controller must (see docs/controller.md):
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 
@@ -32,6 +34,9 @@ from service.protocol import messages
 from service.protocol.transport import JSON, controller_token, default_prefix, last_chunk
 
 log = logging.getLogger(__name__)
+
+#: Servo steps (of ``1 / rate_hz``) a late loop iteration integrates at most: the time of a longer stall is lost.
+MAX_CATCH_UP = 10
 
 
 class ControllerSim:
@@ -177,25 +182,32 @@ class ControllerSim:
 
     def _loop(self) -> None:
         dt = 1.0 / self.rate_hz
-        every = max(1, round(self.rate_hz / self.state_rate_hz))
-        next_tick = time.perf_counter()
-        t0 = next_tick
-        step = 0
+        period = 1.0 / self.state_rate_hz
+        v_max = np.asarray(self.robot.velocity_max, dtype=float)
+        t0 = last = next_tick = next_state = time.perf_counter()
         while not self._stop.is_set():
+            now = time.perf_counter()
+            # the actuators move for the wall time that passed, in steps of at most dt, and never faster than
+            # their velocity limit: a process that was starved of the CPU does not catch up by moving them
+            # faster than they can (a stall of more than MAX_CATCH_UP steps is not made up at all)
+            elapsed, last = min(now - last, MAX_CATCH_UP * dt), now
+            steps = max(1, math.ceil(elapsed / dt - 1e-9))
+            h = elapsed / steps
             with self._lock:
-                a = self.kp * (self._target - self._x) - self.kd * self._v
-                self._v += a * dt  # semi-implicit Euler: stable for kp dt^2 << 1
-                self._x += self._v * dt
+                for _ in range(steps):
+                    a = self.kp * (self._target - self._x) - self.kd * self._v
+                    self._v = np.clip(self._v + a * h, -v_max, v_max)  # semi-implicit Euler: stable for kp h^2 << 1
+                    self._x += self._v * h
                 x = self._x.copy()
-            if step % every == 0:
+            if now >= next_state:
                 try:
-                    self._state_pub.put(messages.state_message(self.controller_id, time.perf_counter() - t0, x))
+                    self._state_pub.put(messages.state_message(self.controller_id, now - t0, x))
                 except zenoh.ZError as exc:
                     log.debug("state publish failed: %s", exc)
-            step += 1
+                next_state = max(next_state + period, now)
             next_tick += dt
             delay = next_tick - time.perf_counter()
             if delay > 0:
                 time.sleep(delay)
-            elif delay < -10 * dt:
+            elif delay < -MAX_CATCH_UP * dt:
                 next_tick = time.perf_counter()
