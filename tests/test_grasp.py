@@ -147,8 +147,8 @@ def test_the_reported_clearance_is_the_least_and_keeps_the_requested_one(planner
     rng = np.random.default_rng(79)
     while len(cases) < 3:
         goal = _fitted_cylinder(model, _in_plane_wrap(model, rng, (1,)), (1,))
-        if goal is not None:
-            cases.append(("air-octor", goal))
+        if goal is not None:  # (grasped at a wrap of 155 deg: the planner stops at the first seed that gives it)
+            cases.append(("air-octor", dataclasses.replace(goal, min_wrap=math.radians(155))))
     cases.append(("air-octor", dataclasses.replace(cases[-1][1], clearance=0.003)))  # a larger one is kept too
     for name, goal in cases:
         model = planner.load_robot(name)
