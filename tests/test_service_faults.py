@@ -172,7 +172,8 @@ def test_the_simulated_controller_never_moves_an_actuator_faster_than_it_can():
             _wait(lambda: len(states) >= 3, what="the controller's state")
             pub.put(messages.setpoint_message("jump", 1, 0.0, far, True, session="s", controller=sim.controller_id))
             _wait(lambda: np.abs(sim.position - far).max() < 1e-6, timeout=10 * distance + 10, what="the arrival")
-            time.sleep(0.05)  # (a few more states, at rest)
+            arrived = len(states)
+            _wait(lambda: len(states) >= arrived + 3, what="states at rest")
         sub.undeclare()
     finally:
         operator.close()
