@@ -231,3 +231,6 @@ def test_physics_options_are_checked_before_anything_starts(capsys):
     assert "only --physics mujoco simulates gravity" in capsys.readouterr().err
     assert main(["demo", "--physics", "mujoco", "--gravity", "-1", "--plot", ""]) == 2
     assert "gravity" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_:  # (argparse: the demo has four goals)
+        main(["demo", "--goals", "5", "--plot", ""])
+    assert exit_.value.code == 2 and "--goals: invalid choice: 5" in capsys.readouterr().err
