@@ -383,8 +383,8 @@ class Tracker:
         if excess.max() <= 0.0:
             return None, CubicBrake(p, v, a, duration)
         if self._arcs and duration > 0.0:  # (the same brake judged in the actuators' own limits)
-            matrix = self.coordinates.matrix
-            cable_duration = brake_duration(matrix @ v, matrix @ a, *self._cable_limits)
+            rates = self.coordinates.rates
+            cable_duration = brake_duration(rates(v), rates(a), *self._cable_limits)
             if np.isfinite(cable_duration):
                 cable_excess = brake_excess(self._rows, p, v, a, cable_duration) - self._bounds
                 if cable_excess.max() <= 0.0:
@@ -397,4 +397,4 @@ class Tracker:
 
     def _within_cable_speeds(self, qv: np.ndarray) -> bool:
         """With arcs: whether coordinate rates ``qv`` move every actuator within its own velocity limit."""
-        return self._arcs and bool(np.all(np.abs(self.coordinates.matrix @ qv) <= self._cable_limits[0] * (1 + 1e-9)))
+        return self._arcs and bool(np.all(np.abs(self.coordinates.rates(qv)) <= self._cable_limits[0] * (1 + 1e-9)))
