@@ -50,8 +50,9 @@ def free_port() -> int:
     raise OSError("no free TCP port on 127.0.0.1 in 20000-32000")
 
 
-#: How many goal shapes the demo has (:func:`demo_configs`).
-DEMO_GOALS = 4
+#: (bend level, direction in rad) of each of the demo's goal shapes (:func:`demo_configs`), and how many there are.
+DEMO_SHAPES = ((0.35, 0.0), (0.6, 2.1), (0.5, 4.2), (0.2, 1.0))
+DEMO_GOALS = len(DEMO_SHAPES)
 
 #: Clearance (m) of the demo's goal shapes from the environment (the mount's is small near the base by nature).
 DEMO_CLEARANCE = 0.0
@@ -63,7 +64,7 @@ def demo_configs(model: planner.Robot) -> list[np.ndarray]:
     model = as_robot(model)
     environment = planner.reach.default_environment(model)
     out = []
-    for level, turn in ((0.35, 0.0), (0.6, 2.1), (0.5, 4.2), (0.2, 1.0)):
+    for level, turn in DEMO_SHAPES:
         config = np.array(model.straight_config)
         for j, sec in enumerate(model.sections):
             width = sec.length_max - sec.length_min

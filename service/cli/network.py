@@ -25,7 +25,7 @@ from service.cli.common import (
     environment_arg,
     load_robot_arg,
 )
-from service.cli.demo import DEMO_GOALS
+from service.cli.demo import DEMO_GOALS, run_demo
 from service.node.plan_worker import GRASP_BUDGET, REACH_BUDGET
 from service.protocol.transport import (
     DEFAULT_ENDPOINT,
@@ -396,8 +396,6 @@ def _status_text(status: dict) -> str:
 
 
 def cmd_demo(args) -> int:
-    from service.cli.demo import run_demo
-
     check_rerun_args(args)
     return run_demo(
         model_name=args.model,
