@@ -502,18 +502,59 @@ def test_the_controller_ignores_another_session_while_its_own_is_alive(peers):
         impostor_session.close()
 
 
+class _StallWitness:
+    """A thread that naps 1 ms at a time and adds up how long this process was kept from running.
+
+    A nap that ends more than ``grace`` late means no thread of this process ran for that long (the machine
+    gave its cores to other work). The streaming thread lost that time too, through no fault of the
+    transport; a blocked ``put`` releases the GIL, so the witness goes on napping and adds nothing.
+    """
+
+    def __init__(self, grace=0.004):
+        self.grace, self.stalled = grace, 0.0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self):
+        last = time.perf_counter()
+        while not self._stop.is_set():
+            time.sleep(0.001)
+            now = time.perf_counter()
+            self.stalled += max(0.0, now - last - 0.001 - self.grace)
+            last = now
+
+    def __enter__(self):
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join(5)
+
+
 @pytest.mark.timing
 @pytest.mark.slow
-def test_a_stalled_subscriber_does_not_slow_the_stream_for_the_others(peers):
-    service, endpoint, connect = peers
+def test_a_stalled_subscriber_does_not_slow_the_stream_for_the_others(motion):
+    # Small socket buffers on both ends of the stalled subscriber's link (128 kB to send, 4 kB to receive) fill
+    # within about a second of setpoints; the kernel's own would take a minute. The service's link to the
+    # controller has the same small buffer and is read all the time.
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    config = make_config(listen=[endpoint])
+    config.insert_json5("transport/link/tcp/so_sndbuf", "131072")
+    server = open_session(config)
+    service = PlannerService(ROBOT, server, motion=motion, status_period=0.2).start()
+    sessions = [server]
     stalled = subprocess.Popen(
-        [sys.executable, "-c", _STALLED, endpoint, f"{service.prefix}/setpoints"], stdout=subprocess.PIPE, text=True
+        [sys.executable, "-c", _STALLED, endpoint, f"{service.prefix}/setpoints", "4096"],
+        stdout=subprocess.PIPE,
+        text=True,
     )
     try:
         assert stalled.stdout.readline().strip() == "ready"
         stalled.send_signal(signal.SIGSTOP)  # it stops reading its socket
-        with ControllerSim(ROBOT, connect(), prefix=service.prefix) as sim:
-            client = PlannerClient(connect(), service.prefix)
+        sessions += [open_session(make_config(connect=[endpoint])) for _ in range(2)]
+        with ControllerSim(ROBOT, sessions[1], prefix=service.prefix) as sim, _StallWitness() as witness:
+            client = PlannerClient(sessions[2], service.prefix)
             client.wait_for_controller()
             before = sim.setpoints_received
             for k in range(3):
@@ -521,17 +562,27 @@ def test_a_stalled_subscriber_does_not_slow_the_stream_for_the_others(peers):
                 assert reply["status"] == "solved", reply["message"]
                 if k == 0:  # the rate is counted from the stream's first setpoint (not from the first plan)
                     _wait(lambda b=before: sim.setpoints_received > b, what="the first setpoint")
-                    t0, before = time.perf_counter(), sim.setpoints_received
+                    t0, before, stalled_before = time.perf_counter(), sim.setpoints_received, witness.stalled
                 # (the next goal preempts well before the end: planning it on a loaded machine must not leave the
                 # stream idle, which would count as a slower stream)
                 time.sleep(0.5 * reply["trajectory"]["duration"])
-            rate = (sim.setpoints_received - before) / (time.perf_counter() - t0)
-            assert rate > 0.97 * service.rate_hz, rate
+            span = time.perf_counter() - t0
+            received = sim.setpoints_received - before
+            kept_off = witness.stalled - stalled_before
+            # the rate over the time this process could run: a machine that gives its cores to other work for a
+            # while slows every thread (the stream resumes at its rate, it does not burst), a blocked put only
+            # the streaming thread
+            assert kept_off < 0.5 * span, (kept_off, span)
+            rate = received / (span - kept_off)
+            assert rate > 0.97 * service.rate_hz, (rate, received, span, kept_off)
             # (a starved machine may drop a few at this in-process subscriber too: congestion control "drop")
             assert sim.lost_setpoints <= 0.01 * sim.setpoints_received, sim.lost_setpoints
     finally:
         stalled.kill()
         stalled.wait(10)
+        service.close()
+        for session in sessions:
+            session.close()
 
 
 _STALLED = """
@@ -539,6 +590,8 @@ import json, sys, time, zenoh
 conf = zenoh.Config()
 conf.insert_json5("scouting/multicast/enabled", "false")
 conf.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
+if len(sys.argv) > 3:
+    conf.insert_json5("transport/link/tcp/so_rcvbuf", sys.argv[3])
 session = zenoh.open(conf)
 subscriber = session.declare_subscriber(sys.argv[2], lambda sample: None)
 print("ready", flush=True)
