@@ -13,6 +13,7 @@ import pytest
 
 import planner
 from oracles import random_inside
+from service.node import streamer as streamer_module
 from service.node.plan_worker import PlanWorker
 from service.node.state_intake import StateIntake
 from service.node.streamer import SetpointStreamer
@@ -289,3 +290,36 @@ def test_a_stop_voids_every_point_read_before_it_and_a_halt_silences_the_stream(
     assert not streamer.install("third", first, None, controller="ctl")  # ... nor installed
     assert streamer.cancelled(streamer.point(0.0)) == "another owner keeps the prefix"
     assert streamer.snapshot()["last_error"] == "another owner keeps the prefix"
+
+
+def test_a_live_takeover_waits_for_a_tick_in_progress_and_starts_from_its_sample(robot, monkeypatch):
+    """A tick kept off the core between taking its sample and publishing it (a loaded machine) does not make
+    teleop's takeover fail: the takeover waits for it and goes on from the sample it published."""
+    monkeypatch.setattr(streamer_module, "IN_FLIGHT_WAIT", 10.0)  # (the test's own pauses cannot outlast it)
+    wire = Wire()
+    streamer = SetpointStreamer(robot, wire, rate_hz=500.0)
+    streamer.install("t", _trajectory(robot, np.random.default_rng(7)), None)
+    for _ in range(20):
+        streamer.tick()
+    coords = planner.TrackingCoordinates.of(robot)
+    tracker = planner.Tracker(coords, planner.MotionState.at_rest(robot.straight_lengths), rate_hz=500.0)
+    target = planner.TrackTarget.from_section_lengths(coords, streamer.commanded().section_lengths)
+    point = streamer.point(0.0)
+    wire.release.clear()  # the 21st tick stalls in its put
+    wire.entered.clear()
+    ticker = threading.Thread(target=streamer.tick)
+    ticker.start()
+    assert wire.entered.wait(5.0)
+    outcome = {}
+    taker = threading.Thread(target=lambda: outcome.update(r=streamer.follow("live", tracker, target, point)))
+    taker.start()
+    taker.join(0.05)
+    assert taker.is_alive(), "the takeover did not wait for the tick in progress"
+    wire.release.set()
+    ticker.join(5.0)
+    taker.join(5.0)
+    assert outcome["r"] == (True, "")
+    published = planner.untangle(robot, np.array(wire.sent[-1]["cable_lengths"]))
+    np.testing.assert_allclose(tracker.state().section_lengths, published, atol=1e-9)  # from the stalled tick's sample
+    streamer.tick()
+    assert wire.sent[-1]["trajectory"] == "live" and wire.sent[-1]["seq"] == 21

@@ -1,10 +1,9 @@
 """The setpoint streamer: one tangled setpoint per control tick, spliced preemption, the safety gate.
 
-Every sample passes :func:`planner.limit_violations` immediately before it is
-published; a violation stops the stream and is reported, it is never published.
-The sample is copied under the lock and published outside it, so a slow or
-stalled transport never blocks the plan worker or the state intake. The clock
-and the sleep are injectable: tests drive :meth:`SetpointStreamer.tick` directly.
+Every sample passes :func:`planner.limit_violations` immediately before it is published; a violation
+stops the stream and is reported, it is never published. The sample is copied under the lock and
+published outside it: a stalled transport never blocks the plan worker or the state intake. Tests drive
+:meth:`SetpointStreamer.tick` directly.
 
 A brake (:meth:`SetpointStreamer.brake_next_tick`) is taken by the streaming thread itself at its next
 tick: from the state of the last published setpoint, a :class:`planner.Tracker` brakes the stream to rest
@@ -54,6 +53,8 @@ log = logging.getLogger(__name__)
 #: A live target moves on with its velocity for at most this long (s) after it was set; then it holds
 #: (a source that stalls does not drag the trunk along).
 MAX_EXTRAPOLATION = 0.1
+#: A live takeover waits at most this long (s) for a tick in progress to publish its sample.
+IN_FLIGHT_WAIT = 0.05
 
 
 class SetpointStreamer:
@@ -65,9 +66,8 @@ class SetpointStreamer:
     publish : callable
         ``publish(payload: bytes)``: puts one setpoint message on the wire.
     publish_final : callable, optional
-        Puts the final setpoint of a trajectory (the one a controller holds at rest) on the wire;
-        ``publish`` if not given. The service sends it with congestion control BLOCK: a congested
-        subscriber may lose a sample of a moving stream, never the rest it ends in.
+        Puts a trajectory's final setpoint (the rest a controller holds) on the wire; ``publish`` if not
+        given. The service blocks on congestion for it: a moving sample may be lost, never the rest.
     rate_hz : float
         Control rate (Hz); every trajectory must be sampled at it.
     session : str
@@ -119,13 +119,13 @@ class SetpointStreamer:
         self._halted: str | None = None  # why the stream was closed for good
         self._publish_lock = threading.Lock()
         self._in_flight = False  # a tick has taken a sample and not yet made it the commanded state
+        self._settled = threading.Condition(self._lock)  # notified when a tick's sample has become the commanded state
         self._brake_request: BrakeRequest | None = None  # taken by the next tick
 
     # ------------------------------------------------------------------ state read by the others
 
     def snapshot(self) -> dict:
-        """``executing``, ``trajectory`` (id or None), ``streaming_to`` (the controller), ``seq`` (next),
-        ``published`` and ``last_error``."""
+        """Status: ``executing``, ``trajectory``, ``streaming_to``, ``seq`` (next), ``published``, ``last_error``."""
         with self._lock:
             active = self._active
             return {
@@ -290,6 +290,8 @@ class SetpointStreamer:
         if not isinstance(tracker, Tracker) or tracker.rate_hz != self.rate_hz:
             raise InvalidInputError(f"tracker: expected a planner.Tracker at {self.rate_hz:g} Hz")
         with self._lock:
+            # (a tick in progress is waited for: the takeover starts from the state it publishes)
+            self._settled.wait_for(lambda: not self._in_flight, timeout=IN_FLIGHT_WAIT)
             if self._halted is not None or at.epoch != self._epoch:
                 return False, self._halted or self._cancel_reason or "a stop came after the point"
             active = self._active
@@ -476,6 +478,7 @@ class SetpointStreamer:
                     self._active = None
                 self._last_error = error
                 self._in_flight = False
+                self._settled.notify_all()
             if self._on_change is not None:
                 self._on_change()
             return False
@@ -486,6 +489,7 @@ class SetpointStreamer:
             if self._halted is not None:
                 with self._lock:
                     self._in_flight = False
+                    self._settled.notify_all()
                 return False
             (self._publish_final if final else self._publish)(payload)
         if self._recorder is not None:  # outside the lock: it only copies onto a queue
@@ -496,6 +500,7 @@ class SetpointStreamer:
             self._commanded = state if state is not None else active.trajectory.state_at_sample(i)
             self._last_sent = (active.controller, cables)
             self._in_flight = False
+            self._settled.notify_all()
             if final and self._active is active:
                 self._active = None
         if final and self._on_change is not None:
