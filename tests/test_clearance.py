@@ -18,7 +18,7 @@ import pytest
 import planner
 from oracles import rot_y, rot_z
 from planner import Capsule, Environment, Plane, Sphere
-from planner.clearance import clear_shapes, clearances, least_clearances
+from planner.clearance import clear_shapes, clearances, least_clearances, single
 
 SEED = 20261224
 ALONG = 3000  # backbone points per piece
@@ -220,3 +220,24 @@ def test_a_half_turn_minimum_where_kappa_r_exceeds_1_is_found():
     assert mine < ends - 5e-5  # the least is inside, not at an end
     batch = clearances(robot, Environment((), plane), np.stack([config] * 9))["mount"]  # the numpy path
     np.testing.assert_allclose(batch, mine, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", planner.available_models())
+def test_the_tip_of_the_pieces_is_the_end_of_the_backbone_built_by_rotations(name):
+    """The plain-math tip the reach planner checks its answers with, against the backbone chained from
+    rotation matrices (straight, fully bent, nearly straight and random sections, every phi branch)."""
+    robot = planner.load_robot(name)
+    rng = np.random.default_rng(SEED + 7 * len(name))
+    configs = shapes(robot, rng, 300)
+    nearly = configs[0].copy()
+    nearly[:, 1] = 1e-9  # (the series branch of sinc)
+    configs.append(nearly)
+    for config in configs:
+        points, tangents, _, _ = arc_backbone(robot, config, along=2)
+        point, tangent = single.tip_from_pieces(single.pieces_from_rows(robot, config.tolist()))
+        assert all(map(math.isfinite, point + tangent))
+        # (1 nm: the oracle's (1 - cos(kappa u)) / kappa cancels at kappa = 1e-9)
+        np.testing.assert_allclose(point, points[-1], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(tangent, tangents[-1], rtol=0, atol=1e-9)
+        T = planner.tip_transform(robot, config)
+        np.testing.assert_allclose(point, T[:3, 3], rtol=0, atol=1e-12)

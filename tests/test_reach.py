@@ -15,7 +15,16 @@ import pytest
 import planner
 from oracles import feasible_mask, sample_configs, section_lengths
 from planner.errors import InvalidInputError
-from planner.reach import ReachOptions, ReachPlanner, ReachResult, ReachSolvers, ReachStatus, TipGoal, plan_reach
+from planner.reach import (
+    Candidate,
+    ReachOptions,
+    ReachPlanner,
+    ReachResult,
+    ReachSolvers,
+    ReachStatus,
+    TipGoal,
+    plan_reach,
+)
 from planner.safety import limit_violations
 from service import cli
 
@@ -538,3 +547,25 @@ def test_cli_reach_bad_input_exits_2():
     one_section_only = ["--start-config", "0.3", "0", "0"]
     code, _, err = _run_cli(["reach", "--model", "octarm", "--x", "0", "--y", "0", "--z", "0.5", *one_section_only])
     assert code == 2
+
+
+@pytest.mark.parametrize("name", ["octarm", "air-octor", "tendon-4c"])
+def test_a_solver_answer_that_is_not_finite_is_never_a_candidate(name):
+    """The numpy check of an answer refuses NaN and infinity anywhere in it (the limit comparisons alone would
+    pass NaN: every comparison with it is false), and checks a finite answer's tip against the matrices."""
+    robot = planner.load_robot(name)
+    rng = np.random.default_rng(3)
+    config = sample_configs(robot, rng, 1)[0]
+    goal = TipGoal(planner.tip_position(robot, config))
+    found = Candidate.evaluate(robot, config, goal, True)
+    assert found is not None and found.reached
+    T = planner.tip_transform(robot, config)
+    np.testing.assert_allclose(found.tip_position, T[:3, 3], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(found.tip_direction, T[:3, 2], rtol=0, atol=1e-12)
+    for j in range(robot.n_sections):
+        for k in range(3):
+            for bad in (math.nan, math.inf, -math.inf):
+                broken = config.copy()
+                broken[j, k] = bad
+                with np.errstate(all="ignore"):
+                    assert Candidate.evaluate(robot, broken, goal, True) is None, (j, k, bad)

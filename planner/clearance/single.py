@@ -89,6 +89,21 @@ def pieces_from_rows(robot, rows) -> list[tuple]:
     return out
 
 
+def tip_from_pieces(pieces) -> tuple[tuple, tuple]:
+    """The tip (point and tangent, 3-tuples) at the end of one shape's last piece: the origin and z axis of
+    :func:`planner.tip_transform` of the shape the pieces are of."""
+    p, t, e, kappa, length, _, _ = pieces[-1]
+    theta = kappa * length
+    inward, forward = kappa * length * length * _bow(theta), length * _sinc(theta)
+    ct, st = math.cos(theta), math.sin(theta)
+    point = (
+        p[0] - inward * e[0] + forward * t[0],
+        p[1] - inward * e[1] + forward * t[1],
+        p[2] - inward * e[2] + forward * t[2],
+    )
+    return point, (ct * t[0] - st * e[0], ct * t[1] - st * e[1], ct * t[2] - st * e[2])
+
+
 def _lowest(a: float, b: float, c: float, kappa: float, r: float, u: float) -> float:
     """Height of the lowest point of the cross-section at arc ``u`` of a piece (see the module of the arcs)."""
     theta = kappa * u

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from planner.arcs import chain_frames, lengths_through
+from planner.arcs import lengths_through
+from planner.clearance.single import pieces_from_rows, tip_from_pieces
 from planner.feasibility import limit_report
 from planner.kinematics import tip_transform
 from planner.reach._types import TipGoal
@@ -68,17 +70,20 @@ class Candidate:
 
     @classmethod
     def evaluate(cls, robot: Robot, config, goal: TipGoal, converged: bool) -> Candidate | None:
-        """Check ``config`` (n, 3), a solver's answer in canonical form, with the numpy kinematics; ``None``
-        if it breaks any limit.
+        """Check ``config`` (n, 3), a solver's answer in canonical form, with the numpy kinematics (the tip in
+        plain ``math``); ``None`` if it is not finite or breaks any limit.
 
         Strict (no slack): the solver's margin keeps its answers strictly inside, so
         anything on or beyond a limit goes to the repair.
         """
+        rows = config.tolist()
+        if not all(math.isfinite(value) for row in rows for value in row):
+            return None  # (the limit report's comparisons would pass NaN)
         found = lengths_and_cables(robot, config)
         if found is None or not limit_report(robot, *found, tolerance=0.0).ok:
             return None
-        T = chain_frames(robot.sections, config)[-1]
-        return cls.checked(robot, config, *found, goal, converged, (T[:3, 3], T[:3, 2]))
+        point, tangent = tip_from_pieces(pieces_from_rows(robot, rows))
+        return cls.checked(robot, config, *found, goal, converged, (np.array(point), np.array(tangent)))
 
     @classmethod
     def checked(cls, robot: Robot, config, lengths, cables, goal: TipGoal, converged: bool, tip=None) -> Candidate:
