@@ -120,8 +120,6 @@ class SolveCall:
         self.extra_solves = 0
         self.iterations = self.attempts = 0
         self.converged_any = False
-        if self.slots is not None:
-            self.env_params = np.concatenate([self.params, environment_parameters(environment, *self.slots)])
 
     def set_start(self, candidate: Candidate, clearance: float | None = None) -> None:
         """The start as a candidate; its clearance (``None``: computed on first use of :attr:`start`, which
@@ -180,7 +178,8 @@ class SolveCall:
 
     def solve_clear(self, z0, pad: float = 0.0):
         """A solve of the NLP that keeps the trunk clear of the environment, its samples ``pad`` (m) farther."""
-        params = self.env_params.copy()
+        # (the environment's parameters are formed here: most calls are answered by the first solve)
+        params = np.concatenate([self.params, environment_parameters(self.environment, *self.slots)])
         params[-2:] = pad  # the mount's pad and the obstacles'
         solver, _ = self.solvers.solver_for(self.environment)
         return solver.solve(z0, params, deadline=self.deadline)
