@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -82,3 +84,45 @@ def test_to_z_of_a_batch_equals_it_row_by_row(robots, name):
     assert batch.shape == (50, 3 * robot.n_sections)
     assert np.array_equal(batch, np.stack([v.to_z(c) for c in configs]))  # the same values, bit for bit
     assert v.to_z(configs[0]).shape == (3 * robot.n_sections,)
+
+
+def _config_by_arrays(v, z):
+    """The solver coordinates' configuration with numpy arrays: clip, polar, canonical phi."""
+    z = np.clip(np.asarray(z, dtype=float).reshape(-1, 3), v.lbx.reshape(-1, 3), v.ubx.reshape(-1, 3))
+    s = v.s_low + v.s_range * z[:, 0]
+    kx, ky = v.k_scale * z[:, 1], v.k_scale * z[:, 2]
+    kappa = np.hypot(kx, ky)
+    kappa = np.where(kappa * s < 1e-12, 0.0, kappa)
+    phi = np.where(kappa > 0, np.arctan2(ky, kx), 0.0)
+    phi = np.arctan2(np.sin(phi), np.cos(phi))
+    return np.stack([s, kappa, np.where(phi <= -math.pi, math.pi, phi)], axis=-1)
+
+
+@pytest.mark.parametrize("name", planner.available_models())
+def test_to_config_clips_and_is_canonical_as_the_array_formulas_are(robots, name):
+    """Inside and beyond the box, straight (kx = ky = 0, and a bend of round-off), on the phi = pi branch, and
+    NaN (kept NaN, never clipped into a number)."""
+    robot = robots[name]
+    v = nlp.shape_variables(robot)
+    rng = np.random.default_rng(8)
+    n = 3 * robot.n_sections
+    cases = [rng.uniform(-1.5, 1.5, n) for _ in range(300)]
+    straight = rng.uniform(0.0, 1.0, n)
+    straight[1::3] = straight[2::3] = 0.0
+    roundoff = straight.copy()
+    roundoff[1::3] = 1e-15
+    branch = rng.uniform(0.0, 1.0, n)
+    branch[1::3], branch[2::3] = -0.5, 0.0  # phi = pi exactly
+    below = branch.copy()
+    below[2::3] = -0.0  # atan2(-0.0, -x) = -pi: reported as pi
+    cases += [straight, roundoff, branch, below]
+    for z in cases:
+        got = v.to_config(z)
+        assert got.shape == (robot.n_sections, 3)
+        np.testing.assert_allclose(got, _config_by_arrays(v, z), rtol=1e-15, atol=1e-15)  # (hypot: an ulp)
+    assert np.all(v.to_config(below)[:, 2] == math.pi)
+    assert np.all(v.to_config(straight)[:, 1:] == 0.0)
+    broken = cases[0].copy()
+    broken[1] = math.nan
+    config = v.to_config(broken)
+    assert math.isnan(config[0, 1]) and np.isfinite(np.delete(config.ravel(), 1)).all()

@@ -123,12 +123,22 @@ class ShapeVariables:
         kappa >= 0, phi in (-pi, pi], phi = 0 where kappa = 0; bends below 1e-12 rad are
         round-off of a straight section and reported straight.
         """
-        z = np.clip(np.asarray(z, dtype=float).reshape(-1, 3), self.lbx.reshape(-1, 3), self.ubx.reshape(-1, 3))
-        s = self.s_low + self.s_range * z[:, 0]
-        kx, ky = self.k_scale * z[:, 1], self.k_scale * z[:, 2]
-        kappa = np.hypot(kx, ky)
-        kappa = np.where(kappa * s < 1e-12, 0.0, kappa)
-        return canonical_config(np.stack([s, kappa, np.arctan2(ky, kx)], axis=-1))
+        values = np.asarray(z, dtype=float).reshape(self.lbx.shape).tolist()  # (plain math: a few sections)
+        low, high = self.lbx.tolist(), self.ubx.tolist()
+        rows = []
+        for j, (s_low, s_range, k_scale) in enumerate(
+            zip(self.s_low.tolist(), self.s_range.tolist(), self.k_scale.tolist())
+        ):
+            # clipped into the box (NaN stays NaN: max and min keep their first argument when it is NaN)
+            u, x, y = (min(max(values[i], low[i]), high[i]) for i in range(3 * j, 3 * j + 3))
+            s, kx, ky = s_low + s_range * u, k_scale * x, k_scale * y
+            kappa = math.hypot(kx, ky)
+            if kappa * s < 1e-12:
+                kappa = 0.0
+            phi = math.atan2(ky, kx) if kappa > 0 else 0.0
+            phi = math.atan2(math.sin(phi), math.cos(phi))  # (as canonical_config)
+            rows.append((s, kappa, math.pi if phi <= -math.pi else phi))
+        return np.array(rows)
 
 
 def shape_variables(robot: Robot, name: str = "z") -> ShapeVariables:
