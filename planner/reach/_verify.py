@@ -83,7 +83,7 @@ class Candidate:
         if found is None or not limit_report(robot, *found, tolerance=0.0).ok:
             return None
         point, tangent = tip_from_pieces(pieces_from_rows(robot, rows))
-        return cls.checked(robot, config, *found, goal, converged, (np.array(point), np.array(tangent)))
+        return cls.checked(robot, config, *found, goal, converged, (point, tangent))
 
     @classmethod
     def checked(cls, robot: Robot, config, lengths, cables, goal: TipGoal, converged: bool, tip=None) -> Candidate:
@@ -92,15 +92,17 @@ class Candidate:
         if tip is None:
             T = tip_transform(robot, config)
             tip = (T[:3, 3], T[:3, 2])
-        tip, tangent = tip
-        position_error = float(np.linalg.norm(tip - np.asarray(goal.position)))
+        tip, tangent = np.asarray(tip[0], dtype=float), np.asarray(tip[1], dtype=float)
+        p, u = tip.tolist(), tangent.tolist()  # (plain math on three numbers)
+        position_error = math.dist(p, goal.position)
         cost = (position_error / robot.reach) ** 2
         direction_error = None
         reached = position_error <= goal.position_tolerance
         if goal.direction is not None:
-            d = np.asarray(goal.direction)
-            direction_error = float(np.arctan2(np.linalg.norm(np.cross(tangent, d)), tangent @ d))
-            cost += goal.direction_weight * float(np.sum((tangent - d) ** 2))
+            d = goal.direction
+            cross = (u[1] * d[2] - u[2] * d[1], u[2] * d[0] - u[0] * d[2], u[0] * d[1] - u[1] * d[0])
+            direction_error = math.atan2(math.hypot(*cross), u[0] * d[0] + u[1] * d[1] + u[2] * d[2])
+            cost += goal.direction_weight * ((u[0] - d[0]) ** 2 + (u[1] - d[1]) ** 2 + (u[2] - d[2]) ** 2)
             reached = reached and direction_error <= goal.direction_tolerance
         return cls(config, lengths, cables, tip, tangent, position_error, direction_error, cost, reached, converged)
 
