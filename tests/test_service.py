@@ -81,13 +81,18 @@ def rig():
         s.close()
 
 
-def _wait_idle(client, timeout=30.0):
+def _wait_idle(client, timeout=30.0, setpoints=None):
+    """Until the service is idle (and ``setpoints``, a :class:`Recorder`, has the last setpoint published: the
+    status says idle as soon as the final setpoint is put, and on a starved machine it may arrive later)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
-        if client.status()["state"] == "idle":
-            return
+        status = client.status()
+        if status["state"] == "idle":
+            got = [] if setpoints is None else setpoints.snapshot()
+            if setpoints is None or status["seq"] == 0 or (got and got[-1][1]["seq"] >= status["seq"] - 1):
+                return
         time.sleep(0.02)
-    raise AssertionError("service did not become idle")
+    raise AssertionError("service did not become idle (or its last setpoint never arrived)")
 
 
 def _goals(model):
@@ -147,7 +152,7 @@ def test_preemption_keeps_the_stream_continuous(rig):
     time.sleep(0.3 * first["trajectory"]["duration"])
     second = client.reach(goals[3], execute=True, request_id="pre-2")
     assert second["status"] == "solved", second["message"]
-    _wait_idle(client, timeout=second["trajectory"]["duration"] + 10)
+    _wait_idle(client, timeout=second["trajectory"]["duration"] + 10, setpoints=setpoints)
     got = [m for _, m in setpoints.snapshot()]
     seqs = [m["seq"] for m in got]
     assert_in_order(seqs)
@@ -180,7 +185,7 @@ def test_stop_brakes_smoothly_within_the_limits(rig):
     reply = client.stop(request_id="halt")
     assert reply["status"] == "stopped", reply
     assert reply["trajectory"]["duration"] < 0.5 * move["trajectory"]["duration"]
-    _wait_idle(client, timeout=10)
+    _wait_idle(client, timeout=10, setpoints=setpoints)
     got = [m for _, m in setpoints.snapshot()]
     ids = [m["trajectory"] for m in got]
     assert set(ids) == {"to-stop", "halt"} and not any(m["final"] for m in got if m["trajectory"] == "to-stop")

@@ -356,10 +356,18 @@ def _stick_until_there(pub, client, mode, section, x, y, timeout=20.0):
         _stick(pub, mode, section, x, y, 0.1)
 
 
-def _idle(client, timeout=20.0):
+def _idle(rig, timeout=20.0):
+    """Until the stream is at rest and the test's subscriber has the last setpoint published (the status says
+    idle as soon as the final setpoint is put; on a starved machine its delivery may come later)."""
+    client, setpoints = rig["client"], rig["setpoints"]
     deadline = time.monotonic() + timeout
-    while client.status()["state"] != "idle":
-        assert time.monotonic() < deadline, "the stream never came to rest"
+    while True:
+        status = client.status()
+        if status["state"] == "idle":
+            last = setpoints.since(len(setpoints) - 1)
+            if status["seq"] == 0 or (last and last[0]["seq"] >= status["seq"] - 1):
+                return
+        assert time.monotonic() < deadline, "the stream never came to rest (or its last setpoint never arrived)"
         time.sleep(0.02)
 
 
@@ -398,7 +406,7 @@ def _assert_smooth_and_inside(model, items):
 @pytest.mark.integration
 def test_adversarial_command_streams_give_smooth_setpoints_inside_the_limits(rig):
     pub, setpoints = rig["pub"], rig["setpoints"]
-    _idle(rig["client"])
+    _idle(rig)
     start = len(setpoints)
     rng = np.random.default_rng(9)
     t_end = time.monotonic() + 2.5
@@ -422,7 +430,7 @@ def test_adversarial_command_streams_give_smooth_setpoints_inside_the_limits(rig
     for _ in range(1000):  # ... then a 1 kHz-and-more burst: only the newest command matters
         _send(pub, "position", 2, 0.0, -0.3)
     _stick_until_there(pub, client, "position", 2, 0.0, -0.3)  # held until there (let go, the dead-man brakes)
-    _idle(rig["client"])
+    _idle(rig)
     items = setpoints.since(start)
     assert len(items) > 500 and {m["trajectory"].split("-")[0] for m in items} == {"teleop"}
     _assert_smooth_and_inside(rig["model"], items)
@@ -439,15 +447,15 @@ def test_adversarial_command_streams_give_smooth_setpoints_inside_the_limits(rig
 @pytest.mark.integration
 def test_the_dead_man_brakes_a_moving_trunk_and_it_holds(rig):
     pub, setpoints, client = rig["pub"], rig["setpoints"], rig["client"]
-    _idle(client)
-    _idle(client)
+    _idle(rig)
+    _idle(rig)
     holds = client.status()["counters"]["teleop_holds"]
     start = len(setpoints)
     for _ in range(40):  # velocity mode: the trunk keeps moving while the stick is held
         _send(pub, "velocity", 2, 0.6, 0.3)
         time.sleep(0.02)
     stopped_sending = time.monotonic()
-    _idle(client)
+    _idle(rig)
     assert time.monotonic() - stopped_sending < 0.3 + 2.0  # the dead-man plus the braking
     assert client.status()["counters"]["teleop_holds"] == holds + 1
     items = setpoints.since(start)
@@ -462,7 +470,7 @@ def test_the_dead_man_brakes_a_moving_trunk_and_it_holds(rig):
 @pytest.mark.integration
 def test_goals_and_teleop_preempt_each_other_smoothly(rig):
     pub, setpoints, client, model = rig["pub"], rig["setpoints"], rig["client"], rig["model"]
-    _idle(client)
+    _idle(rig)
     start = len(setpoints)
     _stick(pub, "position", 2, 0.5, 0.0, 0.2)
     reply = client.reach([0.3, 0.2, 0.6], execute=True)
@@ -472,7 +480,7 @@ def test_goals_and_teleop_preempt_each_other_smoothly(rig):
         assert time.monotonic() < deadline, "the goal never took the stream"
         time.sleep(0.01)
     _stick(pub, "position", 2, 0.0, 0.3, 0.3)  # teleop takes it back
-    _idle(client)
+    _idle(rig)
     items = setpoints.since(start)
     owners = [m["trajectory"] for m in items]
     first_goal, last_goal = owners.index(reply["id"]), len(owners) - 1 - owners[::-1].index(reply["id"])
@@ -506,7 +514,7 @@ def test_tip_mode_over_zenoh_moves_the_tip_and_streams_inside_the_limits(rig):
     """Tip commands at 50 Hz for 1.5 s: the tip rises by about what was commanded, and every setpoint is
     smooth and inside the limits."""
     pub, setpoints, client, model = rig["pub"], rig["setpoints"], rig["client"], rig["model"]
-    _idle(client)
+    _idle(rig)
     before_items = setpoints.since(len(setpoints) - 1)
     before = planner.tip_position(
         model,
@@ -519,7 +527,7 @@ def test_tip_mode_over_zenoh_moves_the_tip_and_streams_inside_the_limits(rig):
     while time.monotonic() < end:
         pub.put(json.dumps({"mode": "tip", "x": 0.0, "y": 0.0, "z": -0.5}).encode())
         time.sleep(0.02)
-    _idle(client)
+    _idle(rig)
     items = setpoints.since(start)
     assert items, "no setpoints streamed for tip commands"
     _assert_smooth_and_inside(model, items)
@@ -535,7 +543,7 @@ def test_tip_mode_over_zenoh_moves_the_tip_and_streams_inside_the_limits(rig):
 def test_the_teleop_command_sends_a_script(rig, tmp_path):
     from service.cli.main import main
 
-    _idle(rig["client"])
+    _idle(rig)
     script = tmp_path / "stick.txt"
     script.write_text("# t x y\n0.0 0.0 0.0\n0.1 0.5 0.0\n0.2 0.9 0.1\n0.3 0.9, 0.2\n")
     before = rig["client"].status()["counters"]["teleop"]
@@ -571,10 +579,10 @@ def test_the_teleop_command_sends_a_script(rig, tmp_path):
 def _straighten(rig):
     """Both sections straight (inside every box, clear of the mount), and the stream at rest."""
     pub, client = rig["pub"], rig["client"]
-    _idle(client)
+    _idle(rig)
     for section in (2, 1):
         _stick_until_there(pub, client, "position", section, 0.0, 0.0)
-    _idle(client)
+    _idle(rig)
 
 
 def _last_shape(rig):
@@ -630,7 +638,7 @@ def test_a_tip_circle_at_half_deflection_covers_the_commanded_path_without_drift
     """The tip round a horizontal circle at half deflection for 4 s: the tip's path is TIP_SPEED / 2 x 4 s within
     5 %, z stays within 1 mm, the trunk never stops while the stick is held, and every setpoint is smooth and
     inside the limits."""
-    pub, setpoints, client, model = rig["pub"], rig["setpoints"], rig["client"], rig["model"]
+    pub, setpoints, model = rig["pub"], rig["setpoints"], rig["model"]
     _straighten(rig)
     start = len(setpoints)
     seconds = 4.0
@@ -639,7 +647,7 @@ def test_a_tip_circle_at_half_deflection_covers_the_commanded_path_without_drift
         lambda t: (0.5 * math.cos(2 * math.pi * t / seconds), 0.5 * math.sin(2 * math.pi * t / seconds), 0.0),
         seconds,
     )
-    _idle(client)
+    _idle(rig)
     items = setpoints.since(start)
     _assert_smooth_and_inside(model, items)
     assert len({m["trajectory"] for m in items}) == 1 and items[-1]["final"]  # one live stream, braked at the end
@@ -662,12 +670,12 @@ def test_a_tip_circle_at_half_deflection_covers_the_commanded_path_without_drift
 def test_a_second_of_full_deflection_moves_the_tip_tip_speed_times_the_time_held(rig, load):
     """Full deflection along +y for 1 s: the tip moves TIP_SPEED x the time the stick was held within 2 %, within
     2 deg of the stick, and stops when the stick is let go (the live stream brakes and ends)."""
-    pub, setpoints, client, model = rig["pub"], rig["setpoints"], rig["client"], rig["model"]
+    pub, setpoints, model = rig["pub"], rig["setpoints"], rig["model"]
     _straighten(rig)
     before = planner.tip_position(model, _last_shape(rig))
     start = len(setpoints)
     first, released = _tip_commands(pub, lambda t: (0.0, 1.0, 0.0), 1.0)
-    _idle(client)
+    _idle(rig)
     items = setpoints.since(start)
     moved = _tips(model, items[-1:])[0] - before
     distance = float(np.linalg.norm(moved))
@@ -684,7 +692,7 @@ def test_full_stick_in_position_mode_bends_as_far_as_eq_11_allows_and_phi_follow
     """Position mode, full deflection at 60 deg on the distal section: at arrival its curvature is eq. (11)'s at
     that direction (or the status names the limit that reduced it) and phi is the stick's."""
     pub, client, model = rig["pub"], rig["client"], rig["model"]
-    _idle(client)
+    _idle(rig)
     angle = math.radians(60.0)
     _stick_until_there(pub, client, "position", 2, math.cos(angle), math.sin(angle))
     status = client.status()["teleop"]
@@ -703,10 +711,10 @@ def test_full_stick_in_position_mode_bends_as_far_as_eq_11_allows_and_phi_follow
 def test_a_command_from_rest_reaches_the_wire_within_a_few_ticks(rig):
     """From rest, the first setpoint that answers a command arrives a few control ticks after it was sent (median
     of 8; the tracking itself answers on the next tick, the rest is mapping the command to a checked target)."""
-    pub, client, setpoints = rig["pub"], rig["client"], rig["setpoints"]
+    pub, setpoints = rig["pub"], rig["setpoints"]
     latencies = []
     for k in range(8):
-        _idle(client)
+        _idle(rig)
         n = len(setpoints)
         sent = time.perf_counter()
         _send(pub, "position", 2, 0.3, 0.05 * k)
