@@ -7,6 +7,7 @@ setpoints are judged by finite differences against the actuator limits (real ses
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import threading
@@ -483,9 +484,11 @@ def test_goals_and_teleop_preempt_each_other_smoothly(rig):
     _idle(rig)
     items = setpoints.since(start)
     owners = [m["trajectory"] for m in items]
-    first_goal, last_goal = owners.index(reply["id"]), len(owners) - 1 - owners[::-1].index(reply["id"])
+    runs = [owner for owner, _ in itertools.groupby(owners)]  # who streamed, in turn
     assert client.status()["teleop"]["last_refusal"] is None
-    assert owners[0].startswith("teleop") and owners[-1].startswith("teleop") and first_goal < last_goal
+    # a teleop stream, the goal (for as little as one tick: the takeover waits for no more), another teleop
+    assert len(runs) == 3 and runs[1] == reply["id"], runs
+    assert runs[0].startswith("teleop-") and runs[2].startswith("teleop-") and runs[0] != runs[2], runs
     _assert_smooth_and_inside(model, items)
 
 
