@@ -10,6 +10,7 @@ import time
 
 import numpy as np
 import pytest
+import zenoh
 
 import planner
 from oracles import random_inside
@@ -323,3 +324,39 @@ def test_a_live_takeover_waits_for_a_tick_in_progress_and_starts_from_its_sample
     np.testing.assert_allclose(tracker.state().section_lengths, published, atol=1e-9)  # from the stalled tick's sample
     streamer.tick()
     assert wire.sent[-1]["trajectory"] == "live" and wire.sent[-1]["seq"] == 21
+
+
+def test_a_put_that_fails_stops_the_stream_with_its_error_and_the_thread_streams_the_next_motion(robot):
+    """A setpoint the transport refuses (zenoh raises) ends that stream with the error in the status; the
+    streaming thread lives on and streams the next motion, its seq continuing from the last one sent."""
+    sent, failing = [], {"at": 5}
+
+    def publish(payload):
+        if len(sent) == failing["at"]:
+            failing["at"] = None
+            raise zenoh.ZError("the session is closed")
+        sent.append(messages.decode(payload))
+
+    streamer = SetpointStreamer(robot, publish, rate_hz=500.0)
+    stop = threading.Event()
+    thread = threading.Thread(target=streamer.run, args=(stop,), daemon=True)
+    thread.start()
+    try:
+        streamer.install("t", _trajectory(robot, np.random.default_rng(9)), None)
+        deadline = time.monotonic() + 10.0
+        while streamer.snapshot()["executing"] or not streamer.snapshot()["last_error"]:
+            assert time.monotonic() < deadline, "the failed put never stopped the stream"
+            time.sleep(0.005)
+        snapshot = streamer.snapshot()
+        assert len(sent) == 5 and "setpoint 5 of trajectory t not sent: the session is closed" in snapshot["last_error"]
+        assert snapshot["seq"] == 5  # the failed sample was not counted as published
+        assert thread.is_alive()
+        second = _trajectory(robot, np.random.default_rng(10))
+        assert streamer.install("u", second, streamer.point(0.0))
+        while len(sent) < 5 + second.n_samples:
+            assert time.monotonic() < deadline + 10.0, "the next motion never streamed"
+            time.sleep(0.005)
+        assert [m["seq"] for m in sent] == list(range(5 + second.n_samples)) and sent[-1]["final"]
+    finally:
+        stop.set()
+        thread.join(5.0)

@@ -23,6 +23,7 @@ import time
 from collections.abc import Callable
 
 import numpy as np
+import zenoh
 
 from planner import (
     InvalidInputError,
@@ -282,15 +283,13 @@ class SetpointStreamer:
         towards the target :meth:`retarget` set last (jerk-limited, inside every box).
 
         From rest (``at`` read while idle) it starts at ``start`` for ``controller``; while a trajectory runs it
-        takes over at the next tick from the state of the last published setpoint (the stream never jumps) and
-        keeps its controller. The tracker is reset to that state and belongs to the stream until it ends (one
-        per source, reused). ``(False, why)`` when the point is void (a stop came after it), the stream is
-        halted, live already or no longer idle, or the running motion cannot be followed from here.
-        """
+        takes over from the state of the last published setpoint (a tick in progress is waited for) and keeps
+        its controller. The tracker is reset to that state and belongs to the stream until it ends. ``(False,
+        why)`` when the point is void (a stop came after it), the stream is halted, live already or no longer
+        idle, or the running motion cannot be followed from here."""
         if not isinstance(tracker, Tracker) or tracker.rate_hz != self.rate_hz:
             raise InvalidInputError(f"tracker: expected a planner.Tracker at {self.rate_hz:g} Hz")
         with self._lock:
-            # (a tick in progress is waited for: the takeover starts from the state it publishes)
             self._settled.wait_for(lambda: not self._in_flight, timeout=IN_FLIGHT_WAIT)
             if self._halted is not None or at.epoch != self._epoch:
                 return False, self._halted or self._cancel_reason or "a stop came after the point"
@@ -387,14 +386,9 @@ class SetpointStreamer:
         The streaming thread takes the request at the start of its next tick: it resets ``tracker`` to the
         state of the last published setpoint and, when a brake from there is proved to stay inside every box,
         publishes that brake's first sample in the same tick. The stream keeps its controller; anything spliced
-        into it is dropped. ``tracker`` belongs to the stream until it ends.
-
-        Returns
-        -------
-        BrakeTaken or None
-            What the tick did; None when no tick took the request within ``timeout`` s (the streaming thread is
-            stalled: the request is withdrawn).
-        """
+        into it is dropped. ``tracker`` belongs to the stream until it ends. Returns what the tick did
+        (:class:`BrakeTaken`), or None when no tick took the request within ``timeout`` s (the streaming thread
+        is stalled: the request is withdrawn)."""
         if not isinstance(tracker, Tracker) or tracker.rate_hz != self.rate_hz:
             raise InvalidInputError(f"tracker: expected a planner.Tracker at {self.rate_hz:g} Hz")
         request = BrakeRequest(label, tracker, reason)
@@ -471,17 +465,7 @@ class SetpointStreamer:
             self._in_flight = True  # (until the commanded state is this sample's: a live takeover waits)
         problems = limit_violations(self.robot, cables)
         if problems:
-            error = f"setpoint {i} of trajectory {active.trajectory_id} refused: {problems[0]}"
-            log.error("%s; streaming stopped", error)
-            with self._lock:
-                if self._active is active:
-                    self._active = None
-                self._last_error = error
-                self._in_flight = False
-                self._settled.notify_all()
-            if self._on_change is not None:
-                self._on_change()
-            return False
+            return self._stopped(active, f"setpoint {i} of trajectory {active.trajectory_id} refused: {problems[0]}")
         payload = messages.setpoint_message(
             active.trajectory_id, seq, t, cables, final, session=self.session, controller=active.controller
         )
@@ -491,7 +475,10 @@ class SetpointStreamer:
                     self._in_flight = False
                     self._settled.notify_all()
                 return False
-            (self._publish_final if final else self._publish)(payload)
+            try:
+                (self._publish_final if final else self._publish)(payload)
+            except zenoh.ZError as exc:  # (the thread goes on: a stop or a new motion can still stream)
+                return self._stopped(active, f"setpoint {i} of trajectory {active.trajectory_id} not sent: {exc}")
         if self._recorder is not None:  # outside the lock: it only copies onto a queue
             self._recorder.on_setpoint(self._recorder.clock(), seq, cables)
         with self._lock:
@@ -506,6 +493,19 @@ class SetpointStreamer:
         if final and self._on_change is not None:
             self._on_change()
         return True
+
+    def _stopped(self, active: ActiveStream, error: str) -> bool:
+        """End ``active`` with ``error`` (its sample was not published); False, for :meth:`tick`."""
+        log.error("%s; streaming stopped", error)
+        with self._lock:
+            if self._active is active:
+                self._active = None
+            self._last_error = error
+            self._in_flight = False
+            self._settled.notify_all()
+        if self._on_change is not None:
+            self._on_change()
+        return False
 
     def _step_live(self, active: ActiveStream):
         """One tick of a live stream (under the lock): ``(index, time, cables, final, state)``."""
