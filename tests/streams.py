@@ -54,6 +54,13 @@ def subscribe(session, key, on_sample):
     return _Drained(session, key, on_sample)
 
 
+def has_last_setpoint(status: dict, last_seq: int | None) -> bool:
+    """Whether a subscriber whose newest setpoint has ``seq`` ``last_seq`` (None: it has none) holds the last
+    one the service published (the status's ``seq`` is the next one; the status says idle as soon as the final
+    setpoint is put, and on a starved machine the subscriber gets it later)."""
+    return status["seq"] == 0 or (last_seq is not None and last_seq >= status["seq"] - 1)
+
+
 def assert_in_order(seqs, samples: int | None = None) -> None:
     """Every ``seq`` after the one before, and at most :data:`MAX_LOST` of the stream lost (of ``samples``
     published, when given; else of the span from the first ``seq`` to the last)."""

@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 import pytest
-from streams import assert_in_order, consecutive_runs, subscribe
+from streams import assert_in_order, consecutive_runs, has_last_setpoint, subscribe
 
 import planner
 from oracles import random_inside
@@ -89,7 +89,7 @@ def _wait_idle(client, timeout=30.0, setpoints=None):
         status = client.status()
         if status["state"] == "idle":
             got = [] if setpoints is None else setpoints.snapshot()
-            if setpoints is None or status["seq"] == 0 or (got and got[-1][1]["seq"] >= status["seq"] - 1):
+            if setpoints is None or has_last_setpoint(status, got[-1][1]["seq"] if got else None):
                 return
         time.sleep(0.02)
     raise AssertionError("service did not become idle (or its last setpoint never arrived)")

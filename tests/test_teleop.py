@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 import pytest
-from streams import assert_in_order, consecutive_runs, subscribe
+from streams import assert_in_order, consecutive_runs, has_last_setpoint, subscribe
 
 import planner
 from oracles import feasible_mask
@@ -366,7 +366,7 @@ def _idle(rig, timeout=20.0):
         status = client.status()
         if status["state"] == "idle":
             last = setpoints.since(len(setpoints) - 1)
-            if status["seq"] == 0 or (last and last[0]["seq"] >= status["seq"] - 1):
+            if has_last_setpoint(status, last[0]["seq"] if last else None):
                 return
         assert time.monotonic() < deadline, "the stream never came to rest (or its last setpoint never arrived)"
         time.sleep(0.02)
