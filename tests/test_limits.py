@@ -356,7 +356,12 @@ def _brute_peaks(sec: Section, starts: int = 24):
         # a feasible start with a small bend: at kappa = 0 exactly the direction phi has no gradient
         kappa0 = 0.1 * (sec.length_max - sec.length_min) / (sec.radius * (sec.length_max + sec.length_min))
         x0 = (0.5 * (sec.length_min + sec.length_max), kappa0, rng.uniform(-np.pi, np.pi))
-        found.append(_slsqp_max_kappa(sec, x0, free_phi=True)[1])
+        s, k, p = _slsqp_max_kappa(sec, x0, free_phi=True)
+        # SLSQP may come to rest on the bound of phi (it is free there, with no gradient across the bound) or where
+        # the gradient along phi vanishes without a maximum: a peak is what restarts with phi wrapped into
+        # (-pi, pi] and nudged either way come back to
+        p = math.remainder(p, 2 * math.pi)
+        found.append(max(k, *(_slsqp_max_kappa(sec, (s, k, p + d), free_phi=True)[1] for d in (-0.05, 0.05))))
     values = []
     for v in sorted(found, reverse=True):
         if not values or v < values[-1] * (1 - 1e-6):

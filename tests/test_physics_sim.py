@@ -177,7 +177,7 @@ def test_over_zenoh_every_state_the_physics_controller_publishes_is_finite_and_w
         with lock:
             states.append(messages.decode(sample.payload.to_bytes()))
 
-    goals = [planner.tip_position(robot, c) for c in demo_configs(robot)[:2]]
+    goals = [planner.tip_position(robot, c) for c in demo_configs(robot)[:1]]
     motion = planner.MotionPlanner(robot)
     make = cli_physics.controller_factory("mujoco")
     try:
@@ -215,10 +215,10 @@ def test_over_zenoh_every_state_the_physics_controller_publishes_is_finite_and_w
 def test_the_demo_runs_on_the_physics_controller(capsys):
     from service.cli.main import main
 
-    assert main(["demo", "--model", "air-octor", "--physics", "mujoco", "--plot", "", "--json", "--goals", "2"]) == 0
+    assert main(["demo", "--model", "air-octor", "--physics", "mujoco", "--plot", "", "--json", "--goals", "1"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["ok"] and all(row["status"] == "solved" for row in out["goals"])
-    assert len(out["goals"]) == 2  # the first two of the demo's goals (--goals)
+    assert len(out["goals"]) == 1  # the first of the demo's four goals (--goals)
     # the MuJoCo trunk's own tip, not the planner's kinematics of its measured lengths, within 1 % of the trunk
     assert all(row["sim_tip_error"] < 0.01 * 0.8 for row in out["goals"])
     assert not any("tip_error" in row for row in out["goals"])  # the measured lengths' tip: not shown

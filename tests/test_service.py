@@ -319,7 +319,7 @@ def test_publisher_refuses_a_violating_setpoint_and_stops(rig):
     goal = planner.Waypoints.from_section_lengths(model, far)
     traj = planner.plan_trajectory(model, goal, start=start, rate_hz=service.rate_hz)
     assert len(traj.t) > 100
-    bad_index = len(traj.t) // 2
+    bad_index = 60  # (the stream stops there: the rest of the move is never streamed)
     cables = np.array(traj.cable_lengths)
     cables[bad_index, 1, 0] = model.sections[1].actuator_max + 0.01  # beyond the winch travel
     broken = dataclasses.replace(traj, cable_lengths=cables)

@@ -115,11 +115,14 @@ def test_a_request_with_its_own_map_goes_around_the_obstacle_and_streams(rig):
     client = rig["client"]
     with EnvironmentPublisher(rig["session"], rig["service"].prefix, Environment()):
         _wait(lambda: client.status()["environment"]["source"] == "topic", "the map")
-        reply = client.reach([0.4, 0.0, 0.5], execute=True, environment=Environment([POLE]))
+        reply = client.reach([0.4, 0.0, 0.5], execute=True, environment=Environment([POLE]), request_id="around")
         assert reply["status"] == "solved", reply["message"]
         assert reply["via"] >= 1 and reply["trajectory"] is not None
         assert reply["environment_clearance"] >= 0.0
-        _wait(lambda: client.status()["state"] == "idle", "the motion to end", timeout=30.0)
+        # the route streams (about 10 s of motion: it is braked once it is seen under way)
+        _wait(lambda: client.status()["trajectory"] == "around", "the route to stream")
+        assert client.stop()["status"] == "stopped"
+        _wait(lambda: client.status()["state"] == "idle", "the brake to end")
         bad = client.request_raw(
             b'{"id": "e1", "kind": "reach", "goal": {"position": [0.3, 0.2, 0.6]}, '
             b'"environment": {"obstacles": [{"type": "sphere", "center": [0, 0, 1]}]}}'

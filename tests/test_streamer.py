@@ -41,8 +41,11 @@ def robot(robots):
     return robots["air-octor"]
 
 
-def _trajectory(robot, rng, rate_hz=500.0):
+def _trajectory(robot, rng, rate_hz=500.0, fraction=1.0):
+    """A move between two random shapes inside every limit, or the given fraction of the way (a shorter move;
+    ``plan_trajectory`` refuses one that would leave a limit)."""
     a, b = random_inside(robot, rng, 2)
+    b = a + fraction * (b - a)
     return planner.plan_trajectory(robot, planner.Waypoints.from_section_lengths(robot, [a, b]), rate_hz=rate_hz)
 
 
@@ -351,7 +354,7 @@ def test_a_put_that_fails_stops_the_stream_with_its_error_and_the_thread_streams
         assert len(sent) == 5 and "setpoint 5 of trajectory t not sent: the session is closed" in snapshot["last_error"]
         assert snapshot["seq"] == 5  # the failed sample was not counted as published
         assert thread.is_alive()
-        second = _trajectory(robot, np.random.default_rng(10))
+        second = _trajectory(robot, np.random.default_rng(10), fraction=0.1)
         assert streamer.install("u", second, streamer.point(0.0))
         while len(sent) < 5 + second.n_samples:
             assert time.monotonic() < deadline + 10.0, "the next motion never streamed"

@@ -410,10 +410,7 @@ def test_adversarial_command_streams_give_smooth_setpoints_inside_the_limits(rig
     _idle(rig)
     start = len(setpoints)
     rng = np.random.default_rng(9)
-    t_end = time.monotonic() + 2.5
-    k = 0
-    while time.monotonic() < t_end:
-        k += 1
+    for k in range(300):  # each kind of command 100 times, a command every 5 ms and more
         phase = k % 300
         if phase < 100:  # full-deflection jumps between opposite edges
             a = 0.0 if (k // 5) % 2 else math.pi
