@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -174,7 +176,8 @@ def test_two_processes_building_the_same_cold_entry_at_once_both_succeed(tmp_pat
         assert "WARNING" not in err, err
         reports.append(json.loads(out.splitlines()[-1]))
     assert all(_solved(r) for r in reports)
-    assert sum(r["compiled"] for r in reports) >= 2  # each library compiled at least once
+    # each library compiled once: the process that found another compiling it waited and loaded what it stored
+    assert sum(r["compiled"] for r in reports) == 2 and sum(r["loaded"] for r in reports) == 2, reports
     assert set(_entries(cache)) == {"reach_i3", "fast_i3"}
     assert not [p for p in cache.iterdir() if p.is_dir()]
     again, _ = _build(cache)
@@ -218,6 +221,43 @@ def _cli(cache, *args) -> subprocess.CompletedProcess:
     return subprocess.run([*CLI, "cache", *args], env=_env(cache), capture_output=True, text=True, timeout=60)
 
 
+def test_a_compiler_killed_while_others_wait_for_it_holds_nobody_up(tmp_path):
+    """A process killed (SIGKILL) while it compiles an entry leaves no lock behind: the system releases it, and a
+    process that wanted the same entry compiles it and solves."""
+    cache, go = tmp_path / "cache", tmp_path / "go"
+    go.touch()
+    first = subprocess.Popen([sys.executable, "-c", BUILD, MODEL], env=_env(cache), stderr=subprocess.DEVNULL)
+    second = None
+    try:
+        deadline = time.monotonic() + 120
+        while not list(cache.glob("tmp-*")):  # the first one compiles (its lock taken first)
+            assert first.poll() is None and time.monotonic() < deadline, "the first build never started compiling"
+            time.sleep(0.005)
+        assert list(cache.glob("*.lock"))
+        second = subprocess.Popen(
+            [sys.executable, "-c", BUILD, MODEL, str(go)],
+            env=_env(cache),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        while not list(tmp_path.glob("go.ready-*")):  # the second one is about to build
+            assert second.poll() is None and time.monotonic() < deadline, second.communicate()
+            time.sleep(0.005)
+        first.send_signal(signal.SIGKILL)
+        first.wait(10)
+        out, err = second.communicate(timeout=120)
+        assert second.returncode == 0, err
+        report = json.loads(out.splitlines()[-1])
+        assert _solved(report) and report["compiled"] >= 1
+        assert set(_entries(cache)) == {"reach_i3", "fast_i3"}
+    finally:
+        for proc in (first, second):
+            if proc is not None and proc.poll() is None:
+                proc.kill()
+                proc.wait(10)
+
+
 def test_cache_info_and_clear(copy):
     info = _cli(copy, "info")
     assert info.returncode == 0, info.stderr
@@ -234,11 +274,18 @@ def test_cache_info_and_clear(copy):
         (folder / "shape_nlp.c").write_text("int x;\n")
     os.utime(stale, (time.time() - 3600, time.time() - 3600))
     (copy / "notes.txt").write_text("not the cache's")
+    free, held = copy / f"{'b' * 64}.lock", copy / f"{'a' * 64}.lock"  # a process compiles the entry held
+    free.touch()
+    holder = os.open(held, os.O_RDWR | os.O_CREAT)
+    fcntl.flock(holder, fcntl.LOCK_EX)
     size = payload["total_size"] + len("int x;\n")
-    clear = _cli(copy, "clear")
+    try:
+        clear = _cli(copy, "clear")
+    finally:
+        os.close(holder)
     assert clear.returncode == 0, clear.stderr
     assert clear.stdout.strip() == f"removed 2 compiled libraries ({size / 1000:.1f} kB) from {copy}"
-    assert sorted(p.name for p in copy.iterdir()) == ["notes.txt", "tmp-fast-busy"]
+    assert sorted(p.name for p in copy.iterdir()) == sorted(["notes.txt", "tmp-fast-busy", held.name])
     empty = _cli(copy, "info")
     assert empty.returncode == 0 and empty.stdout.splitlines()[1] == "0 entries, 0 B"
     assert _cli(copy, "clear", "--json").stdout.count('"removed": 0') == 1

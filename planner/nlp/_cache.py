@@ -10,8 +10,11 @@ machine and :data:`CACHE_FORMAT`; an entry is reused only for code generated fro
 
 Entries are written by compiling in a temporary directory inside the cache directory and moving the
 library, then the manifest, onto their names (:func:`os.replace`), so processes building the same entry at
-once all succeed. A library is loaded only when its manifest names the wanted key and its SHA-256 matches
-the manifest's; anything else (unreadable manifest, foreign key, changed library, failed load) is logged and
+once all succeed. A process compiles an entry holding an exclusive lock on ``<key>.lock`` (``flock``, so the
+system releases it when the process dies); another process that wants the same entry meanwhile waits for
+that lock (up to :data:`LOCK_WAIT`) and loads what the first stored, instead of compiling it a second
+time. A library is loaded only when its manifest names the wanted key and its SHA-256 matches the
+manifest's; anything else (unreadable manifest, foreign key, changed library, failed load) is logged and
 compiled again. A cache directory that cannot be written: the compiler runs in a temporary directory, as
 without a cache (one warning per process).
 """
@@ -38,6 +41,11 @@ from pathlib import Path
 
 import casadi as ca
 
+try:
+    import fcntl
+except ImportError:  # (not POSIX: no lock; processes building the same entry at once each compile it)
+    fcntl = None
+
 log = logging.getLogger(__name__)
 
 #: Environment variable naming the cache directory (default: the user cache directory of ``continuum``).
@@ -49,7 +57,11 @@ STAGING_PREFIX = "tmp-"
 #: A build directory untouched for this long (s) is left over (a compile that runs gives up after 300 s).
 STAGING_STALE = 900.0
 
+#: How long (s) a process waits for another's compile of the entry it wants before compiling it itself.
+LOCK_WAIT = 300.0
+
 _ENTRY = re.compile(r"^[0-9a-f]{64}\.(so|json)$")
+_LOCK = re.compile(r"^[0-9a-f]{64}\.lock$")
 _counts = {"loaded": 0, "compiled": 0}
 _counts_lock = threading.Lock()
 _warned_unwritable: set[str] = set()
@@ -263,6 +275,59 @@ def store_library(key: str, name: str, built: Path, compiler: str) -> Path:
     return final
 
 
+class _EntryLock:
+    """The exclusive lock of one cache entry (``<key>.lock``, ``flock``): :meth:`take` it, :meth:`release` it
+    (idempotent; also when the object is collected, and by the system when the process dies)."""
+
+    def __init__(self, key: str):
+        self._path, self._fd = cache_directory() / f"{key}.lock", None
+        self.held_elsewhere = False  # the last take found another process holding it
+        weakref.finalize(self, _EntryLock._close, self.__dict__)
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
+
+    def take(self, wait: float) -> bool:
+        """Take the lock, waiting up to ``wait`` seconds; whether it is held. Not held when another process held it
+        all that time (:attr:`held_elsewhere`) or it cannot be had (no ``fcntl``, a cache directory that cannot be
+        written: then nothing is locked, as before there was a lock)."""
+        self.held_elsewhere = False
+        if fcntl is None or self._fd is not None:
+            return self._fd is not None
+        try:
+            self._path.parent.mkdir(parents=True, exist_ok=True)
+            fd = os.open(self._path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError:
+            return False
+        deadline = time.monotonic() + wait
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                if time.monotonic() < deadline:
+                    time.sleep(0.02)
+                    continue
+                self.held_elsewhere = True
+            except OSError:
+                pass
+            else:
+                self._fd = fd
+                return True
+            os.close(fd)
+            return False
+
+    def release(self) -> None:
+        _EntryLock._close(self.__dict__)
+
+    @staticmethod
+    def _close(state: dict) -> None:
+        fd, state["_fd"] = state.get("_fd"), None
+        if fd is not None:
+            with contextlib.suppress(OSError):
+                os.close(fd)
+
+
 class LibraryBuild:
     """A library found in the cache or compiled into it: started by the constructor, loaded by :meth:`finish`.
 
@@ -282,7 +347,9 @@ class LibraryBuild:
     Notes
     -----
     When the cache holds a valid entry the constructor starts nothing and :meth:`finish` loads it; when that
-    load fails the entry is compiled again (synchronously) and replaced.
+    load fails the entry is compiled again (synchronously) and replaced. When another process holds the
+    entry's lock (it is compiling it), the constructor starts nothing either and :meth:`finish` waits for that
+    lock, then loads what that process stored (or compiles, when it stored nothing).
     """
 
     def __init__(self, key: str, name: str, compiler: str, start: Callable, load: Callable):
@@ -290,11 +357,26 @@ class LibraryBuild:
         self._compiler, self._start, self._load = compiler, start, load
         t0 = time.perf_counter()
         self._wait = self._staging = None
+        self._lock = _EntryLock(key)
         self._cached = find_library(key, name)
+        # another process compiling it holds its lock: then finish waits for that process, and loads what it stored
+        self._queued = self._cached is None and not self._lock.take(wait=0.0) and self._lock.held_elsewhere
         self._t0 = t0 if self._cached is None else None  # a compile's time runs from here, a load's own only
         self._lookup = time.perf_counter() - t0
+        if self._cached is None and not self._queued:
+            self._begin()
+
+    def _after_queue(self) -> None:
+        """Wait for the other process's compile; then load what it stored, or compile it here."""
+        self._queued = False
+        t0 = time.perf_counter()
+        self._lock.take(wait=LOCK_WAIT)
+        self._cached = find_library(self.key, self.name)
+        log.info("%s: waited %.2f s for another process compiling the library", self.name, time.perf_counter() - t0)
         if self._cached is None:
             self._begin()
+        else:
+            self._lock.release()
 
     def _begin(self) -> None:
         staging, inside = staging_directory(self.name)
@@ -308,6 +390,8 @@ class LibraryBuild:
 
     def finish(self):
         """Load the library (after the compiler, when it runs); what ``load`` returned."""
+        if self._queued:
+            self._after_queue()
         if self._cached is not None:
             path, self._cached = self._cached, None
             t0 = time.perf_counter()
@@ -338,6 +422,7 @@ class LibraryBuild:
             loaded = self._load(final)
         finally:
             shutil.rmtree(staging, ignore_errors=True)
+            self._lock.release()
         _count("compiled")
         where = "into the cache" if self._inside else "(not cached)"
         log.info("%s: compiled the library %s in %.2f s", self.name, where, time.perf_counter() - self._t0)
@@ -378,8 +463,8 @@ def cache_entries() -> list[CacheEntry]:
 def clear_cache() -> tuple[int, int]:
     """Remove every library, manifest and left-over build directory from :func:`cache_directory`.
 
-    Only the cache's own files are touched (``<key>.so``, ``<key>.json``, and ``tmp-*`` directories untouched
-    for :data:`STAGING_STALE` seconds: younger ones may hold a compiler at work).
+    Only the cache's own files are touched (``<key>.so``, ``<key>.json``, ``<key>.lock`` no process holds, and
+    ``tmp-*`` directories untouched for :data:`STAGING_STALE` seconds: younger ones may hold a compiler at work).
 
     Returns
     -------
@@ -396,6 +481,12 @@ def clear_cache() -> tuple[int, int]:
                 continue  # a compiler may be running in it
             freed += sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
             shutil.rmtree(path, ignore_errors=True)
+        elif path.is_file() and _LOCK.match(path.name):
+            lock = _EntryLock(path.stem)
+            if lock.take(wait=0.0):  # (not when held: a process compiles that entry)
+                with contextlib.suppress(FileNotFoundError):
+                    path.unlink()
+                lock.release()
         elif path.is_file() and _ENTRY.match(path.name):
             size = path.stat().st_size
             with contextlib.suppress(FileNotFoundError):
