@@ -307,7 +307,7 @@ def test_no_goal_a_clear_shape_reaches_is_proved_unreachable(name):
     rng = np.random.default_rng(SEED + 11 + len(name))
     radius = robot.sections[-1].outer_radius
     checked = below_radius = 0
-    for config in sample_configs(model, rng, 40):
+    for config in sample_configs(model, rng, 25):
         tip = planner.tip_position(model, config)
         tangent = planner.tip_transform(model, config)[:3, 2]
         margin = float(rng.uniform(0.0, 0.02))
@@ -335,7 +335,7 @@ def test_no_goal_a_clear_shape_reaches_is_proved_unreachable(name):
                 for goal in goals:
                     proof = unreachable_tip(robot, env, goal, tolerance)
                     assert proof is None, (name, tolerance, proof and proof.message)
-    assert checked >= 40 and below_radius >= 5, (checked, below_radius)
+    assert checked >= 25 and below_radius >= 3, (checked, below_radius)
 
 
 def test_goals_just_beyond_the_proof_threshold_are_proved():

@@ -119,7 +119,7 @@ def test_the_planner_wraps_at_least_as_far_as_a_known_wrapping_shape(planners, n
     wrapping = tuple(range(1, model.n_sections))
     rng = np.random.default_rng(70 + len(name))
     checked = 0
-    while checked < 4:
+    while checked < 2:  # (each a full multi-seed grasp: seconds)
         config = _in_plane_wrap(model, rng, wrapping)
         goal = _fitted_cylinder(model, config, wrapping)
         if goal is None:

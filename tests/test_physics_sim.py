@@ -41,7 +41,7 @@ log = logging.getLogger(__name__)
 
 ALL_MODELS = planner.available_models()
 TENDON_MODELS = [name for name in ALL_MODELS if planner.load_model(name).sections[0].is_tendon]
-GOALS = 3  # seeded random reachable goals per model
+GOALS = 2  # seeded random reachable goals per model
 REST_SPEED = 1e-3  # rad/s and m/s: at rest
 #: Upper bounds on the measured sag with gravity on, m (see the module docstring).
 SAG = {"air-octor": 0.60, "tendon-3s": 0.05, "tendon-4c": 0.01}

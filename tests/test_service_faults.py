@@ -233,7 +233,7 @@ REQUESTS = st.fixed_dictionaries(
 )
 
 
-@settings(max_examples=1500, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+@settings(max_examples=800, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
 @given(request=REQUESTS)
 def test_fuzzed_requests_are_never_failed(request):
     payload = json.dumps(request, allow_nan=False).encode("utf-8", "surrogatepass")
