@@ -284,10 +284,6 @@ class _EntryLock:
         self.held_elsewhere = False  # the last take found another process holding it
         weakref.finalize(self, _EntryLock._close, self.__dict__)
 
-    @property
-    def held(self) -> bool:
-        return self._fd is not None
-
     def take(self, wait: float) -> bool:
         """Take the lock, waiting up to ``wait`` seconds; whether it is held. Not held when another process held it
         all that time (:attr:`held_elsewhere`) or it cannot be had (no ``fcntl``, a cache directory that cannot be
@@ -358,9 +354,14 @@ class LibraryBuild:
         t0 = time.perf_counter()
         self._wait = self._staging = None
         self._lock = _EntryLock(key)
+        absent = not (cache_directory() / f"{key}.json").exists()
         self._cached = find_library(key, name)
+        if self._cached is None and self._lock.take(wait=0.0) and absent:
+            self._cached = find_library(key, name)  # (stored by a process that held the lock until just now)
+            if self._cached is not None:
+                self._lock.release()
         # another process compiling it holds its lock: then finish waits for that process, and loads what it stored
-        self._queued = self._cached is None and not self._lock.take(wait=0.0) and self._lock.held_elsewhere
+        self._queued = self._cached is None and self._lock.held_elsewhere
         self._t0 = t0 if self._cached is None else None  # a compile's time runs from here, a load's own only
         self._lookup = time.perf_counter() - t0
         if self._cached is None and not self._queued:
