@@ -90,6 +90,20 @@ def test_the_environment_and_grasp_nlps_of_one_layout_are_the_same_code_too(pair
     assert nlp.nlp_source(ga) == nlp.nlp_source(gb)
 
 
+@pytest.mark.parametrize("name", ALL_MODELS)
+def test_the_nlp_function_the_key_is_made_of_is_the_one_ipopt_is_built_around(robots, name):
+    """A planner whose library is cached keys it by ``nlp_oracle`` without building IPOPT's solver: it must be,
+    byte for byte, the oracle of the solver the planner runs (options and all), for every kind of NLP."""
+    robot, options = robots[name], ReachOptions()
+    problems = [reach_problem(robot, options), reach_problem(robot, options, (1, 1))]
+    if robot.n_sections > 1:
+        problems.append(grasp_problem(robot, (robot.n_sections - 1,), 2 * np.pi, self_clear=False))
+    opts = {"expand": True, "print_time": False, "calc_lam_p": False, "ipopt": nlp.ipopt_options()}
+    for problem in problems:
+        built = ca.nlpsol("run", "ipopt", problem.nlp(), opts)
+        assert nlp.nlp_oracle(problem).serialize() == built.oracle().serialize()
+
+
 @pytest.mark.slow
 def test_the_cache_keys_the_code_by_what_it_is_generated_from_equal_exactly_when_the_code_is(pairs):
     """The compiled-code cache keys a library by the serialized functions its code is generated from (so that

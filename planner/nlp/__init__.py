@@ -66,6 +66,7 @@ from planner.nlp._solver import (
     find_compiler,
     ipopt_options,
     nlp_identity,
+    nlp_oracle,
     nlp_source,
 )
 from planner.nlp._terms import (
@@ -126,6 +127,7 @@ __all__ = [
     "limits",
     "model_parameters",
     "nlp_identity",
+    "nlp_oracle",
     "nlp_source",
     "section_bases",
     "self_clearance_rows",

@@ -250,15 +250,15 @@ class ShapeSolver:
             return ca.nlpsol(f"{name}_{i}", "ipopt", nlp, {**all_opts[i], "expand": True})
 
         def build() -> list:
-            first = interpreted(0)
+            # (compiled: no uncompiled solver is built unless the code is generated, about 0.1-0.2 s each)
             if use_jit:
                 try:
-                    compiled = _compiled(first, all_opts, name)
+                    compiled = _compiled(problem, all_opts, name)
                     self.compiled = True
                     return compiled
                 except (OSError, RuntimeError, subprocess.SubprocessError) as exc:
                     log.warning("%s: could not compile the NLP (%s); using the CasADi virtual machine", name, exc)
-            return [first, *(interpreted(i) for i in range(1, len(all_opts)))]
+            return [interpreted(i) for i in range(len(all_opts))]
 
         # (CasADi calls the deadline callback while it builds: a Ctrl-C raised in there would be swallowed)
         plain = _interruptible(build)
@@ -363,7 +363,16 @@ def nlp_source(problem: ShapeProblem) -> str:
 def nlp_identity(problem: ShapeProblem) -> list[str]:
     """What the compiled-code cache keys the C code of ``problem``'s NLP by (:func:`planner.nlp.code_identity`):
     equal exactly when :func:`nlp_source` is, and milliseconds to compute where the source takes seconds."""
-    return _identity(_plain(problem))
+    built = json.dumps({**_NLPSOL_OPTIONS, "expand": True}, sort_keys=True)
+    texts = f"nlpsol ipopt {built}, {_GENERATOR_OPTIONS}: {', '.join(_NLP_FUNCTIONS)}"
+    return code_identity([nlp_oracle(problem)], texts)
+
+
+def nlp_oracle(problem: ShapeProblem) -> ca.Function:
+    """``problem``'s NLP as the function ``nlp: (x, p) -> (f, g)`` that IPOPT's solver over it is built around
+    (its ``oracle()``, the same serialized bytes: a test checks it), without building that solver."""
+    nlp = problem.nlp()
+    return ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]], ["x", "p"], ["f", "g"])
 
 
 def _plain(problem: ShapeProblem):
@@ -371,15 +380,8 @@ def _plain(problem: ShapeProblem):
     return ca.nlpsol("shape", "ipopt", problem.nlp(), {**_NLPSOL_OPTIONS, "expand": True})
 
 
-def _identity(plain) -> list[str]:
-    """The cache identity of the code :func:`nlp_generator` writes for ``plain`` (built with
-    :data:`_NLPSOL_OPTIONS`, expanded)."""
-    built = json.dumps({**_NLPSOL_OPTIONS, "expand": True}, sort_keys=True)
-    return code_identity([plain.oracle()], f"nlpsol ipopt {built}, {_GENERATOR_OPTIONS}: {', '.join(_NLP_FUNCTIONS)}")
-
-
-def _compiled(plain, all_opts: list[dict], name: str) -> list:
-    """The NLP functions of ``plain`` compiled to C (or loaded from the compiled-code cache, :mod:`._cache`);
+def _compiled(problem: ShapeProblem, all_opts: list[dict], name: str) -> list:
+    """The NLP functions of ``problem`` compiled to C (or loaded from the compiled-code cache, :mod:`._cache`);
     one solver per options dict."""
     compiler = find_compiler()
     if compiler is None:
@@ -388,7 +390,7 @@ def _compiled(plain, all_opts: list[dict], name: str) -> list:
     command = [compiler, _JIT_FLAGS, "-shared", "-fPIC", "shape_nlp.c", "-o", "shape_nlp.so", "-lm"]
 
     def start(directory: Path):
-        source = nlp_generator(plain).dump()  # (only when it is compiled: seconds for the larger NLPs)
+        source = nlp_source(problem)  # (only when it is compiled: seconds for the larger NLPs)
         (directory / "shape_nlp.c").write_text(source, encoding="utf-8")
         subprocess.run(command, check=True, capture_output=True, timeout=300, cwd=directory)
         return lambda: directory / "shape_nlp.so"
@@ -396,5 +398,5 @@ def _compiled(plain, all_opts: list[dict], name: str) -> list:
     def load(lib: Path) -> list:
         return [ca.nlpsol(f"{name}_{i}", "ipopt", str(lib), opts) for i, opts in enumerate(all_opts)]
 
-    key = library_key(_identity(plain), compiler, [command])
+    key = library_key(nlp_identity(problem), compiler, [command])
     return LibraryBuild(key, name, compiler, start, load).finish()
