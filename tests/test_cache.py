@@ -55,6 +55,17 @@ def _build(cache, *extra, timeout=300) -> tuple[dict, str]:
     return json.loads(out.stdout.splitlines()[-1]), out.stderr
 
 
+def _start_build(cache, go) -> subprocess.Popen:
+    """A build in a process of its own that waits for the file ``go`` to exist (its output piped, as text)."""
+    return subprocess.Popen(
+        [sys.executable, "-c", BUILD, MODEL, str(go)],
+        env=_env(cache),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
 def _solved(report: dict) -> bool:
     return report["status"] == "solved" and report["error"] < 1e-4
 
@@ -153,16 +164,7 @@ def test_a_foreign_or_unreadable_manifest_is_rebuilt(copy):
 
 def test_two_processes_building_the_same_cold_entry_at_once_both_succeed(tmp_path):
     cache, go = tmp_path / "cache", tmp_path / "go"
-    procs = [
-        subprocess.Popen(
-            [sys.executable, "-c", BUILD, MODEL, str(go)],
-            env=_env(cache),
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
-        for _ in range(2)
-    ]
+    procs = [_start_build(cache, go) for _ in range(2)]
     deadline = time.monotonic() + 120
     while len(list(tmp_path.glob("go.ready-*"))) < 2:  # both imported and waiting: start them together
         assert all(p.poll() is None for p in procs), [p.communicate() for p in procs]
@@ -234,13 +236,7 @@ def test_a_compiler_killed_while_others_wait_for_it_holds_nobody_up(tmp_path):
             assert first.poll() is None and time.monotonic() < deadline, "the first build never started compiling"
             time.sleep(0.005)
         assert list(cache.glob("*.lock"))
-        second = subprocess.Popen(
-            [sys.executable, "-c", BUILD, MODEL, str(go)],
-            env=_env(cache),
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
+        second = _start_build(cache, go)
         while not list(tmp_path.glob("go.ready-*")):  # the second one is about to build
             assert second.poll() is None and time.monotonic() < deadline, second.communicate()
             time.sleep(0.005)

@@ -411,11 +411,10 @@ def test_adversarial_command_streams_give_smooth_setpoints_inside_the_limits(rig
     start = len(setpoints)
     rng = np.random.default_rng(9)
     for k in range(300):  # each kind of command 100 times, a command every 5 ms and more
-        phase = k % 300
-        if phase < 100:  # full-deflection jumps between opposite edges
+        if k < 100:  # full-deflection jumps between opposite edges
             a = 0.0 if (k // 5) % 2 else math.pi
             _send(pub, "position", 2, math.cos(a), math.sin(a))
-        elif phase < 200:  # through the centre
+        elif k < 200:  # through the centre
             _send(pub, "position", 1, 0.999 * float(np.cos(k / 20.0)), 1e-3)
         else:  # random modes, sections and values
             r, a = math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
