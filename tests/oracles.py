@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 import planner
 from planner import Box, Capsule, Environment, Sphere
@@ -45,6 +44,8 @@ def disc_poses(s, kappa, phi, n):
         R = np.broadcast_to(np.eye(3), (n + 1, 3, 3))
         p = np.stack([np.zeros(n + 1), np.zeros(n + 1), t], axis=-1)
         return R, p
+    from scipy.spatial.transform import Rotation  # (imported where used: collecting the suite stays fast)
+
     axis = np.array([math.sin(phi), -math.cos(phi), 0.0])
     R = Rotation.from_rotvec(np.outer(kappa * t, axis)).as_matrix()
     c = -np.array([math.cos(phi), math.sin(phi), 0.0]) / kappa

@@ -3,7 +3,6 @@ sees, and every goal marked where the move to it arrives, said in the legend."""
 
 from __future__ import annotations
 
-import matplotlib.figure
 import numpy as np
 import pytest
 
@@ -15,6 +14,8 @@ from service.cli import demo
 @pytest.fixture
 def drawn(monkeypatch):
     """Every matplotlib figure saved during the test."""
+    import matplotlib.figure  # (imported where used: collecting the suite stays fast)
+
     saved = []
     original = matplotlib.figure.Figure.savefig
 

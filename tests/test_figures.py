@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 import math
 
-import matplotlib.figure
 import numpy as np
 import pytest
 
@@ -25,6 +24,8 @@ LMIN, LMAX, D = 25.0, 35.0, 1.0  # the paper's section, cm
 @pytest.fixture
 def drawn(monkeypatch):
     """Every matplotlib figure saved during the test, in order (to read back its artists)."""
+    import matplotlib.figure  # (imported where used: collecting the suite stays fast)
+
     saved = []
     original = matplotlib.figure.Figure.savefig
 

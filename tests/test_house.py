@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ast
 import collections
+import functools
 from pathlib import Path
 
 import pytest
@@ -27,14 +28,19 @@ def _modules() -> dict[str, Path]:
 
 
 MODULES = _modules()
-TREES = {name: ast.parse(path.read_text(), str(path)) for name, path in MODULES.items()}
+
+
+@functools.cache
+def _trees() -> dict:
+    """Module name -> its parsed source (parsed once, on first use: collecting the suite stays fast)."""
+    return {name: ast.parse(path.read_text(), str(path)) for name, path in MODULES.items()}
 
 
 def _imports(name: str) -> list[tuple[str, str | None]]:
     """(module, imported name or None) of every import statement of module ``name``, anywhere in it."""
     package = name.split(".") if MODULES[name].name == "__init__.py" else name.split(".")[:-1]
     out = []
-    for node in ast.walk(TREES[name]):
+    for node in ast.walk(_trees()[name]):
         if isinstance(node, ast.Import):
             out += [(alias.name, None) for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -69,7 +75,7 @@ def test_no_module_is_longer_than_a_few_hundred_lines():
 
 def test_no_function_is_longer_than_a_screenful_or_two():
     long = {}
-    for name, tree in TREES.items():
+    for name, tree in _trees().items():
         for node in ast.walk(tree):
             if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
                 lines = node.end_lineno - node.lineno + 1
@@ -163,7 +169,7 @@ def test_no_private_name_is_imported_from_outside_its_package():
 @pytest.mark.parametrize("word", ["TOLERANCE", "SLACK"])
 def test_each_tolerance_is_defined_once(word):
     where = collections.defaultdict(list)
-    for name, tree in TREES.items():
+    for name, tree in _trees().items():
         for node in tree.body:
             targets = node.targets if isinstance(node, ast.Assign) else [getattr(node, "target", None)]
             for target in targets:

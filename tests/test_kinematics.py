@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
 
 import planner
 from oracles import rot_y, rot_z
@@ -135,6 +134,8 @@ def test_section_transform_matches_hand_built_rz_ry_rz_and_eq15():
 
 def test_rotation_matches_scipy_rotation_about_the_bending_axis():
     """The arc's rotation is a turn by kappa s about the axis (sin phi, -cos phi, 0)."""
+    from scipy.spatial.transform import Rotation  # (imported where used: collecting the suite stays fast)
+
     rng = np.random.default_rng(2)
     configs = random_configs(rng, 200, kappa_max=20.0)
     axis = np.stack([np.sin(configs[:, 2]), -np.cos(configs[:, 2]), np.zeros(len(configs))], axis=-1)

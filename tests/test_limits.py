@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy import optimize
 
 import planner
 from planner import limits
@@ -32,6 +31,13 @@ HYP = settings(max_examples=40, deadline=None, derandomize=True)
 # ---------------------------------------------------------------------------
 # sections under test
 # ---------------------------------------------------------------------------
+
+
+def _optimize():
+    """``scipy.optimize`` (imported where used: collecting the suite stays fast)."""
+    from scipy import optimize
+
+    return optimize
 
 
 def _section(actuation="intrinsic", n_cables=3, offset_deg=-90.0, **kw) -> Section:
@@ -118,7 +124,7 @@ def _brute_kappa_at_s(sec: Section, s: float, phi: float) -> float | None:
     j = int(np.nonzero(ok)[0][-1])
     if j == grid.size - 1:
         return float(grid[-1])
-    return optimize.brentq(lambda k: float(_violation(sec, s, k, phi)), grid[j], grid[j + 1], xtol=1e-14)
+    return _optimize().brentq(lambda k: float(_violation(sec, s, k, phi)), grid[j], grid[j + 1], xtol=1e-14)
 
 
 def _slsqp_max_kappa(sec: Section, x0, free_phi: bool, phi: float = 0.0):
@@ -138,7 +144,7 @@ def _slsqp_max_kappa(sec: Section, x0, free_phi: bool, phi: float = 0.0):
         return np.concatenate(c)
 
     def run(z0):
-        return optimize.minimize(
+        return _optimize().minimize(
             lambda z: -z[1],
             z0,
             method="SLSQP",
@@ -188,8 +194,8 @@ def _brute_s_range(sec: Section, kappa: float, phi: float):
     def viol(s):
         return float(_violation(sec, s, kappa, phi))
 
-    lo = grid[idx[0]] if idx[0] == 0 else optimize.brentq(viol, grid[idx[0] - 1], grid[idx[0]], xtol=1e-15)
-    hi = grid[idx[-1]] if idx[-1] == grid.size - 1 else optimize.brentq(viol, grid[idx[-1]], grid[idx[-1] + 1])
+    lo = grid[idx[0]] if idx[0] == 0 else _optimize().brentq(viol, grid[idx[0] - 1], grid[idx[0]], xtol=1e-15)
+    hi = grid[idx[-1]] if idx[-1] == grid.size - 1 else _optimize().brentq(viol, grid[idx[-1]], grid[idx[-1] + 1])
     return lo, hi
 
 

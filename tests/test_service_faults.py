@@ -4,6 +4,7 @@ faults survived (kill -9 of the controller or the service, a stalled subscriber)
 
 from __future__ import annotations
 
+import functools
 import json
 import signal
 import subprocess
@@ -196,7 +197,9 @@ def test_the_simulated_controller_never_moves_an_actuator_faster_than_it_can():
 # ---------------------------------------------------------------------------
 
 
+@functools.cache
 def _worker():
+    """One plan worker for the fuzz tests (built on first use: collecting the suite stays fast)."""
     streamer = SetpointStreamer(ROBOT, lambda payload: None, rate_hz=500.0)
     return PlanWorker(planner.MotionPlanner(ROBOT, jit=False), streamer, StateIntake(ROBOT, state_timeout=0.5))
 
@@ -237,7 +240,7 @@ REQUESTS = st.fixed_dictionaries(
 @given(request=REQUESTS)
 def test_fuzzed_requests_are_never_failed(request):
     payload = json.dumps(request, allow_nan=False).encode("utf-8", "surrogatepass")
-    reply = _WORKER.respond(payload)
+    reply = _worker().respond(payload)
     assert reply["status"] in ("solved", "unreachable", "rejected", "stopped"), (request, reply)
     assert reply["message"]
     messages.encode(reply)  # every reply can be sent
@@ -246,11 +249,8 @@ def test_fuzzed_requests_are_never_failed(request):
 @settings(max_examples=1500, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
 @given(payload=st.binary(max_size=300) | st.text(max_size=200).map(lambda t: t.encode("utf-8", "surrogatepass")))
 def test_fuzzed_bytes_are_rejected(payload):
-    reply = _WORKER.respond(payload)
+    reply = _worker().respond(payload)
     assert reply["status"] == "rejected", (payload, reply)
-
-
-_WORKER = _worker()
 
 
 def test_the_reported_bad_inputs_are_rejected_over_zenoh(peers):

@@ -19,8 +19,6 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pytest
-from rerun.chunk import RrdReader
-from scipy.spatial.transform import Rotation
 from streams import assert_in_order, subscribe
 
 import oracles
@@ -40,12 +38,21 @@ GOALS = [
 # ---------------------------------------------------------------------- reading a recording back
 
 
+def _rotation():
+    """scipy's ``Rotation`` (imported where used: collecting the suite stays fast)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation
+
+
 def read_rrd(path) -> dict:
     """Entity path -> {"static": {component: value}, "time": (R,) s, "seq": (R,) or None, component: [R rows]},
     rows sorted by time (then seq), from every chunk of the file's recording (None where a row lacks one)."""
     temporal = defaultdict(lambda: defaultdict(list))
     counts = defaultdict(int)
     static = defaultdict(dict)
+    from rerun.chunk import RrdReader  # (imported where used: collecting the suite stays fast)
+
     for chunk in RrdReader(path).stream():
         entity = chunk.entity_path.lstrip("/")
         batch = chunk.to_record_batch()
@@ -145,7 +152,7 @@ def check_shape_rows(rec, model, times, configs, prefix="world"):
         centers = np.concatenate([p for _, p in poses])
         normals = np.concatenate([R[:, :, 2] for R, _ in poses])
         np.testing.assert_allclose(np.array(disks["Cylinders3D:centers"][g]), centers, atol=POSITION, rtol=0)
-        turned = Rotation.from_quat(np.array(disks["Cylinders3D:quaternions"][g])).apply([0.0, 0.0, 1.0])
+        turned = _rotation().from_quat(np.array(disks["Cylinders3D:quaternions"][g])).apply([0.0, 0.0, 1.0])
         np.testing.assert_allclose(turned, normals, atol=1e-6, rtol=0)
 
 
@@ -223,7 +230,7 @@ def test_quaternions_turn_z_onto_the_normal():
     normals = rng.normal(size=(200, 3))
     normals = np.concatenate([normals / np.linalg.norm(normals, axis=1, keepdims=True), [[0, 0, 1], [0, 0, -1]]])
     q = view.quaternions_z_to(normals)
-    np.testing.assert_allclose(Rotation.from_quat(q).apply([0.0, 0.0, 1.0]), normals, atol=1e-12)
+    np.testing.assert_allclose(_rotation().from_quat(q).apply([0.0, 0.0, 1.0]), normals, atol=1e-12)
 
 
 def test_trajectory_series_are_every_sample(robot, plan, recorded):

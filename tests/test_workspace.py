@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 import pytest
-from scipy import stats
 
 import planner
 from oracles import backbone_oracle, disc_poses, feasible_mask, sample_configs
@@ -163,6 +162,8 @@ def test_every_sampled_point_is_the_tip_of_a_feasible_configuration(name):
 
 
 def test_sampling_is_uniform_in_the_length_box():
+    from scipy import stats  # (here, not at the top: only this test needs it, and it takes about 1 s to import)
+
     robot = planner.load_robot("octarm")  # intrinsic, no coupling: every draw is kept
     sample = sample_workspace(robot, 20000, np.random.default_rng(SEED))
     lengths = planner.section_lengths_from_configs(robot, sample.configs)

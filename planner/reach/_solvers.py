@@ -57,7 +57,8 @@ class ReachSolvers:
     -----
     The solver without environment rows (slots ``None``) is built, and compiled when ``options.jit`` asks,
     in the constructor; the solver of any other layout on first need (:meth:`solver_for`), without C
-    compilation (environment rows make compilation take minutes). :meth:`solver_for` may be called from
+    compilation (environment rows make compilation take minutes) and without a polishing solver (only the
+    base solver's answers are polished: half the build, 0.06-0.15 s). :meth:`solver_for` may be called from
     several threads: a layout's solver is built once, under a lock, and every caller gets that one.
     """
 
@@ -104,7 +105,7 @@ class ReachSolvers:
         solver = ShapeSolver(
             problem,
             ipopt_options(self.options.tol, self.options.max_iter, dict(self.options.ipopt_options)),
-            polish=POLISH_OPTIONS,
+            polish=POLISH_OPTIONS if slots is None else None,  # (only the base solver's answers are polished)
             jit=jit,
             name=f"reach_{self.variables.model.layout.name}{suffix}",
         )
