@@ -3,7 +3,8 @@
 Subscribes to ``<prefix>/setpoints``, drives one simulated actuator per cable
 with a PD loop (a unit-mass double integrator per actuator,
 ``a = kp (target - x) - kd v``, integrated at the control rate over the time that passed, its speed saturated
-at the actuator's velocity limit as a real actuator's is) and publishes
+at the actuator's velocity limit as a real actuator's is; at rest on its target it sleeps until a setpoint) and
+publishes
 the measured tangled cable lengths on ``<prefix>/state``. It stands in for a
 robot's real controller in the demo and the tests, and does with the stream
 what a real controller must (see docs/controller.md):
@@ -37,6 +38,11 @@ log = logging.getLogger(__name__)
 
 #: Servo steps (of ``1 / rate_hz``) a late loop iteration integrates at most: the time of a longer stall is lost.
 MAX_CATCH_UP = 10
+#: At rest -- every actuator within REST_DISTANCE (m) of its target and slower than REST_SPEED (m/s) -- the
+#: actuators are held on their targets and the loop sleeps until the next state message or setpoint, instead
+#: of servoing at the control rate (an idle controller took a tenth of a core).
+REST_DISTANCE = 1e-9
+REST_SPEED = 1e-9
 
 
 class ControllerSim:
@@ -86,6 +92,7 @@ class ControllerSim:
         #: This controller's id: its zenoh session id, the last chunk of its liveliness token.
         self.controller_id = str(session.info.zid())
         self._stop = threading.Event()
+        self._moved = threading.Event()  # set by a setpoint (and by close): wakes a loop at rest
         self._entities = []
         self._alive: set[str] = set()  # service sessions whose liveliness token is alive
         self.session: str | None = None  # the service session followed
@@ -123,6 +130,7 @@ class ControllerSim:
     def close(self) -> None:
         """Stop the loop and undeclare (idempotent)."""
         self._stop.set()
+        self._moved.set()
         if getattr(self, "_thread", None) is not None:
             self._thread.join(timeout=2.0)
         for entity in reversed(self._entities):
@@ -179,6 +187,7 @@ class ControllerSim:
             self._target = target
             self.setpoints_received += 1
             self.last_seq = seq
+        self._moved.set()
 
     def _loop(self) -> None:
         dt = 1.0 / self.rate_hz
@@ -198,6 +207,13 @@ class ControllerSim:
                     a = self.kp * (self._target - self._x) - self.kd * self._v
                     self._v = np.clip(self._v + a * h, -v_max, v_max)  # semi-implicit Euler: stable for kp h^2 << 1
                     self._x += self._v * h
+                resting = bool(
+                    np.abs(self._target - self._x).max() <= REST_DISTANCE and np.abs(self._v).max() <= REST_SPEED
+                )
+                if resting:  # (cleared under the lock: a setpoint taken after this check wakes the wait below)
+                    self._x[...] = self._target
+                    self._v[...] = 0.0
+                    self._moved.clear()
                 x = self._x.copy()
             if now >= next_state:
                 try:
@@ -205,6 +221,10 @@ class ControllerSim:
                 except zenoh.ZError as exc:
                     log.debug("state publish failed: %s", exc)
                 next_state = max(next_state + period, now)
+            if resting:  # nothing moves until a setpoint: sleep until it or the next state message
+                self._moved.wait(max(0.0, next_state - time.perf_counter()))
+                last = next_tick = time.perf_counter()  # (the time at rest moved nothing: not integrated)
+                continue
             next_tick += dt
             delay = next_tick - time.perf_counter()
             if delay > 0:
