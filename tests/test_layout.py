@@ -82,7 +82,7 @@ def test_the_same_layout_with_other_numbers_generates_the_same_code(pairs, name)
 def test_the_environment_and_grasp_nlps_of_one_layout_are_the_same_code_too(pairs):
     a, b = pairs["tendon-3s"]
     options = ReachOptions()
-    slots = (2, 1)  # both kinds of obstacle rows, and the mount's
+    slots = (1, 1)  # both kinds of obstacle rows, and the mount's
     assert nlp.nlp_source(reach_problem(a, options, slots)) == nlp.nlp_source(reach_problem(b, options, slots))
     wrap = (a.n_sections - 1,)
     ga = grasp_problem(a, wrap, 2 * np.pi, self_clear=False)
