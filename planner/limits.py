@@ -408,6 +408,8 @@ def s_range(section: Section, kappa, phi):
     """
     _check_section(section)
     kappa, phi = _broadcast(_kappa(kappa), _phi(phi))
+    if kappa.ndim == 0:  # one (kappa, phi): the same formulas on floats, a tenth of the time (teleop, bisections)
+        return _s_range_one(section, float(kappa), float(phi))
     f_min, f_max = _f_extremes(section, phi)
     d, lmin, lmax = section.radius, section.length_min, section.length_max
     den_lo = 1.0 + kappa * d * f_min
@@ -423,6 +425,34 @@ def s_range(section: Section, kappa, phi):
     x_hi = kappa * chord_hi / (2.0 * n)
     hi = np.where(x_hi <= 1.0, chord_hi * _asinc(x_hi), _domain_edge(kappa, n))
     return _out(lo), _out(hi)
+
+
+def _s_range_one(section: Section, kappa: float, phi: float) -> tuple[np.float64, np.float64]:
+    """:func:`s_range` of one checked ``kappa`` and ``phi``, in ``math`` (the array code's formulas, branch by
+    branch)."""
+    f = [math.cos(psi - phi) for psi in section.cable_angles]
+    f_min, f_max = min(f), max(f)
+    d, lmin, lmax = section.radius, section.length_min, section.length_max
+    den_lo = 1.0 + kappa * d * f_min
+    lo_ok = den_lo > 0
+    chord_lo = lmin / den_lo if lo_ok else math.inf  # (den_lo -> 0+: +inf, as in the array code)
+    chord_hi = lmax / (1.0 + kappa * d * f_max)
+    if not section.is_tendon:
+        return np.float64(chord_lo), np.float64(chord_hi)
+    n = section.guides
+    x_lo = kappa * chord_lo / (2.0 * n) if lo_ok else math.inf
+    lo = chord_lo * _asinc_one(x_lo) if x_lo <= 1.0 else math.inf
+    x_hi = kappa * chord_hi / (2.0 * n)
+    hi = chord_hi * _asinc_one(x_hi) if x_hi <= 1.0 else float(_domain_edge(kappa, n))
+    return np.float64(lo), np.float64(hi)
+
+
+def _asinc_one(x: float) -> float:
+    """:func:`_asinc` of one number."""
+    x = min(max(x, 0.0), 1.0)
+    if x < _ASINC_SERIES_BELOW:
+        return 1.0 + x * x / 6.0 + 3.0 * x**4 / 40.0
+    return math.asin(x) / x
 
 
 # ---------------------------------------------------------------------------

@@ -469,6 +469,25 @@ def test_s_range_endpoints_put_one_cable_at_a_limit(section):
     assert np.all(lo > hi)
 
 
+def test_s_range_of_one_kappa_is_the_array_answer(section):
+    """One (kappa, phi) takes a code path of its own (floats): the same range as the array code gives, over
+    straight, barely bent, random, fully bent, beyond kappa_max_at and far beyond (where 1 + kappa d f_min <= 0
+    and the tendon's chord bound is past 90 deg per guide)."""
+    rng = np.random.default_rng(SEED + 9)
+    phis = np.concatenate([rng.uniform(-np.pi, np.pi, 40), section.cable_angles, [np.pi, -np.pi, 2 * np.pi]])
+    checked = 0
+    for phi in phis:
+        peak = float(limits.kappa_max_at(section, phi))
+        for kappa in (0.0, 1e-300, 1e-9, *(rng.random(4) * peak), peak, 1.05 * peak, 3 * peak, 2.0 / section.radius):
+            one = limits.s_range(section, kappa, float(phi))
+            lo, hi = limits.s_range(section, np.array([kappa]), np.array([phi]))
+            assert all(isinstance(v, np.float64) and np.ndim(v) == 0 for v in one)
+            np.testing.assert_allclose(one, (lo[0], hi[0]), rtol=1e-13, atol=0)
+            assert (one[0] == np.inf) == (lo[0] == np.inf) and (one[0] > one[1]) == (lo[0] > hi[0])
+            checked += 1
+    assert checked == len(phis) * 11
+
+
 def test_s_range_unreachable_lower_bound_is_inf():
     # 1 + kappa d f_min <= 0: the shortest cable would need a non-positive length
     lo, hi = limits.s_range(PAPER, 1.0 / PAPER.radius, PAPER.cable_angles[0] + np.pi)
