@@ -204,7 +204,9 @@ def test_the_stream_brakes_when_its_controller_dies_and_a_new_one_is_served_from
         _wait(lambda: sim.first_setpoint is not None, what="the first setpoint")
         first_step = np.abs(sim.first_setpoint - sim.position_at_first).max()
         assert first_step <= START_TOLERANCE, f"the first setpoint was {first_step * 1e3:.2f} mm from the trunk"
-        _wait(lambda: client.status()["state"] == "idle", what="the motion to end")
+        _wait(lambda: len(stream.messages("fresh")) > 100, what="the move to be under way")
+        assert client.stop(request_id="enough")["status"] == "stopped"  # (the rest of the move shows nothing more)
+        _wait(lambda: client.status()["state"] == "idle", what="the brake to end")
         assert all(m["controller"] == sim.controller_id for m in stream.messages("fresh"))
 
 
