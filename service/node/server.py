@@ -58,8 +58,6 @@ log = logging.getLogger(__name__)
 OWNER_SEARCH = 1.0
 #: The interpreter's thread switch interval while a service runs (s; Python's default is 5 ms).
 SWITCH_INTERVAL = 0.0005
-#: The status of a change is published this many control ticks after it (the first tick of a stream first).
-STATUS_DEFER = 2
 #: How long (s) the service waits at start for a publisher to answer with the map it holds.
 ENVIRONMENT_FETCH = 0.5
 
@@ -384,12 +382,8 @@ class PlannerService:
     def _status_loop(self) -> None:
         """Publish the status on every change and every ``status_period`` s otherwise."""
         while True:
-            changed = self._status_due.wait(self.status_period)
+            self._status_due.wait(self.status_period)
             self._status_due.clear()
-            if changed and not self._stop.is_set():
-                # (a change is often a stream that starts: its first control tick goes first, then the status,
-                # which takes longer than a tick to build and would hold the interpreter while the tick waits)
-                self._stop.wait(STATUS_DEFER / self.rate_hz)
             if self._stop.is_set():
                 return
             self._publish_status()
