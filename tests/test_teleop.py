@@ -723,4 +723,4 @@ def test_a_command_from_rest_reaches_the_wire_within_a_few_ticks(rig):
             time.sleep(0.0002)
         latencies.append(time.perf_counter() - sent)
         _stick(pub, "position", 2, 0.3, 0.0, 0.05)
-    assert float(np.median(latencies)) < 25 / RATE, latencies
+    assert float(np.median(latencies)) < 15 / RATE, latencies  # (3-4 ticks on a quiet two-core machine)
