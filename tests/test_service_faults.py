@@ -35,6 +35,14 @@ ROBOT = planner.load_robot("air-octor")
 GOALS = [planner.tip_position(ROBOT, c) for c in demo_configs(ROBOT)]
 
 
+def _near_goal(config, share=0.25):
+    """The tip of the shape ``share`` of the way, in section lengths, from the straight pose to ``config``: a
+    move of about 1 s instead of 3 (the planner checks it like any goal)."""
+    straight = ROBOT.straight_lengths
+    lengths = straight + share * (planner.section_lengths_from_configs(ROBOT, config) - straight)
+    return planner.tip_position(ROBOT, planner.configs_from_section_lengths(ROBOT, lengths))
+
+
 def _wait(predicate, timeout=20.0, step=0.02, what="condition"):
     deadline = time.monotonic() + timeout
     while not predicate():
@@ -368,7 +376,8 @@ def test_a_fleet_meets_at_a_router_in_client_mode_and_stays_isolated(motion):
         clients = [PlannerClient(client_session(), s.prefix) for s in services]
         for client in clients:
             client.wait_for_controller(timeout=20.0)
-        reply = clients[0].reach(GOALS[1], execute=True, request_id="a-only")
+        # (short moves: what is checked is whose setpoints reach whom, not the motion)
+        reply = clients[0].reach(_near_goal(demo_configs(ROBOT)[1]), execute=True, request_id="a-only")
         assert reply["status"] == "solved", reply
         _idle(clients[0])
         samples = reply["trajectory"]["samples"]
@@ -377,7 +386,7 @@ def test_a_fleet_meets_at_a_router_in_client_mode_and_stays_isolated(motion):
         assert sims[0].setpoints_received <= samples and sims[0].lost_setpoints <= 0.01 * samples
         assert sims[1].setpoints_received == 0 and sims[1].foreign_setpoints == 0  # nothing of robot-a reached b
         assert clients[1].status()["counters"]["published"] == 0
-        reply = clients[1].reach(GOALS[2], execute=True, request_id="b-only")
+        reply = clients[1].reach(_near_goal(demo_configs(ROBOT)[2]), execute=True, request_id="b-only")
         _idle(clients[1])
         samples = reply["trajectory"]["samples"]
         _wait(lambda: sims[1].setpoints_received >= 0.99 * samples, what="the last setpoints to arrive")
