@@ -334,8 +334,15 @@ def test_publisher_refuses_a_violating_setpoint_and_stops(rig):
     assert service.status()["counters"]["published"] - published == bad_index, (
         "streaming did not stop at the bad sample"
     )
-    got = [m for _, m in setpoints.snapshot() if m["trajectory"] == "broken"]
-    assert len(got) >= 0.99 * bad_index
+
+    def received():
+        return [m for _, m in setpoints.snapshot() if m["trajectory"] == "broken"]
+
+    deadline = time.monotonic() + 5.0  # (the status says idle once the last one is put, not once it arrived)
+    while len(received()) < bad_index and time.monotonic() < deadline:
+        time.sleep(0.01)
+    got = received()
+    assert bad_index - len(got) <= max(1, 0.01 * bad_index), f"{len(got)} of {bad_index} setpoints arrived"
     assert max(m["t"] for m in got) < traj.t[bad_index]
     assert limit_violations(model, np.array([m["cable_lengths"] for m in got])) == []  # every one, in a batch
     status = client.status()
