@@ -326,22 +326,13 @@ def test_publisher_refuses_a_violating_setpoint_and_stops(rig):
     setpoints.clear()
     published = service.status()["counters"]["published"]
     assert service.streamer.install("broken", broken, None)
-    deadline = time.monotonic() + traj.duration + 5
-    while service.status()["state"] != "idle" and time.monotonic() < deadline:
-        time.sleep(0.02)
+    _wait_idle(client, timeout=traj.duration + 5, setpoints=setpoints)  # (and the last one put has arrived)
     # the service put exactly the samples before the bad one on the wire (its own count: setpoints go out with
     # congestion control DROP, so a starved subscriber may miss a few, at most 1 %) and none after it
     assert service.status()["counters"]["published"] - published == bad_index, (
         "streaming did not stop at the bad sample"
     )
-
-    def received():
-        return [m for _, m in setpoints.snapshot() if m["trajectory"] == "broken"]
-
-    deadline = time.monotonic() + 5.0  # (the status says idle once the last one is put, not once it arrived)
-    while len(received()) < bad_index and time.monotonic() < deadline:
-        time.sleep(0.01)
-    got = received()
+    got = [m for _, m in setpoints.snapshot() if m["trajectory"] == "broken"]
     assert bad_index - len(got) <= max(1, 0.01 * bad_index), f"{len(got)} of {bad_index} setpoints arrived"
     assert max(m["t"] for m in got) < traj.t[bad_index]
     assert limit_violations(model, np.array([m["cable_lengths"] for m in got])) == []  # every one, in a batch
