@@ -41,6 +41,21 @@ def pytest_configure(config):
         os.environ[CACHE_ENV] = str(cache.mkdir("continuum-compiled"))
 
 
+class BuiltOnFirstUse(dict):
+    """A dict whose value for a model name is built the first time it is asked for (``build(name)``): a worker
+    builds only the planners its tests use."""
+
+    def __init__(self, build):
+        super().__init__()
+        self._build = build
+
+    def __missing__(self, name):
+        if name not in ALL_MODELS:
+            raise KeyError(name)
+        value = self[name] = self._build(name)
+        return value
+
+
 @pytest.fixture(scope="session")
 def robots() -> dict:
     """One :class:`planner.Robot` per shipped model."""
@@ -49,7 +64,7 @@ def robots() -> dict:
 
 @pytest.fixture(scope="session")
 def reach_planners(robots) -> dict:
-    """One compiled :class:`planner.ReachPlanner` per shipped model, built once for the whole run, with no
-    environment: these exercise the kinematics and the limits on random feasible shapes, some of which dip
-    below the base plane (tests/test_environment.py covers the mount and obstacles)."""
-    return {name: planner.ReachPlanner(robot, environment=planner.Environment.none()) for name, robot in robots.items()}
+    """One compiled :class:`planner.ReachPlanner` per shipped model, built once for the whole run when first
+    used, with no environment: these exercise the kinematics and the limits on random feasible shapes, some of
+    which dip below the base plane (tests/test_environment.py covers the mount and obstacles)."""
+    return BuiltOnFirstUse(lambda name: planner.ReachPlanner(robots[name], environment=planner.Environment.none()))

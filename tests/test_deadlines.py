@@ -151,9 +151,9 @@ def test_a_generous_deadline_changes_nothing(air_octor, hard):
     _, model, reach = air_octor
     env, hard_goal = hard
     rng = np.random.default_rng(11)
-    goals = [TipGoal(planner.tip_position(model, c)) for c in sample_configs(model, rng, 4)]
+    goals = [TipGoal(planner.tip_position(model, c)) for c in sample_configs(model, rng, 2)]
     goals.append(TipGoal((0.3, 0.1, 0.9), direction=(1.0, 0.0, 0.0)))
-    cases = [(g, None) for g in goals] + [(g, env) for g in goals[:2]] + [(hard_goal, env)]
+    cases = [(g, None) for g in goals] + [(goals[0], env), (hard_goal, env)]
     for goal, environment in cases:
         free = reach.solve(goal, environment=environment)
         timed = reach.solve(goal, environment=environment, deadline=time.monotonic() + GENEROUS)

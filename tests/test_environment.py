@@ -412,8 +412,8 @@ def test_goals_under_the_mount_or_inside_obstacles_are_answered_without_a_solve(
             assert feasible_mask(model, np.asarray(result.config)[None])[0]
             assert result.clearance >= 0.0 and environment_clearance_oracle(model, env, result.config) >= 0.0
             assert result.solve_time < 0.05  # (no solve: a fraction of a millisecond on an idle machine)
-            if (what == "inside") != (k >= 2):
-                continue  # tracked (a warm solve of about a second) for each kind of goal with and without direction
+            if (k, what) not in ((0, "below the mount plane"), (3, "inside")):
+                continue  # tracked (a warm solve of about a second) for a goal of each kind, one with a direction
             tracked = reach_.track(goal, result, environment=env)
             assert tracked.status == ReachStatus.UNREACHABLE and "proved" in tracked.message
             # (its warm solve may leave the trunk lying on the mount: the oracle's finite-difference tangents

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import MULTI_SECTION_MODELS
+from conftest import MULTI_SECTION_MODELS, BuiltOnFirstUse
 
 import planner
 from oracles import feasible_mask, sample_configs, section_lengths
@@ -28,7 +28,7 @@ TOL = 1e-4
 @pytest.fixture(scope="module")
 def ipopt_planners(robots):
     """Today's IPOPT-only planners (the fast path off), no environment."""
-    return {name: ReachPlanner(robots[name], environment=planner.Environment.none(), fast=False) for name in robots}
+    return BuiltOnFirstUse(lambda name: ReachPlanner(robots[name], environment=planner.Environment.none(), fast=False))
 
 
 def _inside(model, config) -> bool:

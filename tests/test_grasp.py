@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import BuiltOnFirstUse
 from streams import assert_in_order, subscribe
 
 import planner
@@ -22,10 +23,9 @@ TENDON = ["air-octor", "tendon-3s", "tendon-4c"]
 @pytest.fixture(scope="module")
 def planners():
     # the references (known wrapping shapes) ignore the mount plane: plan without one; the environment tests add it
-    return {
-        name: GraspPlanner(planner.load_robot(name), jit=False, environment=planner.Environment.none())
-        for name in ("octarm", *TENDON, "paper-section")
-    }
+    return BuiltOnFirstUse(
+        lambda name: GraspPlanner(planner.load_robot(name), jit=False, environment=planner.Environment.none())
+    )
 
 
 def _geometry(model, config, goal, per_section=400):

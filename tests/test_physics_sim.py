@@ -24,6 +24,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import BuiltOnFirstUse
 
 import planner
 from planner import mjcf
@@ -49,7 +50,7 @@ SAG = {"air-octor": 0.60, "tendon-3s": 0.05, "tendon-4c": 0.01}
 
 @pytest.fixture(scope="module")
 def motions(robots):
-    return {name: planner.MotionPlanner(robot, jit=False) for name, robot in robots.items()}
+    return BuiltOnFirstUse(lambda name: planner.MotionPlanner(robots[name], jit=False))
 
 
 def _plan(robot, motion, seed):

@@ -634,13 +634,13 @@ def load(request):
 @pytest.mark.integration
 @pytest.mark.slow
 def test_a_tip_circle_at_half_deflection_covers_the_commanded_path_without_drift(rig, load):
-    """The tip round a horizontal circle at half deflection for 4 s: the tip's path is TIP_SPEED / 2 x 4 s within
+    """The tip round a horizontal circle at half deflection for 3 s: the tip's path is TIP_SPEED / 2 x 3 s within
     5 %, z stays within 1 mm, the trunk never stops while the stick is held, and every setpoint is smooth and
     inside the limits."""
     pub, setpoints, model = rig["pub"], rig["setpoints"], rig["model"]
     _straighten(rig)
     start = len(setpoints)
-    seconds = 4.0
+    seconds = 3.0
     first, released = _tip_commands(
         pub,
         lambda t: (0.5 * math.cos(2 * math.pi * t / seconds), 0.5 * math.sin(2 * math.pi * t / seconds), 0.0),

@@ -292,7 +292,7 @@ def test_the_cubic_brake_keeps_every_limit_and_comes_to_rest_where_its_closed_fo
 
     rng = np.random.default_rng(8)
     vmax, amax, jmax = np.full(4, 0.05), np.full(4, 0.25), np.full(4, 2.5)
-    dt, found = 1e-4, 0
+    dt, found = 2e-4, 0  # (finite differences of positions exact to 1e-15 m: the jerk within 1e-4 of its value)
     for _ in range(60):
         v0 = rng.uniform(-1, 1, 4) * vmax * 0.9
         a0 = rng.uniform(-1, 1, 4) * amax * rng.uniform(0, 1)

@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import BuiltOnFirstUse
 
 import planner
 from oracles import backbone_oracle, disc_poses, feasible_mask, sample_configs
@@ -37,7 +38,7 @@ MULTI = [n for n in MODELS if planner.load_model(n).n_sections > 1]
 
 @pytest.fixture(scope="module")
 def maps() -> dict:
-    return {name: ReachabilityMap.build(planner.load_robot(name)) for name in MODELS}
+    return BuiltOnFirstUse(lambda name: ReachabilityMap.build(planner.load_robot(name)))
 
 
 def _paper_f(phi):
