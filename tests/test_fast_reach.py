@@ -16,7 +16,7 @@ import pytest
 from conftest import MULTI_SECTION_MODELS, BuiltOnFirstUse
 
 import planner
-from oracles import feasible_mask, sample_configs, section_lengths
+from oracles import backbone_oracle, feasible_mask, sample_configs, section_lengths
 from planner import ReachPlanner, ReachStatus, TipGoal
 from planner.errors import InvalidInputError
 from planner.nlp import FastSolver
@@ -87,6 +87,30 @@ def test_the_fast_path_and_ipopt_agree_on_random_targets(reach_planners, ipopt_p
             assert b.solver == "ipopt"
             answered_fast += a.solver == "fast"
     assert answered_fast >= 0.9 * 2 * len(configs)
+
+
+@pytest.mark.slow
+def test_a_fast_solve_out_of_iterations_is_run_on_before_ipopt_is_asked(reach_planners):
+    """Air-octor pose goals from the straight pose (seeded): some need more than the fast path's 60 iterations
+    from every seed; the best of those solves is run on from where it stopped, and it reaches the goal (the
+    answer is the fast path's, after the start, the 6 seeds and the run-on: 8 solves), within the tolerances
+    (the tip by the independent backbone) and inside every limit. Without the run-on they went to IPOPT."""
+    model, reach = planner.load_model("air-octor"), reach_planners["air-octor"]
+    rng = np.random.default_rng(7)
+    configs = sample_configs(model, rng, 300)
+    T = planner.tip_transform(model, configs)
+    run_on = by_ipopt = 0
+    for i in range(len(configs)):
+        goal = TipGoal(T[i, :3, 3], direction=T[i, :3, 2])
+        result = reach.solve(goal)
+        assert result.status == ReachStatus.SOLVED, result.message
+        points, _ = backbone_oracle(model, result.config)
+        assert np.linalg.norm(points[-1] - goal.position) <= goal.position_tolerance + 1e-9
+        assert result.direction_error <= goal.direction_tolerance
+        assert _inside(model, result.config)
+        run_on += result.solver == "fast" and result.attempts == 2 + reach.options.max_seeds
+        by_ipopt += result.solver == "ipopt"
+    assert run_on >= 1 and by_ipopt <= 3, (run_on, by_ipopt)
 
 
 @pytest.mark.parametrize("name", MULTI_SECTION_MODELS)

@@ -298,8 +298,9 @@ def test_failed_solve_still_returns_a_feasible_configuration(fast):
     reach = ReachPlanner(model, max_iter=1, fast=fast, fast_max_iter=1, max_seeds=2, jit=False)
     result = reach.solve(TipGoal((0.15, -0.05, 0.45)))
     assert result.status == ReachStatus.FAILED
-    # IPOPT from the start and two seeds, after the fast path from the same three
-    assert result.attempts == (6 if fast else 3)
+    # IPOPT from the start and two seeds, after the fast path from the same three and the best of those run on
+    # (for 7 x fast_max_iter = 7 iterations: not enough here either)
+    assert result.attempts == (7 if fast else 3)
     assert_feasible(model, result)
 
 

@@ -21,7 +21,7 @@ problem is solved with): models of one :class:`Layout` generate the same C code 
 or another of its layout -- loads its library instead of compiling it.
 """
 
-from planner.nlp._barrier import FAST_CONVERGED, MU_COLD, LeastSquaresProblem, bound_values
+from planner.nlp._barrier import FAST_CONVERGED, FAST_OUT_OF_ITERATIONS, MU_COLD, LeastSquaresProblem, bound_values
 from planner.nlp._cache import (
     CACHE_ENV,
     CacheEntry,
@@ -85,6 +85,7 @@ __all__ = [
     "CACHE_ENV",
     "CONVERGED",
     "FAST_CONVERGED",
+    "FAST_OUT_OF_ITERATIONS",
     "MU_COLD",
     "POLISH_OPTIONS",
     "SELF_ARC",

@@ -22,6 +22,8 @@ STATUS = {RUNNING: "Fast_Iteration_Limit", REACHED: "Fast_Reached", STATIONARY: 
 STATUS[STALLED] = "Fast_Stalled"
 #: Stops that count as converged (a goal met, or a stationary point of the smallest barrier).
 FAST_CONVERGED = frozenset({STATUS[REACHED], STATUS[STATIONARY]})
+#: The stop of a solve that was still running when its iterations ran out.
+FAST_OUT_OF_ITERATIONS = STATUS[RUNNING]
 
 #: Barrier parameter of a cold solve, and the smallest (scaled objective units).
 MU_COLD = 1e-2

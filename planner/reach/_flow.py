@@ -24,7 +24,13 @@ from planner.environment import Environment
 from planner.errors import InvalidInputError, readonly_array
 from planner.feasibility import limit_report
 from planner.kinematics import section_lengths_from_configs
-from planner.nlp import MU_COLD, ShapeVariables, environment_parameters, environment_slots
+from planner.nlp import (
+    FAST_OUT_OF_ITERATIONS,
+    MU_COLD,
+    ShapeVariables,
+    environment_parameters,
+    environment_slots,
+)
 from planner.reach._problem import fast_parameters, reach_parameters
 from planner.reach._proof import TipExclusion
 from planner.reach._seeds import SeedBank
@@ -35,6 +41,24 @@ from planner.robot import Robot
 from planner.tangle import tangle
 
 log = logging.getLogger("planner.reach")
+
+#: A start whose scaled tip-pose error is below WARM_COST (about a tenth of the reach) starts the fast path
+#: with barrier parameter WARM_MU instead of MU_COLD: on the redundant solution set a barrier pulls the
+#: answer towards the middle of the limits, and only a barrier far below the least-motion term keeps the
+#: answer of a start already near the goal near the start.
+WARM_COST = 1e-2
+WARM_MU = 1e-12
+#: The best fast solve that ran out of iterations is run on once from where it stopped, for this many times its
+#: own iterations (``ReachOptions.fast_max_iter``), before IPOPT is asked: the fast path's iteration counts
+#: have a long tail (on air-octor pose goals from the straight pose 6 % need more than 200 of them), and a
+#: solve stopped at 60 was most often still converging.
+RESUME_FACTOR = 7
+
+
+def barrier_from(candidate: Candidate) -> float:
+    """The barrier parameter a fast solve from ``candidate`` starts with (WARM_MU near the goal)."""
+    return WARM_MU if candidate.cost < WARM_COST else MU_COLD
+
 
 #: Re-solves with the NLP's pad raised when the dense numpy check finds the trunk between samples too close.
 PAD_ROUNDS = 3
@@ -117,6 +141,7 @@ class SolveCall:
         self._start_pending = False
         self.start_reached = False
         self.start_mu = MU_COLD
+        self.unfinished: tuple[Candidate, np.ndarray] | None = None  # (the best fast answer out of iterations)
         self.extra_solves = 0
         self.iterations = self.attempts = 0
         self.converged_any = False
@@ -215,6 +240,10 @@ class SolveCall:
         candidate = self.evaluate(outcome.z, outcome.converged, outcome.stopped)
         if candidate is not None:
             candidate = dataclasses.replace(candidate, solver=solver)
+            if outcome.status == FAST_OUT_OF_ITERATIONS and (
+                self.unfinished is None or candidate.better_than(self.unfinished[0])
+            ):
+                self.unfinished = (candidate, outcome.z)
         if candidate is None or candidate.clear or self.slots is None:
             return self.start if candidate is None else candidate
         z, pad = outcome.z, 0.0
@@ -248,6 +277,20 @@ class SolveCall:
         self.tally(outcome)
         log_attempt(self.attempts, outcome, candidate)
         return candidate if candidate.better_than(best) else best
+
+    def resume(self, best: Candidate) -> Candidate:
+        """The best fast solve that ran out of iterations (if any), run on from where it stopped for
+        :data:`RESUME_FACTOR` times its iterations; the better of its checked answer and ``best``."""
+        if self.unfinished is None:
+            return best
+        candidate, z = self.unfinished
+        self.unfinished = None
+        iterations = RESUME_FACTOR * self.solvers.fast.max_iter
+        outcome = self.solvers.solve_fast(z, self.fast_params, barrier_from(candidate), max_iter=iterations)
+        resumed = self.candidate(outcome)
+        self.tally(outcome)
+        log_attempt(self.attempts, outcome, resumed)
+        return resumed if resumed.better_than(best) else best
 
     def search(self, best: Candidate, *, fast: bool, from_start=True) -> Candidate:
         """Solve from the start and the fallback seeds (fast path or IPOPT) until one reaches the goal."""

@@ -16,8 +16,8 @@ from planner.environment import Environment
 from planner.errors import InvalidInputError, check_shape
 from planner.feasibility import limit_report
 from planner.kinematics import check_config, configs_from_section_lengths, tip_transform
-from planner.nlp import MU_COLD, ShapeSolver, canonical_config
-from planner.reach._flow import Memo, SolveCall, SolveParts
+from planner.nlp import ShapeSolver, canonical_config
+from planner.reach._flow import Memo, SolveCall, SolveParts, barrier_from
 from planner.reach._proof import unreachable_tip
 from planner.reach._seeds import SeedBank
 from planner.reach._solvers import ReachSolvers
@@ -27,13 +27,6 @@ from planner.robot import as_robot
 from planner.tolerances import LENGTH_TOLERANCE
 
 log = logging.getLogger("planner.reach")
-
-#: A start whose scaled tip-pose error is below WARM_COST (about a tenth of the reach) starts the fast path
-#: with barrier parameter WARM_MU instead of MU_COLD: on the redundant solution set a barrier pulls the
-#: answer towards the middle of the limits, and only a barrier far below the least-motion term keeps the
-#: answer of a start already near the goal near the start.
-WARM_COST = 1e-2
-WARM_MU = 1e-12
 
 
 def default_environment(robot) -> Environment:
@@ -199,6 +192,8 @@ class ReachPlanner:
             return call.out_of_reach(verdict, t_begin, best)
         if self._fast is not None:
             best = call.search(best, fast=True, from_start=from_start)
+            if not best.done and not call.expired():
+                best = call.resume(best)
         if not best.done and not call.expired():
             best = call.search(best, fast=False)
         return call.verdict(best, t_begin)
@@ -292,7 +287,7 @@ class ReachPlanner:
         call = SolveCall(self._parts, env, goal, start_lengths_arr, v.to_z(start_config), deadline)
         start_candidate = Candidate.checked(robot, start_config, start_lengths_arr, start_cables, goal, False, tip)
         call.set_start(start_candidate, clearance)
-        call.start_mu = WARM_MU if start_candidate.cost < WARM_COST else MU_COLD
+        call.start_mu = barrier_from(start_candidate)
         return call
 
     def solver_for(self, environment: Environment) -> tuple[ShapeSolver | None, tuple[int, int] | None]:

@@ -132,13 +132,15 @@ class ReachSolvers:
                     log.info("built the reach solver for %s obstacle slots in %.2f s", slots, time.perf_counter() - t0)
         return solver, slots
 
-    def solve_fast(self, z0, params, mu: float = MU_COLD, *, far: bool = False):
+    def solve_fast(self, z0, params, mu: float = MU_COLD, *, far: bool = False, max_iter: int | None = None):
         """The fast path from ``z0`` with parameters ``params``; a start on a limit (the fast path needs one
         strictly inside) is moved towards :attr:`anchor` first. ``far``: a goal proved out of reach (Newton
-        steps, more iterations: the residual stays large)."""
+        steps, more iterations: the residual stays large). ``max_iter``: instead of the solver's own."""
         fast, anchor = self.fast, self.anchor
         z0 = np.clip(np.asarray(z0, dtype=float), self.variables.lbx, self.variables.ubx)
         kwargs = {"exact": True, "max_iter": FAR_ITERATIONS} if far else {}
+        if max_iter is not None:
+            kwargs["max_iter"] = max_iter
         outcome = fast.solve(z0, params, mu, **kwargs)
         for inward in INWARD:
             if outcome.status != "Fast_Infeasible_Start":

@@ -230,7 +230,8 @@ class ReachOptions:
         only when no fast solve reaches the goal (IPOPT decides what the fast
         path could not). ``False``: IPOPT only. Default True.
     fast_max_iter : int
-        Iterations per fast solve before it counts as not converged. Default 60.
+        Iterations per fast solve before it counts as not converged. Default 60. The best fast solve that
+        runs out of them is run on once, from where it stopped, for 7 times as many before IPOPT is asked.
     """
 
     tol: float = 1e-6
