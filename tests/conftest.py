@@ -42,15 +42,15 @@ def pytest_configure(config):
 
 
 class BuiltOnFirstUse(dict):
-    """A dict whose value for a model name is built the first time it is asked for (``build(name)``): a worker
-    builds only the planners its tests use."""
+    """A dict whose value for a model name of ``names`` (default: every shipped model) is built the first time
+    it is asked for (``build(name)``): a worker builds only the planners its tests use."""
 
-    def __init__(self, build):
+    def __init__(self, build, names=ALL_MODELS):
         super().__init__()
-        self._build = build
+        self._build, self._names = build, frozenset(names)
 
     def __missing__(self, name):
-        if name not in ALL_MODELS:
+        if name not in self._names:
             raise KeyError(name)
         value = self[name] = self._build(name)
         return value

@@ -24,7 +24,8 @@ TENDON = ["air-octor", "tendon-3s", "tendon-4c"]
 def planners():
     # the references (known wrapping shapes) ignore the mount plane: plan without one; the environment tests add it
     return BuiltOnFirstUse(
-        lambda name: GraspPlanner(planner.load_robot(name), jit=False, environment=planner.Environment.none())
+        lambda name: GraspPlanner(planner.load_robot(name), jit=False, environment=planner.Environment.none()),
+        ("octarm", *TENDON, "paper-section"),
     )
 
 

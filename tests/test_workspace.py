@@ -38,7 +38,7 @@ MULTI = [n for n in MODELS if planner.load_model(n).n_sections > 1]
 
 @pytest.fixture(scope="module")
 def maps() -> dict:
-    return BuiltOnFirstUse(lambda name: ReachabilityMap.build(planner.load_robot(name)))
+    return BuiltOnFirstUse(lambda name: ReachabilityMap.build(planner.load_robot(name)), MODELS)
 
 
 def _paper_f(phi):
