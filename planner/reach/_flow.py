@@ -234,7 +234,8 @@ class SolveCall:
     def candidate(self, outcome) -> Candidate:
         """The checked answer of ``outcome``. One that collides is solved again from there with the
         environment's rows, and again with the pad raised where the trunk still dips into an obstacle between
-        the NLP's samples (at worst: the start)."""
+        the NLP's samples (at worst: the start). A fast solve that ran out of iterations is remembered, if its
+        answer is the best of those so far, as :attr:`unfinished` for :meth:`resume`."""
         self.extra_solves = 0
         solver = "fast" if outcome.status.startswith("Fast") else "ipopt"
         candidate = self.evaluate(outcome.z, outcome.converged, outcome.stopped)
